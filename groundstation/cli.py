@@ -1,0 +1,71 @@
+"""The ``groundstation`` command: one thin function per subcommand.
+
+Each command parses its options (typer), calls into the package, and turns
+the project's errors into a one-line message and an exit code: 0 ok,
+1 runtime error, 2 usage error. Heavy imports happen inside the commands so
+that ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated, NoReturn
+
+import typer
+from typer.exceptions import TyperException
+
+from groundstation.errors import GroundstationError
+
+app = typer.Typer(
+    name="groundstation",
+    help="Telemetry ground station for a two-wheeled LQG balancing robot.",
+    no_args_is_help=False,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _fail(message: str, code: int) -> NoReturn:
+    sys.stderr.write(f"groundstation: {message}\n")
+    raise SystemExit(code)
+
+
+@app.callback(invoke_without_command=True)
+def _default(ctx: typer.Context) -> None:
+    """With no command: the simulated robot and the live UI on http://127.0.0.1:8080."""
+    if ctx.invoked_subcommand is None:
+        ctx.invoke(design)
+
+
+@app.command()
+def design(
+    q11: Annotated[float, typer.Option(help="LQR weight on phi (rad^2).")] = 1650.0,
+    q22: Annotated[float, typer.Option(help="LQR weight on phi_dot ((rad/s)^2).")] = 25.0,
+    r: Annotated[float, typer.Option(help="LQR weight on u.")] = 3.0,
+    rate: Annotated[
+        float | None, typer.Option(help="Design a discrete LQR at this loop rate (Hz).")
+    ] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Design LQR gains for the paper's reduced model and check them."""
+    from groundstation.design.report import run_design_command
+
+    run_design_command(q11=q11, q22=q22, r=r, rate_hz=rate, as_json=json_out)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the command line; never show a traceback for a user's mistake."""
+    try:
+        app(args=argv, prog_name="groundstation", standalone_mode=False)
+    except typer.Exit as exc:
+        raise SystemExit(exc.exit_code) from None
+    except (typer.Abort, KeyboardInterrupt):
+        _fail("interrupted", 130)
+    except TyperException as exc:
+        # Usage errors carry exit code 2; the library's multi-line box is not shown.
+        lines = exc.format_message().splitlines() or ["invalid usage"]
+        hint = " (see --help)" if exc.exit_code == 2 else ""
+        _fail(lines[0] + hint, exc.exit_code)
+    except GroundstationError as exc:
+        _fail(str(exc), 1)

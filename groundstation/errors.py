@@ -1,0 +1,35 @@
+"""Errors of the station, under the project's one root.
+
+Each subclass also derives from the builtin a caller would naturally catch
+(``OSError`` for the link, ``ValueError`` for bad designs), as python-control
+does with ``ControlDimension(ValueError)``.
+"""
+
+from __future__ import annotations
+
+from protocol.errors import GroundstationError, ProtocolError
+
+__all__ = [
+    "DesignError",
+    "GroundstationError",
+    "LinkError",
+    "ProtocolError",
+    "RecordError",
+    "SimError",
+]
+
+
+class LinkError(GroundstationError, OSError):
+    """The serial link cannot be opened, was lost, or the peer is not a compatible robot."""
+
+
+class DesignError(GroundstationError, ValueError):
+    """A gain design or parameter set that must not be sent to the robot."""
+
+
+class RecordError(GroundstationError, ValueError):
+    """An MCAP file that cannot be written or read as a session recording."""
+
+
+class SimError(GroundstationError, RuntimeError):
+    """The simulated robot could not be started or stopped working."""
