@@ -1,0 +1,1 @@
+"""The live web UI (viser): the only viser importer in the station."""
