@@ -39,7 +39,7 @@ def _default(ctx: typer.Context) -> None:
 
 
 @app.command()
-def design(
+def design(  # noqa: PLR0917 (typer maps each option to a parameter)
     q11: Annotated[float, typer.Option(help="LQR weight on phi (rad^2).")] = 1650.0,
     q22: Annotated[float, typer.Option(help="LQR weight on phi_dot ((rad/s)^2).")] = 25.0,
     r: Annotated[float, typer.Option(help="LQR weight on u.")] = 3.0,
@@ -47,11 +47,40 @@ def design(
         float | None, typer.Option(help="Design a discrete LQR at this loop rate (Hz).")
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    states: Annotated[
+        int,
+        typer.Option(
+            min=2, max=4, help="2: the paper's [phi, phi_dot] model; 4: eq. (15) with x, x_dot."
+        ),
+    ] = 2,
+    qx: Annotated[
+        float | None, typer.Option(help="LQR weight on x (m^2), 4 states; default 1000.")
+    ] = None,
+    qxdot: Annotated[
+        float | None, typer.Option(help="LQR weight on x_dot ((m/s)^2), 4 states; default 100.")
+    ] = None,
+    b: Annotated[
+        float | None, typer.Option(help="Cart friction b (N s/m), 4 states; default 0.1.")
+    ] = None,
+    tilt_deg: Annotated[
+        float, typer.Option(help="Initial tilt (deg) for the optimal cost x0'Px0.")
+    ] = 5.0,
 ) -> None:
-    """Design LQR gains for the paper's reduced model and check them."""
+    """Design LQR gains for the paper's model and check them."""
     from groundstation.design.report import run_design_command
 
-    run_design_command(q11=q11, q22=q22, r=r, rate_hz=rate, as_json=json_out)
+    run_design_command(
+        q11=q11,
+        q22=q22,
+        r=r,
+        rate_hz=rate,
+        as_json=json_out,
+        states=states,
+        qx=qx,
+        qxdot=qxdot,
+        b=b,
+        tilt_deg=tilt_deg,
+    )
 
 
 def main(argv: list[str] | None = None) -> None:
