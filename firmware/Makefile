@@ -1,0 +1,90 @@
+# Firmware of the balancing robot: AVR image and host tests.
+#
+#   make            build/robot.elf, build/robot.hex (ATmega328P, 16 MHz)
+#   make test       host-compiled core + unit tests with ASan/UBSan, then run them
+#   make tools      host CLIs used by the pytest reference tests (kf_cli, lqr_cli, ...)
+#   make size       avr-size of the image
+#   make clean
+
+BUILD   := build
+HOST    := $(BUILD)/host
+AVROBJ  := $(BUILD)/avr
+PROTO   := ../protocol/c
+
+F_CPU   ?= 16000000UL
+MCU     := atmega328p
+
+CORE_SRC  := $(wildcard core/*.c)
+PROTO_SRC := $(wildcard $(PROTO)/*.c)
+HAL_SRC   := $(wildcard hal/avr/*.c)
+APP_SRC   := app/main.c
+CORE_HDR  := $(wildcard core/*.h) $(wildcard $(PROTO)/*.h)
+
+WARN := -std=c99 -Wall -Wextra -Werror
+
+# ---- host (tests, tools) ----------------------------------------------------
+HOST_CC     ?= cc
+SAN         := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+HOST_CFLAGS := $(WARN) -O1 -g $(SAN) -D_DEFAULT_SOURCE -Icore -I$(PROTO) -Itests
+HOST_LIBS   := -lm
+
+HOST_OBJ  := $(patsubst core/%.c,$(HOST)/core/%.o,$(CORE_SRC)) \
+             $(patsubst $(PROTO)/%.c,$(HOST)/proto/%.o,$(PROTO_SRC))
+TEST_SRC  := $(wildcard tests/test_*.c)
+TEST_BIN  := $(patsubst tests/%.c,$(HOST)/%,$(TEST_SRC))
+TOOL_SRC  := $(wildcard tools/*.c)
+TOOL_BIN  := $(patsubst tools/%.c,$(HOST)/%,$(TOOL_SRC))
+
+# ---- AVR --------------------------------------------------------------------
+AVR_CC     := avr-gcc
+SIMAVR_INC := $(shell pkg-config --cflags-only-I simavr-avr 2>/dev/null || echo -I/usr/include/simavr/avr)
+AVR_CFLAGS := $(WARN) -Os -mmcu=$(MCU) -DF_CPU=$(F_CPU) -ffunction-sections -fdata-sections \
+              -fshort-enums -Icore -Ihal -I$(PROTO) $(SIMAVR_INC)
+# The .mmcu section tells simavr the MCU and clock; keep it although nothing references it.
+AVR_LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections -Wl,--undefined=_mmcu,--section-start=.mmcu=0x910000
+AVR_OBJ := $(patsubst %.c,$(AVROBJ)/%.o,$(CORE_SRC) $(HAL_SRC) $(APP_SRC)) \
+           $(patsubst $(PROTO)/%.c,$(AVROBJ)/proto/%.o,$(PROTO_SRC))
+
+.PHONY: all test tools size clean
+# Keep the objects between runs (make would delete them as intermediates).
+.SECONDARY:
+all: $(BUILD)/robot.elf $(BUILD)/robot.hex
+
+$(BUILD)/robot.elf: $(AVR_OBJ)
+	$(AVR_CC) $(AVR_LDFLAGS) -o $@ $^ -lm
+
+$(BUILD)/robot.hex: $(BUILD)/robot.elf
+	avr-objcopy -O ihex -R .eeprom -R .mmcu $< $@
+
+$(AVROBJ)/proto/%.o: $(PROTO)/%.c $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -c -o $@ $<
+
+$(AVROBJ)/%.o: %.c $(CORE_HDR) hal/hal.h
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -c -o $@ $<
+
+size: $(BUILD)/robot.elf
+	avr-size -C --mcu=$(MCU) $<
+
+$(HOST)/core/%.o: core/%.c $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(HOST_CFLAGS) -c -o $@ $<
+
+$(HOST)/proto/%.o: $(PROTO)/%.c $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(HOST_CFLAGS) -c -o $@ $<
+
+$(HOST)/test_%: tests/test_%.c $(HOST_OBJ) tests/check.h
+	$(HOST_CC) $(HOST_CFLAGS) -o $@ $< $(HOST_OBJ) $(HOST_LIBS)
+
+$(HOST)/%: tools/%.c $(HOST_OBJ)
+	$(HOST_CC) $(HOST_CFLAGS) -o $@ $< $(HOST_OBJ) $(HOST_LIBS)
+
+tools: $(TOOL_BIN)
+
+test: $(TEST_BIN) $(TOOL_BIN)
+	@set -e; for t in $(TEST_BIN); do ./$$t; done
+
+clean:
+	rm -rf $(BUILD)

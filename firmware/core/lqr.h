@@ -1,0 +1,47 @@
+/*
+ * lqr.h - state feedback, saturation, PWM duty and the running cost J.
+ *
+ * State in SI units, phi in rad (the paper's K is for rad):
+ *   u = -(k_x x + k_xdot xdot + k_phi phi + k_phidot phidot)   [N]
+ * saturated to [-u_max, u_max]; the L298 gets duty = round(|u| / u_max * 255)
+ * with the direction from the sign of u (positive = forward, +x).
+ * J accumulates (q_x x^2 + q_xdot xdot^2 + q_phi phi^2 + q_phidot phidot^2
+ * + r u^2) dt with the applied (saturated) u.
+ */
+#ifndef LQR_H
+#define LQR_H
+
+#include <stdint.h>
+
+typedef struct {
+    float x_m;          /* wheel position, + forward */
+    float xdot_mps;     /* wheel speed */
+    float phi_rad;      /* tilt from upright, + top leaning backward */
+    float phidot_radps; /* tilt rate */
+} lqr_state_t;
+
+typedef struct {
+    float k_x, k_xdot, k_phi, k_phidot;
+} lqr_gains_t;
+
+typedef struct {
+    float q_x, q_xdot, q_phi, q_phidot, r;
+} lqr_weights_t;
+
+/* Unsaturated control u = -K x in N. */
+float lqr_u(const lqr_gains_t *k, const lqr_state_t *s);
+
+/* u clamped to [-u_max, u_max]; NaN maps to 0 (motors off rather than full). */
+float lqr_saturate(float u, float u_max);
+
+/* Instantaneous cost x'Qx + r u^2 (J's integrand). */
+float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u);
+
+/*
+ * PWM duty 0..255 for a saturated u; duty_per_n = 255 / u_max (precomputed
+ * when parameters change, so the loop has no division). *forward is set to
+ * 1 when u > 0 (drive toward +x), else 0.
+ */
+uint8_t lqr_duty(float u_sat, float duty_per_n, uint8_t *forward);
+
+#endif

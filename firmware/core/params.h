@@ -1,0 +1,43 @@
+/*
+ * params.h - the robot's parameter set: validation and the EEPROM image.
+ *
+ * The table itself (names, defaults, bounds, order) is generated from
+ * protocol/spec.py into proto_gen.h; this module adds the rules that depend
+ * on the robot's state and the versioned, CRC-protected EEPROM image.
+ *
+ * EEPROM image (PARAMS_IMAGE_LEN bytes at PARAMS_EEPROM_ADDR):
+ *   [0] PARAMS_IMAGE_VERSION  [1] PROTO_PARAMS_LEN  [2..69] packed PARAMS (LE)
+ *   [70..71] CRC-16/CCITT-FALSE over [0..69], big-endian.
+ */
+#ifndef PARAMS_H
+#define PARAMS_H
+
+#include <stdint.h>
+
+#include "proto_gen.h"
+
+#define PARAMS_IMAGE_VERSION 1u
+#define PARAMS_IMAGE_LEN (2u + PROTO_PARAMS_LEN + 2u)
+#define PARAMS_EEPROM_ADDR 0u
+
+/*
+ * Check a requested set against the bounds and the robot's mode.
+ * Returns PROTO_PARAM_STATUS_OK, NOT_FINITE or OUT_OF_BOUNDS (first failing
+ * field in table order), or REFUSED_MODE when loop_hz would change while
+ * ARMED. *field = failing field index, PROTO_FIELD_NONE when OK.
+ */
+uint8_t params_validate(const proto_params_t *req, const proto_params_t *cur, uint8_t mode,
+                        uint8_t *field);
+
+/* Serialise p into img[PARAMS_IMAGE_LEN]. */
+void params_image_build(const proto_params_t *p, uint8_t *img);
+
+/*
+ * Parse an image read from EEPROM. On success *p holds it and the result is
+ * PROTO_PARAM_SOURCE_EEPROM. A blank EEPROM (all 0xFF) gives the defaults and
+ * PROTO_PARAM_SOURCE_DEFAULTS; a bad version, length, CRC or any value out of
+ * bounds gives the defaults and PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS.
+ */
+uint8_t params_image_load(const uint8_t *img, proto_params_t *p);
+
+#endif

@@ -1,0 +1,387 @@
+/*
+ * robot.c - one control-loop iteration, see robot.h.
+ */
+#include "robot.h"
+
+#include <stddef.h>
+
+#include "fastmath.h"
+#include "lqr.h"
+
+/* Short texts for the station's log; the code and arg carry the meaning. */
+static const char *fault_text(uint8_t fault)
+{
+    switch (fault) {
+    case PROTO_FAULT_TILT:
+        return "tilt";
+    case PROTO_FAULT_IMU_TIMEOUT:
+        return "imu timeout";
+    case PROTO_FAULT_IMU_WHOAMI:
+        return "imu whoami";
+    case PROTO_FAULT_OVERRUN:
+        return "overrun";
+    case PROTO_FAULT_WATCHDOG:
+        return "watchdog";
+    default:
+        return "fault";
+    }
+}
+
+static void event(robot_t *r, uint8_t code, uint8_t level, int32_t arg, float value,
+                  const char *text)
+{
+    link_send_event(&r->link, code, level, arg, value, text);
+}
+
+/* ctrl's hook: every transition is reported in the iteration it happens. */
+static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
+{
+    robot_t *r = (robot_t *)ctx;
+    event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f, "mode");
+    if (mode == PROTO_MODE_FAULT) {
+        event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f, fault_text(fault));
+        r->imu_fault_latched =
+            (fault == PROTO_FAULT_IMU_TIMEOUT || fault == PROTO_FAULT_IMU_WHOAMI);
+    }
+}
+
+/* Constants derived from the parameters, so the loop multiplies instead of dividing. */
+static void derive(robot_t *r)
+{
+    kf_tune(&r->kf, r->params.kf_q_angle, r->params.kf_q_bias, r->params.kf_r);
+    r->duty_per_n = 255.0f / r->params.u_max;
+    /* x = mean(left, right) / cpr * 2 pi R = (left + right) * pi R / cpr */
+    r->m_per_count = FM_PI_F * r->params.wheel_radius_m / (float)r->params.enc_cpr;
+}
+
+void robot_set_period(robot_t *r, uint16_t period_us)
+{
+    r->period_us = period_us ? period_us : 1u;
+    r->dt_s = (float)r->period_us * 1e-6f;
+    r->inv_dt = 1e6f / (float)r->period_us;
+}
+
+static void send_hello(robot_t *r)
+{
+    proto_hello_t h;
+    h.proto_version = PROTO_VERSION;
+    h.fw_major = FW_MAJOR;
+    h.fw_minor = FW_MINOR;
+    h.fw_patch = FW_PATCH;
+    h.spec_hash = PROTO_SPEC_HASH;
+    h.param_hash = proto_params_hash(&r->params);
+    h.loop_hz = r->params.loop_hz;
+    h.uptime_ms = r->uptime_ms;
+    h.param_source = r->param_source;
+    h.reset_cause = r->reset_cause;
+    h.mode = r->ctrl.mode;
+    h.fault = r->ctrl.fault;
+    link_send_hello(&r->link, &h);
+}
+
+static void send_param_ack(robot_t *r, uint16_t request_id, uint8_t status, uint8_t field)
+{
+    proto_param_ack_t a;
+    a.request_id = request_id;
+    a.status = status;
+    a.field = field;
+    a.params = r->params;
+    a.param_hash = proto_params_hash(&r->params);
+    link_send_param_ack(&r->link, &a);
+}
+
+void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
+                uint8_t reset_cause, uint8_t imu_status, uint16_t period_us)
+{
+    r->io = *io;
+    link_init(&r->link, io->tx, io->ctx);
+    ctrl_init(&r->ctrl, on_mode, r);
+    r->param_source = params_image_load(eeprom_image, &r->params);
+    r->reset_cause = reset_cause;
+    r->pending_valid = 0;
+    r->saving = 0;
+    r->imu_fault_latched = 0;
+    r->u = 0.0f;
+    r->J = 0.0f;
+    r->x_prev_m = 0.0f;
+    r->overruns = 0;
+    r->tx_dropped_reported = 0;
+    r->uptime_us_frac = 0;
+    r->uptime_ms = 0;
+    kf_reset(&r->kf, 0.0f, 0.0f);
+    derive(r);
+    robot_set_period(r, period_us);
+    r->hello_ticks = r->params.loop_hz;
+
+    send_hello(r);
+    event(r, PROTO_EVENT_BOOT, PROTO_LEVEL_INFO, reset_cause, 0.0f, "boot");
+    if (r->param_source != PROTO_PARAM_SOURCE_EEPROM) {
+        const uint8_t corrupt = r->param_source == PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS;
+        event(r, PROTO_EVENT_EEPROM_DEFAULTS, corrupt ? PROTO_LEVEL_WARNING : PROTO_LEVEL_INFO,
+              r->param_source, 0.0f, corrupt ? "eeprom corrupt" : "defaults");
+    }
+    if (imu_status == ROBOT_IMU_WHOAMI) {
+        ctrl_fault(&r->ctrl, PROTO_FAULT_IMU_WHOAMI);
+    } else if (imu_status != ROBOT_IMU_OK) {
+        ctrl_fault(&r->ctrl, PROTO_FAULT_IMU_TIMEOUT);
+    } else if (reset_cause == PROTO_RESET_WATCHDOG) {
+        /* The loop hung last time: stay off until someone has looked (DISARM). */
+        ctrl_fault(&r->ctrl, PROTO_FAULT_WATCHDOG);
+    } else {
+        ctrl_calibrate(&r->ctrl, r->params.loop_hz);
+    }
+}
+
+void robot_imu_reinit(robot_t *r, uint8_t imu_status)
+{
+    if (imu_status == ROBOT_IMU_WHOAMI) {
+        ctrl_fault(&r->ctrl, PROTO_FAULT_IMU_WHOAMI);
+    } else if (imu_status != ROBOT_IMU_OK) {
+        ctrl_fault(&r->ctrl, PROTO_FAULT_IMU_TIMEOUT);
+    }
+}
+
+void robot_eeprom_done(robot_t *r, uint8_t ok)
+{
+    r->saving = 0;
+    event(r, PROTO_EVENT_EEPROM_SAVED, ok ? PROTO_LEVEL_INFO : PROTO_LEVEL_ERROR, ok ? 0 : -1,
+          0.0f, ok ? "saved" : "eeprom verify failed");
+}
+
+static uint8_t command(robot_t *r, uint8_t cmd, robot_out_t *out)
+{
+    /* PING changes nothing, so it is answered in every mode (liveness probe). */
+    if (cmd == PROTO_CMD_PING) {
+        return PROTO_CMD_STATUS_OK;
+    }
+    if (r->ctrl.mode == PROTO_MODE_FAULT && cmd != PROTO_CMD_DISARM) {
+        return cmd >= PROTO_CMD_ARM && cmd <= PROTO_CMD_PING ? PROTO_CMD_STATUS_REFUSED_FAULT
+                                                             : PROTO_CMD_STATUS_UNKNOWN_COMMAND;
+    }
+    switch (cmd) {
+    case PROTO_CMD_ARM: {
+        const uint8_t st = ctrl_arm(&r->ctrl, r->kf.angle_deg, r->params.arm_window_deg);
+        if (st == PROTO_CMD_STATUS_OK) {
+            r->J = 0.0f; /* J measures one balancing run */
+        }
+        return st;
+    }
+    case PROTO_CMD_DISARM:
+        if (r->ctrl.mode == PROTO_MODE_FAULT && r->imu_fault_latched) {
+            out->imu_reinit = 1; /* the next iteration's sample tells whether it is back */
+        }
+        r->imu_fault_latched = 0;
+        ctrl_disarm(&r->ctrl);
+        return PROTO_CMD_STATUS_OK;
+    case PROTO_CMD_CALIBRATE:
+        return ctrl_calibrate(&r->ctrl, r->params.loop_hz);
+    case PROTO_CMD_RESET_J:
+        r->J = 0.0f;
+        return PROTO_CMD_STATUS_OK;
+    case PROTO_CMD_SAVE_PARAMS:
+        if (r->ctrl.mode == PROTO_MODE_ARMED) {
+            return PROTO_CMD_STATUS_REFUSED_MODE; /* EEPROM writes take ~250 ms */
+        }
+        if (r->saving) {
+            return PROTO_CMD_STATUS_EEPROM_ERROR; /* the previous save is still running */
+        }
+        params_image_build(&r->params, r->image);
+        r->saving = 1;
+        out->save = 1;
+        return PROTO_CMD_STATUS_OK;
+    case PROTO_CMD_REBOOT:
+        if (r->ctrl.mode == PROTO_MODE_ARMED) {
+            return PROTO_CMD_STATUS_REFUSED_MODE;
+        }
+        out->reboot = 1;
+        return PROTO_CMD_STATUS_OK;
+    default:
+        return PROTO_CMD_STATUS_UNKNOWN_COMMAND;
+    }
+}
+
+/* Returns 1 when the rest of the received bytes must wait for the next iteration. */
+static uint8_t handle_frame(robot_t *r, const proto_frame_t *f, robot_out_t *out)
+{
+    switch (f->msg_id) {
+    case PROTO_MSG_COMMAND: {
+        proto_command_t c;
+        if (proto_unpack_command(f->payload, f->len, &c) != 0) {
+            return 0;
+        }
+        proto_command_ack_t a;
+        a.request_id = c.request_id;
+        a.command = c.command;
+        a.status = command(r, c.command, out);
+        a.mode = r->ctrl.mode;
+        link_send_command_ack(&r->link, &a);
+        return 0;
+    }
+    case PROTO_MSG_PARAM_GET: {
+        proto_param_get_t g;
+        if (proto_unpack_param_get(f->payload, f->len, &g) == 0) {
+            send_param_ack(r, g.request_id, PROTO_PARAM_STATUS_OK, PROTO_FIELD_NONE);
+        }
+        return 0;
+    }
+    case PROTO_MSG_PARAM_SET: {
+        proto_param_set_t s;
+        if (proto_unpack_param_set(f->payload, f->len, &s) != 0) {
+            return 0;
+        }
+        uint8_t field;
+        const uint8_t st = params_validate(&s.params, &r->params, r->ctrl.mode, &field);
+        if (st != PROTO_PARAM_STATUS_OK) {
+            send_param_ack(r, s.request_id, st, field);
+            event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f, "rejected");
+            return 0;
+        }
+        r->pending = s.params;
+        r->pending_request = s.request_id;
+        r->pending_valid = 1;
+        return 1; /* one set per iteration: its ack comes when it is applied */
+    }
+    default:
+        return 0; /* robot -> station ids echoed back: ignore */
+    }
+}
+
+static void apply_pending(robot_t *r, robot_out_t *out)
+{
+    if (!r->pending_valid) {
+        return;
+    }
+    r->pending_valid = 0;
+    /* Re-checked against the mode now in force: ARMED may have begun since it was received. */
+    uint8_t field;
+    const uint8_t st = params_validate(&r->pending, &r->params, r->ctrl.mode, &field);
+    if (st != PROTO_PARAM_STATUS_OK) {
+        send_param_ack(r, r->pending_request, st, field);
+        event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f, "rejected");
+        return;
+    }
+    if (r->pending.loop_hz != r->params.loop_hz) {
+        out->new_loop_hz = r->pending.loop_hz;
+    }
+    r->params = r->pending;
+    derive(r);
+    send_param_ack(r, r->pending_request, PROTO_PARAM_STATUS_OK, PROTO_FIELD_NONE);
+    event(r, PROTO_EVENT_PARAMS_APPLIED, PROTO_LEVEL_INFO, (int32_t)proto_params_hash(&r->params),
+          0.0f, "applied");
+}
+
+void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
+{
+    out->motors_on = 0;
+    out->duty = 0;
+    out->forward = 0;
+    out->new_loop_hz = 0;
+    out->save = 0;
+    out->reboot = 0;
+    out->imu_reinit = 0;
+
+    /* 1. parameters received last iteration take effect now, all at once */
+    apply_pending(r, out);
+
+    /* timing: a missed tick is an overrun; uptime advances by the ticks that passed */
+    const uint16_t ticks = in->ticks ? in->ticks : 1u;
+    const uint8_t late = ticks > 1u;
+    if (late) {
+        r->overruns++;
+    }
+    r->uptime_us_frac += (uint32_t)ticks * r->period_us;
+    while (r->uptime_us_frac >= 1000u) {
+        r->uptime_us_frac -= 1000u;
+        r->uptime_ms++;
+    }
+    ctrl_loop_timing(&r->ctrl, late);
+
+    /* 2. the sample: tilt from gravity, rate from the gyro, fused by the Kalman filter */
+    float acc_angle_deg = 0.0f;
+    float gyro_rate_dps = 0.0f;
+    if (in->imu_status == ROBOT_IMU_OK) {
+        /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract). */
+        acc_angle_deg = fm_atan2_deg((float)in->ax, (float)in->az);
+        /* phi positive backward is a negative rotation about the chip's +Y axis. */
+        gyro_rate_dps = (float)in->gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
+        kf_step(&r->kf, acc_angle_deg, gyro_rate_dps, r->dt_s);
+        /* 3. interlocks that need a sample */
+        if (ctrl_calib_sample(&r->ctrl, gyro_rate_dps, acc_angle_deg)) {
+            kf_reset(&r->kf, r->ctrl.calib_angle_deg, r->ctrl.calib_bias_dps);
+            event(r, PROTO_EVENT_CALIBRATION_DONE, PROTO_LEVEL_INFO, 0, r->ctrl.calib_bias_dps,
+                  "calibrated");
+        }
+        ctrl_check_tilt(&r->ctrl, r->kf.angle_deg, r->params.tilt_cutoff_deg);
+    } else if (in->imu_status == ROBOT_IMU_TIMEOUT || in->imu_status == ROBOT_IMU_WHOAMI) {
+        ctrl_fault(&r->ctrl, in->imu_status == ROBOT_IMU_WHOAMI ? PROTO_FAULT_IMU_WHOAMI
+                                                               : PROTO_FAULT_IMU_TIMEOUT);
+    }
+
+    /* 4. what the station sent: at most ROBOT_RX_BUDGET bytes, one PARAM_SET */
+    for (uint8_t n = 0; n < ROBOT_RX_BUDGET; n++) {
+        uint8_t b;
+        proto_frame_t f;
+        if (!r->io.rx(r->io.ctx, &b)) {
+            break;
+        }
+        if (link_feed(&r->link, b, &f) && handle_frame(r, &f, out)) {
+            break;
+        }
+    }
+
+    /* 5. the balance law, computed in every mode so the station sees what it would do */
+    const float x_m = (float)(in->enc_left + in->enc_right) * r->m_per_count;
+    lqr_state_t s;
+    s.x_m = x_m;
+    s.xdot_mps = (x_m - r->x_prev_m) * r->inv_dt;
+    s.phi_rad = r->kf.angle_deg * FM_RAD_PER_DEG;
+    s.phidot_radps = (gyro_rate_dps - r->kf.bias_dps) * FM_RAD_PER_DEG;
+    r->x_prev_m = x_m;
+    const lqr_gains_t k = {r->params.k_x, r->params.k_xdot, r->params.k_phi, r->params.k_phidot};
+    r->u = lqr_u(&k, &s);
+    const float u_sat = lqr_saturate(r->u, r->params.u_max);
+    if (ctrl_motors_on(&r->ctrl) && in->imu_status == ROBOT_IMU_OK) {
+        const lqr_weights_t w = {r->params.q_x, r->params.q_xdot, r->params.q_phi,
+                                 r->params.q_phidot, r->params.r};
+        r->J += lqr_cost_rate(&w, &s, u_sat) * r->dt_s;
+        out->duty = lqr_duty(u_sat, r->duty_per_n, &out->forward);
+        out->motors_on = 1;
+    }
+
+    /* 6. one TELEMETRY frame per iteration */
+    proto_telemetry_t t;
+    t.t_us = in->t_us;
+    t.ax = in->ax;
+    t.ay = in->ay;
+    t.az = in->az;
+    t.gx = in->gx;
+    t.gy = in->gy;
+    t.gz = in->gz;
+    t.acc_angle_deg = acc_angle_deg;
+    t.gyro_rate_dps = gyro_rate_dps;
+    t.kf_angle_deg = r->kf.angle_deg;
+    t.kf_bias_dps = r->kf.bias_dps;
+    t.enc_left = in->enc_left;
+    t.enc_right = in->enc_right;
+    t.u = r->u;
+    t.J = r->J;
+    t.mode = r->ctrl.mode;
+    t.fault = r->ctrl.fault;
+    t.loop_us = in->loop_us_prev;
+    t.overruns = r->overruns;
+    t.tx_dropped = r->link.tx_dropped;
+    link_send_telemetry(&r->link, &t);
+
+    /* heartbeat once per second of ticks, and the drops since the last one */
+    if (r->hello_ticks <= ticks) {
+        r->hello_ticks = r->params.loop_hz;
+        send_hello(r);
+        if (r->link.tx_dropped != r->tx_dropped_reported) {
+            r->tx_dropped_reported = r->link.tx_dropped;
+            event(r, PROTO_EVENT_TX_OVERFLOW, PROTO_LEVEL_WARNING, r->link.tx_dropped, 0.0f,
+                  "tx overflow");
+        }
+    } else {
+        r->hello_ticks -= ticks;
+    }
+}

@@ -1,0 +1,117 @@
+/*
+ * robot.h - one control-loop iteration, hardware-free.
+ *
+ * The AVR main loop (app/main.c) gathers the inputs (IMU sample, encoder
+ * counts, timing), calls robot_step once per tick and applies the outputs
+ * (motor duty and direction, timer rate, EEPROM save, reboot). Everything in
+ * between lives here, so the host tests drive exactly the code the robot
+ * runs:
+ *   1. apply a pending PARAM_SET (atomically, start of the iteration), ack it
+ *   2. the sample: accelerometer angle, gyro rate, Kalman predict + correct
+ *   3. interlocks: IMU, loop timing, calibration, tilt
+ *   4. received frames: COMMAND, PARAM_SET, PARAM_GET
+ *   5. LQR u, saturation, duty; J while ARMED
+ *   6. TELEMETRY; HELLO (and TX_OVERFLOW) once per second
+ * The motors are driven only when the mode after steps 1-4 is ARMED, so any
+ * exit from ARMED stops them in the same iteration.
+ */
+#ifndef ROBOT_H
+#define ROBOT_H
+
+#include <stdint.h>
+
+#include "ctrl.h"
+#include "kalman.h"
+#include "link.h"
+#include "params.h"
+#include "proto_gen.h"
+
+#define FW_MAJOR 1u
+#define FW_MINOR 0u
+#define FW_PATCH 0u
+
+/* Sensor scales fixed by the hardware contract (ACCEL_CONFIG 0, GYRO_CONFIG 0). */
+#define ROBOT_GYRO_LSB_PER_DPS 131.0f
+/* Bytes of received data handled per iteration at most (bounds the loop's work). */
+#define ROBOT_RX_BUDGET 128u
+
+/* What the IMU read of this iteration gave. */
+enum robot_imu_status {
+    ROBOT_IMU_OK = 0,      /* a fresh sample */
+    ROBOT_IMU_NONE = 1,    /* no read was due yet (first tick after boot) */
+    ROBOT_IMU_TIMEOUT = 2, /* the read did not complete, NACK or bus error */
+    ROBOT_IMU_WHOAMI = 3   /* init only: the chip is not an MPU6050 */
+};
+
+typedef struct {
+    uint8_t imu_status;        /* enum robot_imu_status */
+    int16_t ax, ay, az;        /* raw accelerometer counts */
+    int16_t gx, gy, gz;        /* raw gyro counts */
+    uint32_t t_us;             /* MCU clock when the sample was taken */
+    int32_t enc_left, enc_right;
+    uint16_t ticks;            /* timer ticks since the previous iteration (1 = on time) */
+    uint16_t loop_us_prev;     /* CPU time of the previous iteration */
+} robot_in_t;
+
+typedef struct {
+    uint8_t motors_on; /* 0: duty 0 and both direction pins low */
+    uint8_t duty;      /* 0..255, both wheels */
+    uint8_t forward;   /* 1: IN1/IN3 high (toward +x); 0: IN2/IN4 high */
+    uint16_t new_loop_hz; /* non-zero: reprogram the tick, then robot_set_period */
+    uint8_t save;      /* start writing robot_t.image to EEPROM, then robot_eeprom_done */
+    uint8_t reboot;    /* drain TX, then reset through the watchdog */
+    uint8_t imu_reinit; /* set up the IMU again, then robot_imu_reinit */
+} robot_out_t;
+
+typedef struct {
+    /* Read one received byte into *b; 1 when there was one. */
+    uint8_t (*rx)(void *ctx, uint8_t *b);
+    link_write_fn tx;
+    void *ctx;
+} robot_io_t;
+
+typedef struct {
+    proto_params_t params;  /* applied */
+    proto_params_t pending; /* validated PARAM_SET waiting for the next iteration */
+    uint16_t pending_request;
+    uint8_t pending_valid;
+    uint8_t saving;
+    uint8_t param_source, reset_cause;
+    uint8_t imu_fault_latched;
+    kf_t kf;
+    ctrl_t ctrl;
+    link_t link;
+    robot_io_t io;
+    float dt_s, inv_dt, duty_per_n, m_per_count;
+    float x_prev_m;
+    float u, J;
+    uint16_t period_us;
+    uint16_t hello_ticks;       /* ticks until the next heartbeat */
+    uint16_t overruns;
+    uint16_t tx_dropped_reported;
+    uint32_t uptime_us_frac;    /* sub-millisecond remainder of the uptime */
+    uint32_t uptime_ms;
+    uint8_t image[PARAMS_IMAGE_LEN]; /* EEPROM image being saved */
+} robot_t;
+
+/*
+ * Boot: parameters from the EEPROM image (or defaults), HELLO + BOOT event,
+ * then CALIBRATING, or FAULT for a bad IMU (imu_status TIMEOUT/WHOAMI) or a
+ * watchdog reset. period_us is the tick period the timer runs at.
+ */
+void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
+                uint8_t reset_cause, uint8_t imu_status, uint16_t period_us);
+
+/* The actual tick period after (re)programming the timer for params.loop_hz. */
+void robot_set_period(robot_t *r, uint16_t period_us);
+
+/* One control-loop iteration. */
+void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out);
+
+/* The EEPROM write requested by out->save finished (ok: read back equal). */
+void robot_eeprom_done(robot_t *r, uint8_t ok);
+
+/* Result of the IMU set-up requested by out->imu_reinit (enum robot_imu_status). */
+void robot_imu_reinit(robot_t *r, uint8_t imu_status);
+
+#endif

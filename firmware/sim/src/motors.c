@@ -1,0 +1,136 @@
+/* motors.c: L298 inputs and quadrature encoder outputs (see motors.h). */
+#include "motors.h"
+
+#include <math.h>
+
+#include "avr_ioport.h"
+
+/* ATmega328P data-space addresses. */
+#define R_PORTB 0x25
+#define R_DDRB 0x24
+#define R_PORTD 0x2B
+#define R_DDRD 0x2A
+#define R_TCCR0A 0x44
+#define R_TCCR0B 0x45
+#define R_OCR0A 0x47
+#define R_OCR0B 0x48
+
+static int out_bit(struct avr_t *avr, int port, int ddr, int bit)
+{
+	/* A pin the firmware has not made an output floats: the L298 reads 0. */
+	return (avr->data[ddr] >> bit) & (avr->data[port] >> bit) & 1;
+}
+
+static double enable_duty(struct avr_t *avr, int com1_bit, int ocr, int pin)
+{
+	uint8_t tccr0a = avr->data[R_TCCR0A];
+	int running = (avr->data[R_TCCR0B] & 7) != 0;
+	int pwm_mode = (tccr0a & 3) != 0; /* WGM01:0 != 0: a PWM or CTC mode */
+	if (((tccr0a >> com1_bit) & 1) && running && pwm_mode)
+		return ((avr->data[R_DDRD] >> pin) & 1) ? avr->data[ocr] / 255.0 : 0.0;
+	return out_bit(avr, R_PORTD, R_DDRD, pin) ? 1.0 : 0.0;
+}
+
+static double direction(int fwd, int back)
+{
+	return fwd && !back ? 1.0 : (!fwd && back ? -1.0 : 0.0);
+}
+
+double motors_force_n(motors_t *m)
+{
+	struct avr_t *avr = m->avr;
+	double dl = enable_duty(avr, 7, R_OCR0A, 6); /* COM0A1, OCR0A, PD6 */
+	double dr = enable_duty(avr, 5, R_OCR0B, 5); /* COM0B1, OCR0B, PD5 */
+	double sl = direction(out_bit(avr, R_PORTD, R_DDRD, 7), out_bit(avr, R_PORTB, R_DDRB, 0));
+	double sr = direction(out_bit(avr, R_PORTB, R_DDRB, 1), out_bit(avr, R_PORTB, R_DDRB, 2));
+	m->duty_left = sl * dl;
+	m->duty_right = sr * dr;
+	return 0.5 * (m->duty_left + m->duty_right) * m->u_max_n;
+}
+
+/* Gray code position of a count: (A, B) for count mod 4 = 0..3 is
+ * 00, 10, 11, 01: counting up, A changes first (A leads B). */
+static void put_pins(encoder_t *e, int64_t count)
+{
+	int q = (int)(((count % 4) + 4) % 4);
+	static const uint8_t a[4] = {0, 1, 1, 0}, b[4] = {0, 0, 1, 1};
+	/* Raise only the pin that changes: simavr raises the pin-change
+	 * interrupt on every notify, changed or not. */
+	if (e->a != a[q] || e->force) {
+		e->a = a[q];
+		avr_raise_irq(e->pin_a, a[q]);
+	}
+	if (e->b != b[q] || e->force) {
+		e->b = b[q];
+		avr_raise_irq(e->pin_b, b[q]);
+	}
+	e->force = 0;
+}
+
+static avr_cycle_count_t edge_timer(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	encoder_t *e = (encoder_t *)param;
+	if (e->emitted == e->target)
+		return 0;
+	e->emitted += e->target > e->emitted ? 1 : -1;
+	put_pins(e, e->emitted);
+	return e->emitted == e->target ? 0 : when + e->spacing;
+}
+
+static double counts_of(const motors_t *m, double x_m, double phi_rad)
+{
+	return (x_m / m->wheel_radius_m + phi_rad) / (2.0 * M_PI) * m->enc_cpr;
+}
+
+void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
+		double wheel_radius_m)
+{
+	m->avr = avr;
+	m->u_max_n = u_max_n;
+	m->enc_cpr = enc_cpr;
+	m->wheel_radius_m = wheel_radius_m;
+	m->duty_left = m->duty_right = 0.0;
+	struct {
+		char port;
+		int pin;
+	} pins[2][2] = {{{'D', 2}, {'D', 4}}, {{'D', 3}, {'C', 0}}};
+	for (int w = 0; w < 2; w++) {
+		encoder_t *e = &m->enc[w];
+		e->avr = avr;
+		e->pin_a = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(pins[w][0].port), pins[w][0].pin);
+		e->pin_b = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(pins[w][1].port), pins[w][1].pin);
+		e->emitted = e->target = 0;
+		e->spacing = 1;
+		e->force = 1;
+		put_pins(e, 0);
+	}
+}
+
+void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_count_t step_cycles)
+{
+	int64_t target = (int64_t)floor(counts_of(m, x_m, phi_rad));
+	for (int w = 0; w < 2; w++) {
+		encoder_t *e = &m->enc[w];
+		int64_t n = target - e->emitted;
+		e->target = target;
+		if (n == 0)
+			continue;
+		/* Spread the edges over the step; leave room for the last one. */
+		e->spacing = step_cycles / (avr_cycle_count_t)(llabs(n) + 1);
+		if (e->spacing < 1)
+			e->spacing = 1;
+		avr_cycle_timer_register(m->avr, e->spacing, edge_timer, e);
+	}
+}
+
+void motors_encoders_jump(motors_t *m, double x_m, double phi_rad)
+{
+	int64_t target = (int64_t)floor(counts_of(m, x_m, phi_rad));
+	for (int w = 0; w < 2; w++) {
+		encoder_t *e = &m->enc[w];
+		avr_cycle_timer_cancel(m->avr, edge_timer, e);
+		e->emitted = e->target = target;
+		put_pins(e, target);
+	}
+}

@@ -1,0 +1,58 @@
+/*
+ * motors.h: the L298 and the wheel encoders, as the firmware sees them.
+ *
+ * Motors (hardware contract): ENA = OC0A (PD6), ENB = OC0B (PD5), Timer0
+ * fast PWM; direction IN1/IN2 = PD7/PB0 (left), IN3/IN4 = PB1/PB2 (right);
+ * forward IN1=1 IN2=0, backward IN1=0 IN2=1, otherwise no drive. The duty is
+ * read from the registers each plant step (the PWM IRQ fires only when OCR
+ * changes): OCR0x/255 while COM0x1 connects the pin and Timer0 runs, else
+ * the PORT bit as a plain GPIO (0 or 1). The force on the cart is the mean
+ * of both wheels, u = sign * duty/255 * u_max_n (one cart: no yaw).
+ *
+ * Encoders: quadrature x4, enc_cpr counts per wheel revolution, positive
+ * rolling forward, A leading B when counting up (A,B: 00 10 11 01 00 ...).
+ * Left A/B = PD2/PD4, right A/B = PD3/PC0 (PCINT18/20, PCINT19/8). An
+ * encoder measures the wheel relative to the motor housing on the body, so
+ * its angle is x/r + phi (rolling forward, body leaning backward both turn
+ * the wheel forward relative to the body). Edges are spread evenly over
+ * the plant step by a cycle timer, so a pin-change ISR sees every one.
+ */
+#ifndef SIM_MOTORS_H
+#define SIM_MOTORS_H
+
+#include <stdint.h>
+
+#include "sim_avr.h"
+
+typedef struct encoder_t {
+	struct avr_t *avr;
+	avr_irq_t *pin_a, *pin_b;
+	int64_t emitted;         /* count already on the pins */
+	int64_t target;          /* count to reach */
+	avr_cycle_count_t spacing;
+	uint8_t a, b;            /* pin levels now */
+	int force;               /* drive both pins on the next update */
+} encoder_t;
+
+typedef struct motors_t {
+	struct avr_t *avr;
+	double u_max_n;
+	double enc_cpr;
+	double wheel_radius_m;
+	encoder_t enc[2];        /* left, right */
+	double duty_left, duty_right;   /* signed, -1..1 */
+} motors_t;
+
+void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
+		double wheel_radius_m);
+
+/* Read the L298 inputs now; returns the force on the cart in N. */
+double motors_force_n(motors_t *m);
+
+/* Move both encoders to the wheel angle of (x, phi) within step_cycles. */
+void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_count_t step_cycles);
+
+/* Put the encoders at (x, phi) at once, without edges (reset). */
+void motors_encoders_jump(motors_t *m, double x_m, double phi_rad);
+
+#endif

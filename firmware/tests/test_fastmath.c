@@ -1,0 +1,62 @@
+/*
+ * test_fastmath.c - worst-case error of fm_atan2_deg against libm atan2.
+ *
+ * Sweeps raw accelerometer pairs over the whole int16 range of the sensor
+ * (+-2 g at 16384 LSB/g), in every quadrant, plus the axes and the octant
+ * boundaries, and requires the error to stay below 0.005 deg (the
+ * accelerometer angle noise is ~0.1 deg rms).
+ */
+#include <math.h>
+#include <stdio.h>
+
+#include "check.h"
+#include "fastmath.h"
+
+static double err_deg(int y, int x)
+{
+    const double ref = atan2((double)y, (double)x) * 180.0 / M_PI;
+    double e = fabs((double)fm_atan2_deg((float)y, (float)x) - ref);
+    if (e > 180.0) {
+        e = 360.0 - e; /* +-180 are the same angle */
+    }
+    return e;
+}
+
+int main(void)
+{
+    double max_err = 0.0;
+    long n = 0;
+    for (int x = -32768; x <= 32767; x += 61) {
+        for (int y = -32768; y <= 32767; y += 67) {
+            const double e = err_deg(y, x);
+            if (e > max_err) {
+                max_err = e;
+            }
+            n++;
+        }
+    }
+    /* Axes, diagonals and tiny vectors: where the octant logic could slip. */
+    const int edge[] = {-32768, -16384, -1, 0, 1, 2, 16384, 32767};
+    for (unsigned i = 0; i < sizeof edge / sizeof edge[0]; i++) {
+        for (unsigned j = 0; j < sizeof edge / sizeof edge[0]; j++) {
+            if (edge[i] == 0 && edge[j] == 0) {
+                continue;
+            }
+            const double e = err_deg(edge[i], edge[j]);
+            if (e > max_err) {
+                max_err = e;
+            }
+            n++;
+        }
+    }
+    printf("fm_atan2_deg: max error %.6f deg over %ld raw pairs\n", max_err, n);
+    CHECK(max_err < 0.005);
+    CHECK_NEAR(fm_atan2_deg(0.0f, 0.0f), 0.0, 0.0);
+    CHECK_NEAR(fm_atan2_deg(1.0f, 1.0f), 45.0, 1e-3);
+    CHECK_NEAR(fm_atan2_deg(1.0f, 0.0f), 90.0, 1e-4);
+    CHECK_NEAR(fm_atan2_deg(-1.0f, 0.0f), -90.0, 1e-4);
+    CHECK_NEAR(fm_atan2_deg(0.0f, -1.0f), 180.0, 1e-4);
+    /* Leaning backward by 10 deg: ax = +g sin(10), az = g cos(10) -> +10 deg. */
+    CHECK_NEAR(fm_atan2_deg(16384.0f * 0.173648f, 16384.0f * 0.984808f), 10.0, 2e-3);
+    return check_exit("test_fastmath");
+}

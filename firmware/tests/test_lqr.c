@@ -1,0 +1,52 @@
+/*
+ * test_lqr.c - feedback law, saturation, duty mapping and cost integrand.
+ */
+#include <math.h>
+
+#include "check.h"
+#include "lqr.h"
+
+static const lqr_gains_t paper = {0.0f, 0.0f, 29.6942f, 4.1158f};
+
+static void test_feedback_sign(void)
+{
+    /* Leaning backward (phi > 0): the law pushes backward (u < 0) ... per u = -K x. */
+    const lqr_state_t s = {0.0f, 0.0f, 0.1f, 0.0f};
+    CHECK_NEAR(lqr_u(&paper, &s), -2.96942, 1e-5);
+    const lqr_state_t s2 = {0.5f, -0.25f, -0.05f, 0.2f};
+    const lqr_gains_t k = {2.0f, 3.0f, 29.6942f, 4.1158f};
+    CHECK_NEAR(lqr_u(&k, &s2), -(2.0 * 0.5 + 3.0 * -0.25 + 29.6942 * -0.05 + 4.1158 * 0.2), 1e-5);
+}
+
+static void test_saturation_and_duty(void)
+{
+    CHECK_NEAR(lqr_saturate(12.0f, 10.0f), 10.0, 0.0);
+    CHECK_NEAR(lqr_saturate(-12.0f, 10.0f), -10.0, 0.0);
+    CHECK_NEAR(lqr_saturate(3.5f, 10.0f), 3.5, 0.0);
+    CHECK_NEAR(lqr_saturate(NAN, 10.0f), 0.0, 0.0);
+    uint8_t fwd = 9;
+    CHECK_EQ_INT(lqr_duty(10.0f, 25.5f, &fwd), 255);
+    CHECK_EQ_INT(fwd, 1);
+    CHECK_EQ_INT(lqr_duty(-10.0f, 25.5f, &fwd), 255);
+    CHECK_EQ_INT(fwd, 0);
+    CHECK_EQ_INT(lqr_duty(5.0f, 25.5f, &fwd), 128); /* 127.5 rounds up */
+    CHECK_EQ_INT(lqr_duty(0.0f, 25.5f, &fwd), 0);
+    CHECK_EQ_INT(fwd, 0);
+    CHECK_EQ_INT(lqr_duty(0.01f, 25.5f, &fwd), 0);
+}
+
+static void test_cost_rate(void)
+{
+    const lqr_weights_t w = {1.0f, 2.0f, 1650.0f, 25.0f, 3.0f};
+    const lqr_state_t s = {0.1f, 0.2f, 0.05f, -0.3f};
+    const double expect = 0.01 + 2.0 * 0.04 + 1650.0 * 0.0025 + 25.0 * 0.09 + 3.0 * 4.0;
+    CHECK_NEAR(lqr_cost_rate(&w, &s, -2.0f), expect, 1e-4);
+}
+
+int main(void)
+{
+    test_feedback_sign();
+    test_saturation_and_duty();
+    test_cost_rate();
+    return check_exit("test_lqr");
+}

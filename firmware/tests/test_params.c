@@ -1,0 +1,193 @@
+/*
+ * test_params.c - every PARAM_SET rejection reason and the EEPROM image rules.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "check.h"
+#include "params.h"
+#include "proto_frame.h"
+
+static proto_params_t defaults(void)
+{
+    proto_params_t p;
+    proto_params_defaults(&p);
+    return p;
+}
+
+/* Set field i (table order) to v through the packed block, as the wire would. */
+static void set_field_f32(proto_params_t *p, uint8_t i, float v)
+{
+    uint8_t b[PROTO_PARAMS_LEN];
+    proto_pack_params(p, b);
+    uint32_t u;
+    memcpy(&u, &v, 4);
+    for (int k = 0; k < 4; k++) {
+        b[4 * i + k] = (uint8_t)(u >> (8 * k));
+    }
+    CHECK_EQ_INT(proto_unpack_params(b, sizeof b, p), 0);
+}
+
+static void test_defaults_are_the_paper_design(void)
+{
+    const proto_params_t p = defaults();
+    CHECK_NEAR(p.k_phi, 29.6942, 1e-4);
+    CHECK_NEAR(p.k_phidot, 4.1158, 1e-5);
+    CHECK_NEAR(p.q_phi, 1650.0, 0.0);
+    CHECK_NEAR(p.q_phidot, 25.0, 0.0);
+    CHECK_NEAR(p.r, 3.0, 0.0);
+    CHECK_NEAR(p.kf_q_angle, 0.001, 1e-9);
+    CHECK_NEAR(p.kf_q_bias, 0.003, 1e-9);
+    CHECK_NEAR(p.kf_r, 1.0, 0.0);
+    CHECK_EQ_INT(p.loop_hz, 500);
+    uint8_t field = 0;
+    CHECK_EQ_INT(params_validate(&p, &p, PROTO_MODE_ARMED, &field), PROTO_PARAM_STATUS_OK);
+    CHECK_EQ_INT(field, PROTO_FIELD_NONE);
+}
+
+static void test_every_float_field_rejects_nan_inf_and_out_of_bounds(void)
+{
+    const proto_params_t cur = defaults();
+    for (uint8_t i = 0; i < 16; i++) {
+        float lo, hi;
+        CHECK_EQ_INT(proto_param_bounds(i, &lo, &hi), 0);
+        const float bad_finite[] = {nextafterf(lo, -INFINITY), nextafterf(hi, INFINITY)};
+        const float not_finite[] = {NAN, INFINITY, -INFINITY};
+        for (unsigned k = 0; k < 2; k++) {
+            proto_params_t p = cur;
+            set_field_f32(&p, i, bad_finite[k]);
+            uint8_t field = 0;
+            CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                         PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+            CHECK_EQ_INT(field, i);
+        }
+        for (unsigned k = 0; k < 3; k++) {
+            proto_params_t p = cur;
+            set_field_f32(&p, i, not_finite[k]);
+            uint8_t field = 0;
+            CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                         PROTO_PARAM_STATUS_NOT_FINITE);
+            CHECK_EQ_INT(field, i);
+        }
+        /* The bounds themselves are inclusive. */
+        proto_params_t p = cur;
+        set_field_f32(&p, i, lo);
+        uint8_t field = 0;
+        CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field), PROTO_PARAM_STATUS_OK);
+        set_field_f32(&p, i, hi);
+        CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field), PROTO_PARAM_STATUS_OK);
+    }
+}
+
+static void test_u16_fields_and_first_failure_wins(void)
+{
+    const proto_params_t cur = defaults();
+    uint8_t field = 0;
+    proto_params_t p = cur;
+    p.loop_hz = 99;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                 PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_LOOP_HZ_INDEX);
+    p.loop_hz = 1001;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                 PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    p = cur;
+    p.enc_cpr = 0;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                 PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_ENC_CPR_INDEX);
+    /* Two bad fields: the first in table order is reported. */
+    p = cur;
+    p.u_max = 0.0f;
+    p.q_phi = NAN;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                 PROTO_PARAM_STATUS_NOT_FINITE);
+    CHECK_EQ_INT(field, PROTO_PARAM_Q_PHI_INDEX);
+}
+
+static void test_loop_hz_change_refused_while_armed(void)
+{
+    const proto_params_t cur = defaults();
+    proto_params_t p = cur;
+    p.loop_hz = 250;
+    uint8_t field = 0;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_ARMED, &field),
+                 PROTO_PARAM_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(field, PROTO_PARAM_LOOP_HZ_INDEX);
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field), PROTO_PARAM_STATUS_OK);
+    /* Other fields may change while ARMED (live tuning). */
+    p = cur;
+    p.k_phi = 35.0f;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_ARMED, &field), PROTO_PARAM_STATUS_OK);
+}
+
+static void test_image_round_trip(void)
+{
+    proto_params_t p = defaults();
+    p.k_phi = 34.847f;
+    p.k_phidot = 4.754f;
+    p.r = 2.0f;
+    p.loop_hz = 250;
+    uint8_t img[PARAMS_IMAGE_LEN];
+    params_image_build(&p, img);
+    CHECK_EQ_INT(img[0], PARAMS_IMAGE_VERSION);
+    CHECK_EQ_INT(img[1], PROTO_PARAMS_LEN);
+    CHECK_EQ_INT(proto_crc16(img, sizeof img), 0);
+    proto_params_t q;
+    CHECK_EQ_INT(params_image_load(img, &q), PROTO_PARAM_SOURCE_EEPROM);
+    CHECK_EQ_INT(proto_params_hash(&q), proto_params_hash(&p));
+    CHECK_NEAR(q.k_phi, 34.847, 1e-5);
+    CHECK_EQ_INT(q.loop_hz, 250);
+}
+
+static void expect_defaults(const uint8_t *img, uint8_t source)
+{
+    proto_params_t q, d = defaults();
+    memset(&q, 0x5A, sizeof q);
+    CHECK_EQ_INT(params_image_load(img, &q), source);
+    CHECK_EQ_INT(proto_params_hash(&q), proto_params_hash(&d));
+}
+
+static void test_bad_images_give_defaults(void)
+{
+    proto_params_t p = defaults();
+    p.k_phi = 40.0f;
+    uint8_t img[PARAMS_IMAGE_LEN];
+
+    memset(img, 0xFF, sizeof img); /* never written */
+    expect_defaults(img, PROTO_PARAM_SOURCE_DEFAULTS);
+
+    memset(img, 0x00, sizeof img);
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+
+    for (unsigned byte = 0; byte < PARAMS_IMAGE_LEN; byte += 7) { /* one flipped bit anywhere */
+        params_image_build(&p, img);
+        img[byte] ^= 0x10;
+        expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+    }
+
+    /* An image of another (older) version, even with a valid CRC over it. */
+    params_image_build(&p, img);
+    img[0] = PARAMS_IMAGE_VERSION - 1u;
+    uint16_t crc = proto_crc16(img, PARAMS_IMAGE_LEN - 2u);
+    img[PARAMS_IMAGE_LEN - 2u] = (uint8_t)(crc >> 8);
+    img[PARAMS_IMAGE_LEN - 1u] = (uint8_t)crc;
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+
+    /* A consistent image whose values are out of today's bounds. */
+    p = defaults();
+    p.u_max = 1000.0f;
+    params_image_build(&p, img);
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+}
+
+int main(void)
+{
+    test_defaults_are_the_paper_design();
+    test_every_float_field_rejects_nan_inf_and_out_of_bounds();
+    test_u16_fields_and_first_failure_wins();
+    test_loop_hz_change_refused_while_armed();
+    test_image_round_trip();
+    test_bad_images_give_defaults();
+    return check_exit("test_params");
+}
