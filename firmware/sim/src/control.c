@@ -1,4 +1,5 @@
 /* control.c: the scenario socket (see control.h). */
+#define _GNU_SOURCE
 #include "control.h"
 
 #include <errno.h>

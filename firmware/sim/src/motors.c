@@ -2,6 +2,7 @@
 #include "motors.h"
 
 #include <math.h>
+#include <stdlib.h>
 
 #include "avr_ioport.h"
 
@@ -80,7 +81,7 @@ static avr_cycle_count_t edge_timer(struct avr_t *avr, avr_cycle_count_t when, v
 
 static double counts_of(const motors_t *m, double x_m, double phi_rad)
 {
-	return (x_m / m->wheel_radius_m + phi_rad) / (2.0 * M_PI) * m->enc_cpr;
+	return (x_m / m->wheel_radius_m + phi_rad) / (2.0 * M_PI) * m->enc_cpr + m->offset;
 }
 
 void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
@@ -91,6 +92,7 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 	m->enc_cpr = enc_cpr;
 	m->wheel_radius_m = wheel_radius_m;
 	m->duty_left = m->duty_right = 0.0;
+	m->offset = 0.0;
 	struct {
 		char port;
 		int pin;
@@ -126,11 +128,13 @@ void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_c
 
 void motors_encoders_jump(motors_t *m, double x_m, double phi_rad)
 {
-	int64_t target = (int64_t)floor(counts_of(m, x_m, phi_rad));
+	/* Keep the pins where they are: shift the offset so that (x, phi) maps
+	 * to the count already emitted (the robot was lifted, not rolled). */
+	encoder_t *e = &m->enc[0];
+	m->offset = 0.0;
+	m->offset = (double)e->emitted + 0.5 - counts_of(m, x_m, phi_rad);
 	for (int w = 0; w < 2; w++) {
-		encoder_t *e = &m->enc[w];
-		avr_cycle_timer_cancel(m->avr, edge_timer, e);
-		e->emitted = e->target = target;
-		put_pins(e, target);
+		avr_cycle_timer_cancel(m->avr, edge_timer, &m->enc[w]);
+		m->enc[w].target = m->enc[w].emitted;
 	}
 }

@@ -39,6 +39,7 @@ typedef struct motors_t {
 	double u_max_n;
 	double enc_cpr;
 	double wheel_radius_m;
+	double offset;           /* counts: keeps the pins still across a reset */
 	encoder_t enc[2];        /* left, right */
 	double duty_left, duty_right;   /* signed, -1..1 */
 } motors_t;

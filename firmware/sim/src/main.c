@@ -1,0 +1,566 @@
+/*
+ * main.c: robot-sim, the simulated balancing robot.
+ *
+ * Runs an unmodified ATmega328P ELF in the (patched) simavr core and wires
+ * virtual hardware to it: an MPU6050 on TWI fed by the nonlinear
+ * cart-pendulum plant (plant.h, imu.h), the L298 motor inputs and wheel
+ * encoders (motors.h), UART0 on a pty (pty_bridge.h), and a scenario socket
+ * (control.h). The plant steps in lock-step with the AVR cycle counter: one
+ * cycle timer every 1/plant_hz of simulated time, where simulated time =
+ * AVR cycles / F_CPU, the clock of the firmware's t_us. Every 1 ms of
+ * simulated time the pty and the socket are serviced and, unless free
+ * running, the wall clock is matched. Part of groundstation (GPL-3.0+:
+ * links simavr).
+ *
+ * stdout carries one JSON line at start-up ("ready": pty path, socket,
+ * noise figures) and one at exit ("exit": statistics); logs go to stderr.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "avr_twi.h"
+#include "sim_avr.h"
+#include "sim_elf.h"
+
+#include "control.h"
+#include "imu.h"
+#include "motors.h"
+#include "mpu6050.h"
+#include "plant.h"
+#include "pty_bridge.h"
+#include "twi_monitor.h"
+
+#define DEG (M_PI / 180.0)
+
+typedef struct options_t {
+	const char *elf;
+	const char *pty_link;
+	const char *control_path;
+	uint64_t seed;
+	double tilt_deg;
+	int hold;                 /* hold at tilt until the motors drive */
+	double speed;             /* 1 = real time, 0 = free running */
+	double duration_s;        /* simulated seconds, 0 = until stopped */
+	double plant_hz;
+	double truth_hz;
+	double u_max_n, enc_cpr, wheel_radius_m;
+	int selftest;
+	plant_params_t plant;
+	imu_params_t imu;
+} options_t;
+
+typedef struct sim_t {
+	options_t o;
+	avr_t *avr;
+	plant_t plant;
+	imu_t imu;
+	mpu6050_t mpu;
+	twi_monitor_t twi;
+	motors_t motors;
+	pty_bridge_t pty;
+	control_t ctl;
+	avr_cycle_count_t step_cycles;
+	uint64_t steps;
+	int io_every;             /* plant steps per 1 ms service */
+	int truth_every;          /* plant steps per truth record, 0 = off */
+	int held;
+	double force_n;
+	double hold_x_m;
+	/* pacing */
+	uint64_t wall0_ns;
+	avr_cycle_count_t cycle0;
+	uint64_t start_ns;
+	avr_cycle_count_t start_cycle;
+	double max_lag_s;
+} sim_t;
+
+static volatile int g_stop;
+
+static void on_signal(int sig)
+{
+	(void)sig;
+	g_stop = 1;
+}
+
+static uint64_t now_ns(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
+}
+
+static double cpu_s(void)
+{
+	struct rusage ru;
+	getrusage(RUSAGE_SELF, &ru);
+	return (double)ru.ru_utime.tv_sec + ru.ru_utime.tv_usec * 1e-6
+		+ (double)ru.ru_stime.tv_sec + ru.ru_stime.tv_usec * 1e-6;
+}
+
+static double sim_time_s(const sim_t *s)
+{
+	return (double)s->avr->cycle / (double)s->avr->frequency;
+}
+
+/* simavr's default sleep callback usleeps to wall time; pacing is ours. */
+static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
+{
+	(void)avr;
+	(void)how_long;
+}
+
+/* simavr logs to stdout; stdout is our JSON channel: warnings and errors
+ * go to stderr, the rest (loader chatter) is dropped. */
+static void logger(avr_t *avr, const int level, const char *format, va_list ap)
+{
+	(void)avr;
+	if (level <= LOG_WARNING)
+		vfprintf(stderr, format, ap);
+}
+
+static void reset_pacing(sim_t *s)
+{
+	s->wall0_ns = now_ns();
+	s->cycle0 = s->avr->cycle;
+}
+
+static void pace(sim_t *s)
+{
+	if (s->o.speed <= 0)
+		return;
+	double sim_dt = (double)(s->avr->cycle - s->cycle0) / (double)s->avr->frequency;
+	uint64_t target = s->wall0_ns + (uint64_t)(sim_dt / s->o.speed * 1e9);
+	uint64_t now = now_ns();
+	if (now < target) {
+		struct timespec ts = {(time_t)(target / 1000000000ull), (long)(target % 1000000000ull)};
+		clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL);
+	} else {
+		double lag = (double)(now - target) * 1e-9;
+		if (lag > s->max_lag_s)
+			s->max_lag_s = lag;
+		/* Far behind (a stall, a loaded machine): follow the wall clock from
+		 * here instead of running fast to catch up. */
+		if (lag > 0.1)
+			reset_pacing(s);
+	}
+}
+
+static void sample_sensors(sim_t *s)
+{
+	double duty = 0.5 * (fabs(s->motors.duty_left) + fabs(s->motors.duty_right));
+	imu_sample(&s->imu, &s->plant.p, &s->plant.s, s->plant.x_ddot_mps2, s->plant.phi_ddot_rps2,
+			duty, 1.0 / s->o.plant_hz, s->mpu.regs[MPU_REG_CONFIG],
+			s->mpu.regs[MPU_REG_GYRO_CONFIG], s->mpu.regs[MPU_REG_ACCEL_CONFIG]);
+	mpu6050_set_sample(&s->mpu, s->imu.raw);
+}
+
+static void emit_truth(sim_t *s)
+{
+	char line[320];
+	const plant_state_t *st = &s->plant.s;
+	snprintf(line, sizeof(line),
+		"{\"type\":\"truth\",\"t\":%.6f,\"phi\":%.7g,\"phi_dot\":%.7g,\"x\":%.7g,"
+		"\"x_dot\":%.7g,\"x_ddot\":%.7g,\"u\":%.5g,\"acc_deg\":%.6g,\"held\":%d,\"fallen\":%d}",
+		sim_time_s(s), st->phi_rad, st->phi_dot_rps, st->x_m, st->x_dot_mps,
+		s->plant.x_ddot_mps2, s->force_n,
+		imu_true_acc_angle_deg(&s->imu, &s->plant.p, st, s->plant.x_ddot_mps2,
+			s->plant.phi_ddot_rps2),
+		s->held, s->plant.fallen);
+	control_stream(&s->ctl, line);
+}
+
+static void event(sim_t *s, const char *what)
+{
+	char line[160];
+	snprintf(line, sizeof(line), "{\"type\":\"event\",\"event\":\"%s\",\"t\":%.6f}", what,
+		sim_time_s(s));
+	control_stream(&s->ctl, line);
+	for (int i = 0; i < CONTROL_MAX_CLIENTS; i++)
+		if (s->ctl.c[i].fd >= 0 && !s->ctl.c[i].truth)
+			control_send(&s->ctl, i, line);
+	fprintf(stderr, "robot-sim: %s at t=%.3f s\n", what, sim_time_s(s));
+}
+
+static void hold_at(sim_t *s, double tilt_deg)
+{
+	plant_state_t st = {tilt_deg * DEG, 0.0, s->plant.s.x_m, 0.0};
+	plant_set_state(&s->plant, &st);
+	s->hold_x_m = st.x_m;
+	s->held = 1;
+}
+
+static void handle(void *ctx, int id, char *line);
+
+static void service(sim_t *s)
+{
+	pty_bridge_service(&s->pty, &g_stop);
+	control_poll(&s->ctl, handle, s);
+	pace(s);
+}
+
+static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	sim_t *s = (sim_t *)param;
+	double dt = 1.0 / s->o.plant_hz;
+	s->force_n = motors_force_n(&s->motors);
+	if (s->held && s->force_n != 0.0) {
+		s->held = 0; /* the firmware drives the motors: it armed */
+		event(s, "released");
+	}
+	int was_fallen = s->plant.fallen;
+	if (s->held) {
+		plant_state_t st = {s->plant.s.phi_rad, 0.0, s->hold_x_m, 0.0};
+		plant_set_state(&s->plant, &st);
+	} else {
+		plant_step(&s->plant, s->force_n, dt);
+	}
+	if (s->plant.fallen && !was_fallen)
+		event(s, "fallen");
+	motors_encoders_update(&s->motors, s->plant.s.x_m, s->plant.s.phi_rad, s->step_cycles);
+	sample_sensors(s);
+	s->steps++;
+	if (s->truth_every && s->steps % (uint64_t)s->truth_every == 0)
+		emit_truth(s);
+	if (s->steps % (uint64_t)s->io_every == 0)
+		service(s);
+	if (s->o.duration_s > 0 && sim_time_s(s) >= s->o.duration_s)
+		g_stop = 1;
+	if (s->o.selftest && (s->twi.bursts > 0 || sim_time_s(s) > 2.0))
+		g_stop = 1;
+	return when + s->step_cycles;
+}
+
+static int format_status(sim_t *s, char *out, int cap)
+{
+	double wall = (double)(now_ns() - s->start_ns) * 1e-9;
+	double simt = (double)(s->avr->cycle - s->start_cycle) / (double)s->avr->frequency;
+	return snprintf(out, (size_t)cap,
+		"\"t\":%.6f,\"cycles\":%llu,\"held\":%d,\"fallen\":%d,\"imu_connected\":%d,"
+		"\"pty_attached\":%d,\"bytes_out\":%llu,\"bytes_written\":%llu,\"bytes_dropped\":%llu,"
+		"\"bytes_in\":%llu,\"overflows\":%llu,\"stalls\":%llu,\"stall_s\":%.3f,"
+		"\"wall_s\":%.3f,\"realtime_factor\":%.4f,\"sim_mhz\":%.3f,\"cpu_share\":%.4f,"
+		"\"max_lag_s\":%.4f,\"mpu_reads\":%u",
+		sim_time_s(s), (unsigned long long)s->avr->cycle, s->held, s->plant.fallen,
+		s->mpu.connected, s->pty.attached, (unsigned long long)s->pty.bytes_out,
+		(unsigned long long)s->pty.bytes_written, (unsigned long long)s->pty.bytes_dropped,
+		(unsigned long long)s->pty.bytes_in, (unsigned long long)s->pty.overflows,
+		(unsigned long long)s->pty.stalls, (double)s->pty.stall_ns * 1e-9, wall,
+		wall > 0 ? simt / wall : 0.0, wall > 0 ? simt * (double)s->avr->frequency / wall * 1e-6 : 0.0,
+		wall > 0 ? cpu_s() / wall : 0.0, s->max_lag_s, s->mpu.reads);
+}
+
+static void set_truth_rate(sim_t *s, double hz)
+{
+	if (hz <= 0) {
+		s->truth_every = 0;
+		return;
+	}
+	int every = (int)lrint(s->o.plant_hz / hz);
+	s->truth_every = every < 1 ? 1 : every;
+}
+
+static void reply(sim_t *s, int id, const char *cmd, const char *extra)
+{
+	char line[1024];
+	snprintf(line, sizeof(line), "{\"type\":\"ok\",\"cmd\":\"%s\",\"t\":%.6f%s%s}", cmd,
+		sim_time_s(s), extra[0] ? "," : "", extra);
+	control_send(&s->ctl, id, line);
+}
+
+static void reply_error(sim_t *s, int id, const char *msg)
+{
+	char line[300];
+	snprintf(line, sizeof(line), "{\"type\":\"error\",\"msg\":\"%s\"}", msg);
+	control_send(&s->ctl, id, line);
+}
+
+static void handle(void *ctx, int id, char *line)
+{
+	sim_t *s = (sim_t *)ctx;
+	char cmd[32] = "";
+	double a = 0, b = 0;
+	int n = sscanf(line, "%31s %lf %lf", cmd, &a, &b);
+	char extra[900] = "";
+	if (n < 1)
+		return;
+	if (!strcmp(cmd, "push") && n >= 2) {
+		/* An instant change of phi_dot (a tap on the body). */
+		if (s->held) {
+			reply_error(s, id, "push while held: release first");
+			return;
+		}
+		plant_state_t st = s->plant.s;
+		st.phi_dot_rps += a;
+		plant_set_state(&s->plant, &st);
+		snprintf(extra, sizeof(extra), "\"phi_dot\":%.7g", st.phi_dot_rps);
+		reply(s, id, "push", extra);
+	} else if (!strcmp(cmd, "reset")) {
+		/* Picked up and put back at the set tilt; the encoders keep counting
+		 * from where they were (no edges for the jump). */
+		plant_state_t st = {s->o.tilt_deg * DEG, 0.0, 0.0, 0.0};
+		plant_set_state(&s->plant, &st);
+		motors_encoders_jump(&s->motors, 0.0, st.phi_rad);
+		s->hold_x_m = 0.0;
+		s->held = s->o.hold;
+		reply(s, id, "reset", "");
+	} else if (!strcmp(cmd, "tilt") && n >= 2) {
+		s->o.tilt_deg = a;
+		plant_state_t st = {a * DEG, 0.0, s->plant.s.x_m, s->held ? 0.0 : s->plant.s.x_dot_mps};
+		plant_set_state(&s->plant, &st);
+		reply(s, id, "tilt", "");
+	} else if (!strcmp(cmd, "hold")) {
+		hold_at(s, n >= 2 ? a : s->o.tilt_deg);
+		reply(s, id, "hold", "");
+	} else if (!strcmp(cmd, "release")) {
+		s->held = 0;
+		reply(s, id, "release", "");
+	} else if (!strcmp(cmd, "truth")) {
+		s->ctl.c[id].truth = n >= 2 && a > 0;
+		if (n >= 2)
+			set_truth_rate(s, a);
+		reply(s, id, "truth", "");
+	} else if (!strcmp(cmd, "noise") && n >= 3) {
+		s->imu.p.accel_density_ug = a;
+		s->imu.p.gyro_density_mdps = b;
+		reply(s, id, "noise", "");
+	} else if (!strcmp(cmd, "bias") && n >= 2) {
+		s->imu.bias_dps[1] = a;
+		reply(s, id, "bias", "");
+	} else if (!strcmp(cmd, "vib") && n >= 2) {
+		s->imu.p.vib_g = a;
+		reply(s, id, "vib", "");
+	} else if (!strcmp(cmd, "imu") && n >= 1) {
+		int on = !strstr(line, "off");
+		mpu6050_set_connected(&s->mpu, on);
+		reply(s, id, "imu", on ? "\"connected\":1" : "\"connected\":0");
+	} else if (!strcmp(cmd, "twi")) {
+		int k = twi_monitor_format(&s->twi, &s->twi.last_burst, extra, sizeof(extra) - 40);
+		snprintf(extra + k, sizeof(extra) - (size_t)k, ",\"expected\":%d",
+			twi_monitor_is_expected_burst(&s->twi.last_burst));
+		reply(s, id, "twi", extra);
+	} else if (!strcmp(cmd, "status")) {
+		format_status(s, extra, sizeof(extra));
+		reply(s, id, "status", extra);
+	} else if (!strcmp(cmd, "quit")) {
+		g_stop = 1;
+		reply(s, id, "quit", "");
+	} else {
+		reply_error(s, id, "unknown request");
+	}
+}
+
+static void usage(FILE *f)
+{
+	fputs("usage: robot-sim [options] FIRMWARE.elf\n"
+	      "  --pty-link PATH     symlink to the pty slave (the serial port to open)\n"
+	      "  --control PATH      scenario socket (Unix stream, text in, JSON lines out)\n"
+	      "  --seed N            noise seed (default 1)\n"
+	      "  --tilt DEG          initial tilt, + = leaning backward (default 5)\n"
+	      "  --no-hold           release at once (default: hold until the motors drive)\n"
+	      "  --speed F           simulated/wall time (default 1; 0 = free running)\n"
+	      "  --fast              same as --speed 0\n"
+	      "  --duration S        stop after S simulated seconds\n"
+	      "  --plant-hz HZ       RK4 step rate (default 1000, >= 1000)\n"
+	      "  --truth-hz HZ       initial truth stream rate (default 0; see 'truth')\n"
+	      "  --accel-density UG  accelerometer noise, ug/sqrt(Hz) (default 400)\n"
+	      "  --gyro-density MDPS gyro noise, mdeg/s/sqrt(Hz) (default 5)\n"
+	      "  --gyro-bias DPS     initial bias on chip Y (default 1.5)\n"
+	      "  --bias-rw DPS       bias random walk, deg/s/sqrt(s) (default 0.005)\n"
+	      "  --vib G             accel vibration std at full duty (default 0)\n"
+	      "  --l-imu M           chip height above the axle (default 0.08)\n"
+	      "  --friction B        wheel friction b, N s/m (default 0.1)\n"
+	      "  --u-max N           force at full duty (default 10)\n"
+	      "  --enc-cpr N         encoder counts per wheel revolution (default 1496)\n"
+	      "  --wheel-radius M    (default 0.0325)\n"
+	      "  --selftest          run until the first 14-byte TWI burst, check it, exit\n",
+	      f);
+}
+
+static int parse(int argc, char **argv, options_t *o)
+{
+	*o = (options_t){
+		.seed = 1, .tilt_deg = 5.0, .hold = 1, .speed = 1.0, .plant_hz = 1000.0,
+		.u_max_n = 10.0, .enc_cpr = 1496.0, .wheel_radius_m = 0.0325,
+		.plant = plant_default_params(), .imu = imu_default_params(),
+	};
+	enum { O_PTY = 256, O_CTL, O_SEED, O_TILT, O_NOHOLD, O_SPEED, O_FAST, O_DUR, O_PHZ,
+		O_THZ, O_AD, O_GD, O_GB, O_RW, O_VIB, O_LIMU, O_B, O_UMAX, O_CPR, O_WR, O_SELF,
+		O_HELP };
+	static const struct option opts[] = {
+		{"pty-link", 1, 0, O_PTY}, {"control", 1, 0, O_CTL}, {"seed", 1, 0, O_SEED},
+		{"tilt", 1, 0, O_TILT}, {"no-hold", 0, 0, O_NOHOLD}, {"speed", 1, 0, O_SPEED},
+		{"fast", 0, 0, O_FAST}, {"duration", 1, 0, O_DUR}, {"plant-hz", 1, 0, O_PHZ},
+		{"truth-hz", 1, 0, O_THZ}, {"accel-density", 1, 0, O_AD},
+		{"gyro-density", 1, 0, O_GD}, {"gyro-bias", 1, 0, O_GB}, {"bias-rw", 1, 0, O_RW},
+		{"vib", 1, 0, O_VIB}, {"l-imu", 1, 0, O_LIMU}, {"friction", 1, 0, O_B},
+		{"u-max", 1, 0, O_UMAX}, {"enc-cpr", 1, 0, O_CPR}, {"wheel-radius", 1, 0, O_WR},
+		{"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
+	};
+	int c;
+	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+		double v = optarg ? strtod(optarg, NULL) : 0.0;
+		switch (c) {
+		case O_PTY: o->pty_link = optarg; break;
+		case O_CTL: o->control_path = optarg; break;
+		case O_SEED: o->seed = strtoull(optarg, NULL, 0); break;
+		case O_TILT: o->tilt_deg = v; break;
+		case O_NOHOLD: o->hold = 0; break;
+		case O_SPEED: o->speed = v; break;
+		case O_FAST: o->speed = 0; break;
+		case O_DUR: o->duration_s = v; break;
+		case O_PHZ: o->plant_hz = v; break;
+		case O_THZ: o->truth_hz = v; break;
+		case O_AD: o->imu.accel_density_ug = v; break;
+		case O_GD: o->imu.gyro_density_mdps = v; break;
+		case O_GB: o->imu.gyro_bias_dps[1] = v; break;
+		case O_RW: o->imu.gyro_bias_rw_dps = v; break;
+		case O_VIB: o->imu.vib_g = v; break;
+		case O_LIMU: o->imu.l_imu_m = v; break;
+		case O_B: o->plant.b_nspm = v; break;
+		case O_UMAX: o->u_max_n = v; break;
+		case O_CPR: o->enc_cpr = v; break;
+		case O_WR: o->wheel_radius_m = v; break;
+		case O_SELF: o->selftest = 1; o->speed = 0; break;
+		case O_HELP: usage(stdout); exit(0);
+		default: usage(stderr); return -1;
+		}
+	}
+	if (optind != argc - 1) {
+		usage(stderr);
+		return -1;
+	}
+	o->elf = argv[optind];
+	if (o->plant_hz < 1000.0 || o->plant_hz > 100000.0) {
+		fprintf(stderr, "robot-sim: --plant-hz must be in [1000, 100000]\n");
+		return -1;
+	}
+	if (o->u_max_n <= 0 || o->enc_cpr <= 0 || o->wheel_radius_m <= 0 || o->speed < 0) {
+		fprintf(stderr, "robot-sim: --u-max, --enc-cpr, --wheel-radius must be > 0, --speed >= 0\n");
+		return -1;
+	}
+	return 0;
+}
+
+static sim_t g_sim; /* large (rings): static, not on the stack */
+
+int main(int argc, char **argv)
+{
+	sim_t *s = &g_sim;
+	if (parse(argc, argv, &s->o))
+		return 2;
+	avr_global_logger_set(logger);
+	elf_firmware_t fw;
+	memset(&fw, 0, sizeof(fw));
+	if (access(s->o.elf, R_OK) != 0 || elf_read_firmware(s->o.elf, &fw) != 0) {
+		fprintf(stderr, "robot-sim: cannot read firmware ELF %s\n", s->o.elf);
+		return 1;
+	}
+	if (!fw.mmcu[0])
+		strcpy(fw.mmcu, "atmega328p");
+	if (!fw.frequency)
+		fw.frequency = 16000000;
+	s->avr = avr_make_mcu_by_name(fw.mmcu);
+	if (!s->avr) {
+		fprintf(stderr, "robot-sim: unknown MCU %s\n", fw.mmcu);
+		return 1;
+	}
+	avr_init(s->avr);
+	s->avr->log = LOG_WARNING;
+	avr_load_firmware(s->avr, &fw);
+	s->avr->sleep = no_sleep;
+
+	plant_state_t st0 = {s->o.tilt_deg * DEG, 0.0, 0.0, 0.0};
+	plant_init(&s->plant, &s->o.plant, &st0);
+	s->held = s->o.hold;
+	imu_init(&s->imu, &s->o.imu, s->o.seed);
+	mpu6050_init(s->avr, &s->mpu, MPU6050_ADDR);
+	mpu6050_attach(s->avr, &s->mpu, AVR_IOCTL_TWI_GETIRQ(0));
+	twi_monitor_init(s->avr, &s->twi, AVR_IOCTL_TWI_GETIRQ(0));
+	motors_init(s->avr, &s->motors, s->o.u_max_n, s->o.enc_cpr, s->o.wheel_radius_m);
+	motors_encoders_jump(&s->motors, 0.0, st0.phi_rad);
+	if (pty_bridge_init(s->avr, &s->pty, '0') != 0) {
+		fprintf(stderr, "robot-sim: cannot open a pty: %s\n", strerror(errno));
+		return 1;
+	}
+	if (s->o.pty_link) {
+		unlink(s->o.pty_link);
+		if (symlink(s->pty.slave_path, s->o.pty_link) != 0) {
+			fprintf(stderr, "robot-sim: cannot link %s: %s\n", s->o.pty_link, strerror(errno));
+			return 1;
+		}
+	}
+	s->ctl.listen_fd = -1;
+	if (s->o.control_path && control_open(&s->ctl, s->o.control_path) != 0) {
+		fprintf(stderr, "robot-sim: cannot listen on %s: %s\n", s->o.control_path,
+			strerror(errno));
+		return 1;
+	}
+	s->step_cycles = (avr_cycle_count_t)llround((double)s->avr->frequency / s->o.plant_hz);
+	s->io_every = (int)lrint(s->o.plant_hz / 1000.0);
+	set_truth_rate(s, s->o.truth_hz);
+	sample_sensors(s);
+	avr_cycle_timer_register(s->avr, s->step_cycles, plant_tick, s);
+
+	struct sigaction sa = {.sa_handler = on_signal};
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+	sigaction(SIGHUP, &sa, NULL);
+	signal(SIGPIPE, SIG_IGN);
+
+	double dt = 1.0 / s->o.plant_hz;
+	printf("{\"type\":\"ready\",\"pty\":\"%s\",\"link\":\"%s\",\"control\":\"%s\",\"mcu\":\"%s\","
+	       "\"f_cpu\":%u,\"plant_hz\":%.0f,\"seed\":%llu,\"tilt_deg\":%.3f,"
+	       "\"sigma_accel_lsb\":%.4f,\"sigma_gyro_lsb\":%.4f,\"dlpf_cfg_assumed\":3}\n",
+	       s->pty.slave_path, s->o.pty_link ? s->o.pty_link : "",
+	       s->o.control_path ? s->o.control_path : "", fw.mmcu, fw.frequency, s->o.plant_hz,
+	       (unsigned long long)s->o.seed, s->o.tilt_deg,
+	       imu_expected_sigma_lsb(&s->imu, 0, 3, dt), imu_expected_sigma_lsb(&s->imu, 1, 3, dt));
+	fflush(stdout);
+
+	s->start_ns = now_ns();
+	s->start_cycle = s->avr->cycle;
+	reset_pacing(s);
+	int state = cpu_Running;
+	while (!g_stop) {
+		state = avr_run(s->avr);
+		if (state == cpu_Done || state == cpu_Crashed)
+			break;
+	}
+	int rc = 0;
+	char stats[900];
+	format_status(s, stats, sizeof(stats));
+	if (state == cpu_Crashed) {
+		fprintf(stderr, "robot-sim: the AVR crashed at pc 0x%x\n", s->avr->pc);
+		rc = 1;
+	} else if (state == cpu_Done) {
+		fprintf(stderr, "robot-sim: the firmware stopped (returned from main or slept forever)\n");
+		rc = 1;
+	}
+	if (s->o.selftest) {
+		char twi[400];
+		twi_monitor_format(&s->twi, &s->twi.last_burst, twi, sizeof(twi));
+		int ok = s->twi.bursts > 0 && twi_monitor_is_expected_burst(&s->twi.last_burst);
+		printf("{\"type\":\"selftest\",\"ok\":%d,%s}\n", ok, twi);
+		if (!ok)
+			rc = 1;
+	}
+	printf("{\"type\":\"exit\",\"state\":%d,%s}\n", state, stats);
+	fflush(stdout);
+	control_close(&s->ctl);
+	pty_bridge_close(&s->pty);
+	if (s->o.pty_link)
+		unlink(s->o.pty_link);
+	avr_terminate(s->avr);
+	return rc;
+}
