@@ -1,0 +1,773 @@
+/*
+ * test_robot.c - the whole iteration through its frames: modes, interlocks,
+ * commands, PARAM_SET/GET, EEPROM save, heartbeat and TX overflow.
+ *
+ * A fake station queues wire frames into the robot's RX and decodes every
+ * byte the robot sends with the protocol library's decoder.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "check.h"
+#include "params.h"
+#include "proto_frame.h"
+#include "robot.h"
+
+#define MAX_MSGS 64
+
+typedef struct {
+    uint8_t msg_id;
+    uint16_t seq;
+    uint8_t len;
+    uint8_t payload[PROTO_FRAME_MAX];
+} msg_t;
+
+typedef struct {
+    robot_t r;
+    robot_out_t out;
+    uint8_t rx[2048];
+    size_t rx_head, rx_tail;
+    int tx_room; /* < 0: unlimited; else bytes the fake UART still accepts */
+    proto_decoder_t dec;
+    msg_t msgs[MAX_MSGS]; /* frames sent during the last call */
+    int n_msgs;
+    uint16_t station_seq;
+    int32_t last_seq;
+    int seq_gaps;
+} harness_t;
+
+static uint8_t fake_rx(void *ctx, uint8_t *b)
+{
+    harness_t *h = ctx;
+    if (h->rx_tail == h->rx_head) {
+        return 0;
+    }
+    *b = h->rx[h->rx_tail++];
+    return 1;
+}
+
+static uint8_t fake_tx(void *ctx, const uint8_t *buf, uint8_t len)
+{
+    harness_t *h = ctx;
+    if (h->tx_room >= 0) {
+        if (len > h->tx_room) {
+            return 0;
+        }
+        h->tx_room -= len;
+    }
+    for (uint8_t i = 0; i < len; i++) {
+        proto_frame_t f;
+        if (proto_decoder_feed(&h->dec, buf[i], &f) == PROTO_FEED_FRAME) {
+            CHECK(h->n_msgs < MAX_MSGS);
+            if (h->n_msgs < MAX_MSGS) {
+                msg_t *m = &h->msgs[h->n_msgs++];
+                m->msg_id = f.msg_id;
+                m->seq = f.seq;
+                m->len = f.len;
+                memcpy(m->payload, f.payload, f.len);
+            }
+            if (h->last_seq >= 0 && f.seq != (uint16_t)(h->last_seq + 1)) {
+                h->seq_gaps++;
+            }
+            h->last_seq = f.seq;
+        }
+    }
+    return 1;
+}
+
+static void station_send(harness_t *h, uint8_t msg_id, const uint8_t *payload, size_t len)
+{
+    uint8_t wire[PROTO_WIRE_MAX(PROTO_PARAM_SET_LEN)];
+    const size_t n = proto_frame_encode(msg_id, h->station_seq++, payload, len, wire, sizeof wire);
+    CHECK(n > 0);
+    memcpy(h->rx + h->rx_head, wire, n);
+    h->rx_head += n;
+}
+
+static void send_command(harness_t *h, uint16_t req, uint8_t cmd)
+{
+    proto_command_t c = {req, cmd, 0.0f};
+    uint8_t p[PROTO_COMMAND_LEN];
+    station_send(h, PROTO_MSG_COMMAND, p, proto_pack_command(&c, p));
+}
+
+static void send_param_set(harness_t *h, uint16_t req, const proto_params_t *params)
+{
+    proto_param_set_t s;
+    s.request_id = req;
+    s.params = *params;
+    uint8_t p[PROTO_PARAM_SET_LEN];
+    station_send(h, PROTO_MSG_PARAM_SET, p, proto_pack_param_set(&s, p));
+}
+
+static const msg_t *find(const harness_t *h, uint8_t msg_id, int nth)
+{
+    for (int i = 0; i < h->n_msgs; i++) {
+        if (h->msgs[i].msg_id == msg_id && nth-- == 0) {
+            return &h->msgs[i];
+        }
+    }
+    return NULL;
+}
+
+static int count(const harness_t *h, uint8_t msg_id)
+{
+    int n = 0;
+    for (int i = 0; i < h->n_msgs; i++) {
+        n += h->msgs[i].msg_id == msg_id;
+    }
+    return n;
+}
+
+static int has_event(const harness_t *h, uint8_t code, int32_t arg)
+{
+    for (int i = 0; i < h->n_msgs; i++) {
+        proto_event_t e;
+        if (h->msgs[i].msg_id == PROTO_MSG_EVENT &&
+            proto_unpack_event(h->msgs[i].payload, h->msgs[i].len, &e) == 0 && e.code == code &&
+            e.arg == arg) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static proto_command_ack_t command_ack(const harness_t *h)
+{
+    proto_command_ack_t a;
+    memset(&a, 0xEE, sizeof a);
+    const msg_t *m = find(h, PROTO_MSG_COMMAND_ACK, 0);
+    CHECK(m != NULL);
+    if (m != NULL) {
+        CHECK_EQ_INT(proto_unpack_command_ack(m->payload, m->len, &a), 0);
+    }
+    return a;
+}
+
+static proto_param_ack_t param_ack(const harness_t *h)
+{
+    proto_param_ack_t a;
+    memset(&a, 0xEE, sizeof a);
+    const msg_t *m = find(h, PROTO_MSG_PARAM_ACK, 0);
+    CHECK(m != NULL);
+    if (m != NULL) {
+        CHECK_EQ_INT(proto_unpack_param_ack(m->payload, m->len, &a), 0);
+    }
+    return a;
+}
+
+static proto_telemetry_t telemetry(const harness_t *h)
+{
+    proto_telemetry_t t;
+    memset(&t, 0xEE, sizeof t);
+    const msg_t *m = find(h, PROTO_MSG_TELEMETRY, 0);
+    CHECK(m != NULL);
+    if (m != NULL) {
+        CHECK_EQ_INT(proto_unpack_telemetry(m->payload, m->len, &t), 0);
+    }
+    return t;
+}
+
+/* A still robot tilted by angle_deg (backward positive) with gyro rate rate_dps. */
+static robot_in_t sample(float angle_deg, float rate_dps)
+{
+    robot_in_t in;
+    memset(&in, 0, sizeof in);
+    in.imu_status = ROBOT_IMU_OK;
+    const float a = angle_deg * 3.14159265f / 180.0f;
+    in.ax = (int16_t)lrintf(16384.0f * sinf(a));
+    in.az = (int16_t)lrintf(16384.0f * cosf(a));
+    in.gy = (int16_t)lrintf(-rate_dps * 131.0f);
+    in.ticks = 1;
+    in.loop_us_prev = 700;
+    return in;
+}
+
+static void step(harness_t *h, const robot_in_t *in)
+{
+    h->n_msgs = 0;
+    robot_step(&h->r, in, &h->out);
+}
+
+static void boot(harness_t *h, const uint8_t *img, uint8_t reset_cause, uint8_t imu)
+{
+    memset(h, 0, sizeof *h);
+    h->tx_room = -1;
+    h->last_seq = -1;
+    proto_decoder_init(&h->dec);
+    const robot_io_t io = {fake_rx, fake_tx, h};
+    uint8_t blank[PARAMS_IMAGE_LEN];
+    memset(blank, 0xFF, sizeof blank);
+    robot_init(&h->r, &io, img ? img : blank, reset_cause, imu, 2000);
+}
+
+/* Boot and calibrate still at angle_deg with a 1.5 dps gyro offset: READY. */
+static void boot_ready(harness_t *h, float angle_deg)
+{
+    boot(h, NULL, PROTO_RESET_POWER_ON, ROBOT_IMU_OK);
+    const robot_in_t in = sample(angle_deg, 1.5f);
+    for (int i = 0; i < 500; i++) {
+        step(h, &in);
+    }
+    CHECK_EQ_INT(h->r.ctrl.mode, PROTO_MODE_READY);
+}
+
+static void boot_armed(harness_t *h)
+{
+    boot_ready(h, 0.0f);
+    send_command(h, 1, PROTO_CMD_ARM);
+    const robot_in_t in = sample(0.0f, 1.5f);
+    step(h, &in);
+    CHECK_EQ_INT(h->r.ctrl.mode, PROTO_MODE_ARMED);
+}
+
+static void test_boot_and_calibration(void)
+{
+    harness_t h;
+    boot(&h, NULL, PROTO_RESET_POWER_ON, ROBOT_IMU_OK);
+    /* HELLO first, then the BOOT event and the defaults notice (blank EEPROM). */
+    CHECK(h.n_msgs >= 3);
+    CHECK_EQ_INT(h.msgs[0].msg_id, PROTO_MSG_HELLO);
+    CHECK_EQ_INT(h.msgs[0].seq, 0);
+    proto_hello_t hello;
+    CHECK_EQ_INT(proto_unpack_hello(h.msgs[0].payload, h.msgs[0].len, &hello), 0);
+    CHECK_EQ_INT(hello.proto_version, PROTO_VERSION);
+    CHECK_EQ_INT(hello.spec_hash, PROTO_SPEC_HASH);
+    CHECK_EQ_INT(hello.param_source, PROTO_PARAM_SOURCE_DEFAULTS);
+    CHECK_EQ_INT(hello.reset_cause, PROTO_RESET_POWER_ON);
+    CHECK_EQ_INT(hello.loop_hz, 500);
+    proto_params_t d;
+    proto_params_defaults(&d);
+    CHECK_EQ_INT(hello.param_hash, proto_params_hash(&d));
+    CHECK(has_event(&h, PROTO_EVENT_BOOT, PROTO_RESET_POWER_ON));
+    CHECK(has_event(&h, PROTO_EVENT_EEPROM_DEFAULTS, PROTO_PARAM_SOURCE_DEFAULTS));
+    CHECK(has_event(&h, PROTO_EVENT_MODE_CHANGE, PROTO_MODE_CALIBRATING));
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_CALIBRATING);
+
+    /* One second still at 2 deg with a +1.5 dps gyro offset. */
+    const robot_in_t in = sample(2.0f, 1.5f);
+    for (int i = 0; i < 499; i++) {
+        step(&h, &in);
+        CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_CALIBRATING);
+        CHECK(!h.out.motors_on);
+        CHECK_EQ_INT(count(&h, PROTO_MSG_TELEMETRY), 1);
+    }
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+    CHECK(has_event(&h, PROTO_EVENT_MODE_CHANGE, PROTO_MODE_READY));
+    CHECK(has_event(&h, PROTO_EVENT_CALIBRATION_DONE, 0));
+    const float raw_rate = -(float)in.gy / 131.0f;
+    CHECK_NEAR(h.r.kf.bias_dps, raw_rate, 1e-4);
+    CHECK_NEAR(h.r.kf.angle_deg, 2.0, 0.01);
+    /* The heartbeat: the 500th tick after boot sends the next HELLO. */
+    CHECK_EQ_INT(count(&h, PROTO_MSG_HELLO), 1);
+    CHECK_EQ_INT(h.seq_gaps, 0);
+}
+
+static void test_calibration_restarts_when_moved(void)
+{
+    harness_t h;
+    boot(&h, NULL, PROTO_RESET_POWER_ON, ROBOT_IMU_OK);
+    robot_in_t in = sample(0.0f, 0.0f);
+    for (int i = 0; i < 400; i++) {
+        step(&h, &in);
+    }
+    in = sample(0.0f, 30.0f); /* someone picks it up */
+    step(&h, &in);
+    in = sample(0.0f, 0.0f);
+    for (int i = 0; i < 499; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_CALIBRATING); /* a full still second again */
+    step(&h, &in);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+}
+
+static void test_arm_interlocks(void)
+{
+    harness_t h;
+    boot(&h, NULL, PROTO_RESET_POWER_ON, ROBOT_IMU_OK);
+    robot_in_t in = sample(0.0f, 1.5f);
+    send_command(&h, 7, PROTO_CMD_ARM); /* still calibrating */
+    step(&h, &in);
+    proto_command_ack_t a = command_ack(&h);
+    CHECK_EQ_INT(a.request_id, 7);
+    CHECK_EQ_INT(a.command, PROTO_CMD_ARM);
+    CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(a.mode, PROTO_MODE_CALIBRATING);
+
+    send_command(&h, 8, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_DISARMED);
+    send_command(&h, 9, PROTO_CMD_ARM); /* DISARMED: needs a calibration first */
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+
+    /* Calibrated at 12 deg: READY, but outside the +-10 deg arm window. */
+    boot_ready(&h, 12.0f);
+    in = sample(12.0f, 1.5f);
+    send_command(&h, 10, PROTO_CMD_ARM);
+    step(&h, &in);
+    a = command_ack(&h);
+    CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_REFUSED_TILT);
+    CHECK_EQ_INT(a.mode, PROTO_MODE_READY);
+    CHECK(!h.out.motors_on);
+
+    /* At -9 deg: inside. Motors run in the same iteration. */
+    boot_ready(&h, -9.0f);
+    in = sample(-9.0f, 1.5f);
+    h.r.J = 123.0f;
+    send_command(&h, 11, PROTO_CMD_ARM);
+    step(&h, &in);
+    a = command_ack(&h);
+    CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(a.mode, PROTO_MODE_ARMED);
+    CHECK(has_event(&h, PROTO_EVENT_MODE_CHANGE, PROTO_MODE_ARMED));
+    CHECK(h.out.motors_on);
+    /* Leaning forward (phi < 0): u = -K phi > 0 drives forward, under the top. */
+    CHECK(h.r.u > 0.0f);
+    CHECK_EQ_INT(h.out.forward, 1);
+    const float expect_u = -29.6942f * (-9.0f * 3.14159265f / 180.0f);
+    CHECK_NEAR(h.r.u, expect_u, 0.02);
+    CHECK_EQ_INT(h.out.duty, (int)lrintf(fminf(expect_u, 10.0f) / 10.0f * 255.0f));
+    /* J restarted at ARM and counts this iteration only. */
+    CHECK(h.r.J > 0.0f && h.r.J < 1.0f);
+    send_command(&h, 12, PROTO_CMD_ARM); /* already ARMED */
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+}
+
+static void test_disarm_stops_motors_same_iteration(void)
+{
+    harness_t h;
+    boot_armed(&h);
+    robot_in_t in = sample(0.0f, 1.5f + 20.0f); /* rotating backward at 20 dps */
+    step(&h, &in);
+    CHECK(h.out.motors_on);
+    CHECK(h.out.duty > 0);
+    CHECK_EQ_INT(h.out.forward, 0); /* leaning backward: drive backward */
+    send_command(&h, 2, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_DISARMED);
+    CHECK(!h.out.motors_on);
+    CHECK_EQ_INT(h.out.duty, 0);
+    CHECK_EQ_INT(telemetry(&h).mode, PROTO_MODE_DISARMED);
+}
+
+static void test_tilt_fault_latches_until_disarm(void)
+{
+    harness_t h;
+    boot_armed(&h);
+    /* Fall backward: the Kalman angle follows the accelerometer and the gyro. */
+    robot_in_t in = sample(0.0f, 1.5f);
+    int iterations = 0;
+    for (float a = 0.0f; h.r.ctrl.mode == PROTO_MODE_ARMED && iterations < 2000; a += 0.2f) {
+        in = sample(a, 1.5f + 100.0f);
+        step(&h, &in);
+        iterations++;
+        if (h.r.ctrl.mode == PROTO_MODE_ARMED) {
+            CHECK(h.out.motors_on);
+        }
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_TILT);
+    CHECK(!h.out.motors_on); /* the iteration that saw the tilt */
+    CHECK(h.r.kf.angle_deg > 45.0f);
+    CHECK(has_event(&h, PROTO_EVENT_FAULT, PROTO_FAULT_TILT));
+    CHECK_EQ_INT(telemetry(&h).fault, PROTO_FAULT_TILT);
+
+    /* Back upright, FAULT stays; every command but DISARM (and PING) is refused. */
+    in = sample(0.0f, 1.5f);
+    const uint8_t refused[] = {PROTO_CMD_ARM, PROTO_CMD_CALIBRATE, PROTO_CMD_RESET_J,
+                               PROTO_CMD_SAVE_PARAMS, PROTO_CMD_REBOOT};
+    for (unsigned i = 0; i < sizeof refused; i++) {
+        send_command(&h, (uint16_t)(20 + i), refused[i]);
+        step(&h, &in);
+        const proto_command_ack_t a = command_ack(&h);
+        CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_REFUSED_FAULT);
+        CHECK_EQ_INT(a.mode, PROTO_MODE_FAULT);
+        CHECK(!h.out.save && !h.out.reboot && !h.out.motors_on);
+    }
+    send_command(&h, 30, PROTO_CMD_PING);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    send_command(&h, 31, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_DISARMED);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_NONE);
+    CHECK(!h.out.imu_reinit);
+    /* And the way back to balancing: CALIBRATE, still second, ARM. */
+    send_command(&h, 32, PROTO_CMD_CALIBRATE);
+    for (int i = 0; i < 501; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+}
+
+static void test_imu_timeout_fault(void)
+{
+    harness_t h;
+    boot_armed(&h);
+    robot_in_t in = sample(1.0f, 1.5f);
+    step(&h, &in);
+    CHECK(h.out.motors_on);
+    in.imu_status = ROBOT_IMU_TIMEOUT;
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_IMU_TIMEOUT);
+    CHECK(!h.out.motors_on);
+    CHECK(has_event(&h, PROTO_EVENT_FAULT, PROTO_FAULT_IMU_TIMEOUT));
+    /* DISARM clears it and asks the app to set the IMU up again ... */
+    send_command(&h, 3, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_DISARMED);
+    CHECK(h.out.imu_reinit);
+    /* ... and while the sensor stays silent the next sample latches the fault again. */
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_IMU_TIMEOUT);
+    send_command(&h, 4, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK(h.out.imu_reinit);
+    robot_imu_reinit(&h.r, ROBOT_IMU_WHOAMI); /* answers, but is not an MPU6050 */
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_IMU_WHOAMI);
+    send_command(&h, 5, PROTO_CMD_DISARM);
+    step(&h, &in);
+    robot_imu_reinit(&h.r, ROBOT_IMU_OK);
+    in.imu_status = ROBOT_IMU_OK;
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_DISARMED);
+
+    /* In READY too: a dead sensor is a fault in every mode. */
+    boot_ready(&h, 0.0f);
+    in = sample(0.0f, 1.5f);
+    in.imu_status = ROBOT_IMU_TIMEOUT;
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_IMU_TIMEOUT);
+}
+
+static void test_boot_faults(void)
+{
+    harness_t h;
+    boot(&h, NULL, PROTO_RESET_POWER_ON, ROBOT_IMU_WHOAMI);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_IMU_WHOAMI);
+    boot(&h, NULL, PROTO_RESET_POWER_ON, ROBOT_IMU_TIMEOUT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_IMU_TIMEOUT);
+    boot(&h, NULL, PROTO_RESET_WATCHDOG, ROBOT_IMU_OK);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_WATCHDOG);
+    CHECK(has_event(&h, PROTO_EVENT_BOOT, PROTO_RESET_WATCHDOG));
+    robot_in_t in = sample(0.0f, 0.0f);
+    step(&h, &in);
+    CHECK(!h.out.motors_on);
+    CHECK_EQ_INT(telemetry(&h).fault, PROTO_FAULT_WATCHDOG);
+    /* A REBOOT command's reset is not a hung loop. */
+    boot(&h, NULL, PROTO_RESET_SOFTWARE, ROBOT_IMU_OK);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_CALIBRATING);
+    /* The first tick after boot has no sample yet: no fault, no filter step. */
+    in.imu_status = ROBOT_IMU_NONE;
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_CALIBRATING);
+    CHECK_EQ_INT(h.r.ctrl.calib_n, 0);
+}
+
+static void test_overrun_streak(void)
+{
+    harness_t h;
+    boot_armed(&h);
+    robot_in_t in = sample(0.0f, 1.5f);
+    in.ticks = 2;
+    for (unsigned i = 0; i < CTRL_OVERRUN_STREAK - 1u; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    CHECK_EQ_INT(telemetry(&h).overruns, CTRL_OVERRUN_STREAK - 1u);
+    in.ticks = 1; /* one on time resets the streak */
+    step(&h, &in);
+    in.ticks = 3;
+    for (unsigned i = 0; i < CTRL_OVERRUN_STREAK - 1u; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_OVERRUN);
+    CHECK(!h.out.motors_on);
+    CHECK_EQ_INT(telemetry(&h).overruns, 2u * CTRL_OVERRUN_STREAK - 1u);
+    CHECK_EQ_INT(telemetry(&h).loop_us, 700);
+}
+
+static void test_param_set_applied_next_iteration(void)
+{
+    harness_t h;
+    boot_armed(&h);
+    robot_in_t in = sample(3.0f, 1.5f);
+    proto_params_t p = h.r.params;
+    const uint32_t old_hash = proto_params_hash(&p);
+    p.k_phi = 46.5885f;
+    p.k_phidot = 6.2051f;
+    p.r = 1.0f;
+    send_param_set(&h, 77, &p);
+    step(&h, &in);
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0); /* not yet */
+    CHECK_NEAR(h.r.params.k_phi, 29.6942, 1e-4);
+    const float u_before = h.r.u;
+    step(&h, &in);
+    const proto_param_ack_t a = param_ack(&h);
+    CHECK_EQ_INT(a.request_id, 77);
+    CHECK_EQ_INT(a.status, PROTO_PARAM_STATUS_OK);
+    CHECK_EQ_INT(a.field, PROTO_FIELD_NONE);
+    CHECK_NEAR(a.params.k_phi, 46.5885, 1e-4);
+    CHECK_EQ_INT(a.param_hash, proto_params_hash(&p));
+    CHECK(a.param_hash != old_hash);
+    CHECK(has_event(&h, PROTO_EVENT_PARAMS_APPLIED, (int32_t)a.param_hash));
+    /* The new gain is what this iteration used: u scales with k_phi (same state). */
+    CHECK(fabsf(h.r.u) > fabsf(u_before) * 1.3f);
+    CHECK_EQ_INT(h.out.new_loop_hz, 0);
+}
+
+static void test_param_set_rejections_change_nothing(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    const proto_params_t cur = h.r.params;
+    const uint32_t hash = proto_params_hash(&cur);
+    struct {
+        uint8_t field;
+        float value;
+        uint8_t status;
+    } cases[] = {
+        {PROTO_PARAM_K_PHI_INDEX, NAN, PROTO_PARAM_STATUS_NOT_FINITE},
+        {PROTO_PARAM_K_PHIDOT_INDEX, INFINITY, PROTO_PARAM_STATUS_NOT_FINITE},
+        {PROTO_PARAM_K_PHI_INDEX, -1.0f, PROTO_PARAM_STATUS_OUT_OF_BOUNDS},
+        {PROTO_PARAM_U_MAX_INDEX, 0.05f, PROTO_PARAM_STATUS_OUT_OF_BOUNDS},
+        {PROTO_PARAM_TILT_CUTOFF_DEG_INDEX, 90.0f, PROTO_PARAM_STATUS_OUT_OF_BOUNDS},
+        {PROTO_PARAM_KF_R_INDEX, 0.0f, PROTO_PARAM_STATUS_OUT_OF_BOUNDS},
+    };
+    for (unsigned i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        proto_params_t p = cur;
+        float *fields = &p.k_x; /* the 16 floats are consecutive members */
+        fields[cases[i].field] = cases[i].value;
+        send_param_set(&h, (uint16_t)(100 + i), &p);
+        step(&h, &in);
+        const proto_param_ack_t a = param_ack(&h);
+        CHECK_EQ_INT(a.request_id, 100 + i);
+        CHECK_EQ_INT(a.status, cases[i].status);
+        CHECK_EQ_INT(a.field, cases[i].field);
+        CHECK_EQ_INT(a.param_hash, hash);
+        CHECK_EQ_INT(proto_params_hash(&a.params), hash);
+        CHECK(has_event(&h, PROTO_EVENT_PARAMS_REJECTED, cases[i].field));
+        step(&h, &in);
+        CHECK_EQ_INT(proto_params_hash(&h.r.params), hash);
+    }
+    /* u16 bounds */
+    proto_params_t p = cur;
+    p.enc_cpr = 0;
+    send_param_set(&h, 200, &p);
+    step(&h, &in);
+    CHECK_EQ_INT(param_ack(&h).status, PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(param_ack(&h).field, PROTO_PARAM_ENC_CPR_INDEX);
+
+    /* loop_hz: refused while ARMED, applied (and the timer reprogrammed) otherwise. */
+    p = cur;
+    p.loop_hz = 250;
+    send_command(&h, 201, PROTO_CMD_ARM);
+    send_param_set(&h, 202, &p);
+    step(&h, &in);
+    CHECK_EQ_INT(param_ack(&h).status, PROTO_PARAM_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(param_ack(&h).field, PROTO_PARAM_LOOP_HZ_INDEX);
+    send_command(&h, 203, PROTO_CMD_DISARM);
+    send_param_set(&h, 204, &p);
+    step(&h, &in);
+    step(&h, &in);
+    CHECK_EQ_INT(param_ack(&h).status, PROTO_PARAM_STATUS_OK);
+    CHECK_EQ_INT(h.out.new_loop_hz, 250);
+    CHECK_EQ_INT(h.r.params.loop_hz, 250);
+}
+
+static void test_param_get_and_set_in_same_burst(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    proto_params_t p = h.r.params;
+    p.arm_window_deg = 5.0f;
+    send_param_set(&h, 1, &p);
+    proto_param_get_t g = {2};
+    uint8_t gp[PROTO_PARAM_GET_LEN];
+    station_send(&h, PROTO_MSG_PARAM_GET, gp, proto_pack_param_get(&g, gp));
+    step(&h, &in); /* the set is pending; the GET waits in RX */
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
+    step(&h, &in); /* set applied + acked, then the GET answered with the new values */
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 2);
+    proto_param_ack_t a1, a2;
+    const msg_t *m1 = find(&h, PROTO_MSG_PARAM_ACK, 0), *m2 = find(&h, PROTO_MSG_PARAM_ACK, 1);
+    CHECK(m1 && m2);
+    if (m1 && m2) {
+        proto_unpack_param_ack(m1->payload, m1->len, &a1);
+        proto_unpack_param_ack(m2->payload, m2->len, &a2);
+        CHECK_EQ_INT(a1.request_id, 1);
+        CHECK_EQ_INT(a2.request_id, 2);
+        CHECK_NEAR(a2.params.arm_window_deg, 5.0, 0.0);
+        CHECK_EQ_INT(a2.status, PROTO_PARAM_STATUS_OK);
+    }
+}
+
+static void test_commands_save_reboot_reset_j(void)
+{
+    harness_t h;
+    boot_armed(&h);
+    robot_in_t in = sample(2.0f, 1.5f);
+    step(&h, &in);
+    CHECK(h.r.J > 0.0f);
+    send_command(&h, 1, PROTO_CMD_RESET_J);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK(h.r.J < 0.01f); /* reset, then one iteration's cost */
+    send_command(&h, 2, PROTO_CMD_SAVE_PARAMS);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    CHECK(!h.out.save);
+    send_command(&h, 3, PROTO_CMD_REBOOT);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    CHECK(!h.out.reboot);
+    send_command(&h, 4, PROTO_CMD_CALIBRATE);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    send_command(&h, 5, 0x55);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_UNKNOWN_COMMAND);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+
+    /* J does not accumulate outside ARMED. */
+    send_command(&h, 6, PROTO_CMD_DISARM);
+    step(&h, &in);
+    const float j = h.r.J;
+    step(&h, &in);
+    CHECK_NEAR(h.r.J, j, 0.0);
+
+    /* SAVE from DISARMED: an image the next boot loads. */
+    proto_params_t p = h.r.params;
+    p.k_phi = 34.847f;
+    send_param_set(&h, 7, &p);
+    step(&h, &in);
+    step(&h, &in);
+    send_command(&h, 8, PROTO_CMD_SAVE_PARAMS);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK(h.out.save);
+    send_command(&h, 9, PROTO_CMD_SAVE_PARAMS); /* while the first is writing */
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_EEPROM_ERROR);
+    robot_eeprom_done(&h.r, 1);
+    uint8_t img[PARAMS_IMAGE_LEN];
+    memcpy(img, h.r.image, sizeof img);
+    boot(&h, img, PROTO_RESET_SOFTWARE, ROBOT_IMU_OK);
+    CHECK_NEAR(h.r.params.k_phi, 34.847, 1e-5);
+    CHECK_EQ_INT(h.r.param_source, PROTO_PARAM_SOURCE_EEPROM);
+    CHECK(!has_event(&h, PROTO_EVENT_EEPROM_DEFAULTS, PROTO_PARAM_SOURCE_EEPROM));
+    img[10] ^= 1;
+    boot(&h, img, PROTO_RESET_SOFTWARE, ROBOT_IMU_OK);
+    CHECK_EQ_INT(h.r.param_source, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+    CHECK_NEAR(h.r.params.k_phi, 29.6942, 1e-4);
+    CHECK(has_event(&h, PROTO_EVENT_EEPROM_DEFAULTS, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS));
+    proto_hello_t hello;
+    CHECK_EQ_INT(proto_unpack_hello(h.msgs[0].payload, h.msgs[0].len, &hello), 0);
+    CHECK_EQ_INT(hello.param_source, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+    CHECK_EQ_INT(hello.reset_cause, PROTO_RESET_SOFTWARE);
+
+    /* REBOOT from READY-ish modes is accepted; the app does the reset. */
+    send_command(&h, 10, PROTO_CMD_REBOOT);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK(h.out.reboot);
+}
+
+static void test_tx_full_drops_and_counts(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    const uint16_t seq_before = h.r.link.tx_seq;
+    h.tx_room = 0; /* UART buffer full */
+    for (int i = 0; i < 10; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.link.tx_dropped, 10);
+    CHECK_EQ_INT(h.r.link.tx_seq, (uint16_t)(seq_before + 10));
+    h.tx_room = -1;
+    step(&h, &in);
+    const proto_telemetry_t t = telemetry(&h);
+    CHECK_EQ_INT(t.tx_dropped, 10);
+    CHECK_EQ_INT(h.seq_gaps, 1); /* the station sees the hole */
+    /* Reported once per heartbeat as TX_OVERFLOW with the total. */
+    int seen = 0;
+    for (int i = 0; i < 500; i++) {
+        step(&h, &in);
+        seen |= has_event(&h, PROTO_EVENT_TX_OVERFLOW, 10);
+    }
+    CHECK(seen);
+}
+
+static void test_hello_heartbeat_and_uptime(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f); /* 500 ticks = 1 s */
+    robot_in_t in = sample(0.0f, 1.5f);
+    int hellos = 0;
+    for (int i = 0; i < 1500; i++) {
+        step(&h, &in);
+        hellos += count(&h, PROTO_MSG_HELLO);
+    }
+    CHECK_EQ_INT(hellos, 3);
+    CHECK_EQ_INT(h.r.uptime_ms, 4000);
+}
+
+static void test_garbage_in_never_breaks_the_loop(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    uint32_t x = 12345u;
+    for (int round = 0; round < 200; round++) {
+        h.rx_head = h.rx_tail = 0;
+        for (int i = 0; i < 300; i++) {
+            x = x * 1103515245u + 12345u;
+            h.rx[h.rx_head++] = (uint8_t)(x >> 16);
+        }
+        for (int k = 0; k < 3; k++) {
+            step(&h, &in);
+            CHECK_EQ_INT(count(&h, PROTO_MSG_TELEMETRY), 1);
+        }
+    }
+    CHECK(h.r.ctrl.mode == PROTO_MODE_READY || h.r.ctrl.mode == PROTO_MODE_CALIBRATING ||
+          h.r.ctrl.mode == PROTO_MODE_DISARMED);
+}
+
+int main(void)
+{
+    test_boot_and_calibration();
+    test_calibration_restarts_when_moved();
+    test_arm_interlocks();
+    test_disarm_stops_motors_same_iteration();
+    test_tilt_fault_latches_until_disarm();
+    test_imu_timeout_fault();
+    test_boot_faults();
+    test_overrun_streak();
+    test_param_set_applied_next_iteration();
+    test_param_set_rejections_change_nothing();
+    test_param_get_and_set_in_same_burst();
+    test_commands_save_reboot_reset_j();
+    test_tx_full_drops_and_counts();
+    test_hello_heartbeat_and_uptime();
+    test_garbage_in_never_breaks_the_loop();
+    return check_exit("test_robot");
+}
