@@ -40,7 +40,7 @@ FIELD_NOT_APPLICABLE: Final = 0xFF
 """``ParamAck.field`` when no single field failed."""
 
 
-class Params(msgspec.Struct, frozen=True, array_like=True):
+class Params(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """The PARAMS block (68 bytes on the wire); see ``spec.PARAM_FIELDS`` for units and bounds."""
 
     k_x: float
@@ -81,7 +81,7 @@ class Params(msgspec.Struct, frozen=True, array_like=True):
         return cls(*values)
 
 
-class Hello(msgspec.Struct, frozen=True, array_like=True):
+class Hello(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """HELLO 0x01: the robot's heartbeat (at boot and every 1 s)."""
 
     proto_version: int
@@ -98,7 +98,7 @@ class Hello(msgspec.Struct, frozen=True, array_like=True):
     fault: int
 
 
-class Telemetry(msgspec.Struct, frozen=True, array_like=True):
+class Telemetry(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """TELEMETRY 0x02: one control-loop iteration."""
 
     t_us: int
@@ -123,7 +123,7 @@ class Telemetry(msgspec.Struct, frozen=True, array_like=True):
     tx_dropped: int
 
 
-class ParamAck(msgspec.Struct, frozen=True, array_like=True):
+class ParamAck(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """PARAM_ACK 0x03: answer to PARAM_SET/PARAM_GET with the values now applied."""
 
     request_id: int
@@ -133,7 +133,7 @@ class ParamAck(msgspec.Struct, frozen=True, array_like=True):
     param_hash: int
 
 
-class CommandAck(msgspec.Struct, frozen=True, array_like=True):
+class CommandAck(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """COMMAND_ACK 0x04: answer to COMMAND."""
 
     request_id: int
@@ -142,7 +142,7 @@ class CommandAck(msgspec.Struct, frozen=True, array_like=True):
     mode: int
 
 
-class Event(msgspec.Struct, frozen=True, array_like=True):
+class Event(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """EVENT 0x05: a log line or state change (``text``: ASCII, at most 24 characters)."""
 
     code: int
@@ -152,20 +152,20 @@ class Event(msgspec.Struct, frozen=True, array_like=True):
     text: str
 
 
-class ParamSet(msgspec.Struct, frozen=True, array_like=True):
+class ParamSet(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """PARAM_SET 0x10: the whole parameter set, answered by PARAM_ACK."""
 
     request_id: int
     params: Params
 
 
-class ParamGet(msgspec.Struct, frozen=True, array_like=True):
+class ParamGet(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """PARAM_GET 0x11: asks for the current parameters."""
 
     request_id: int
 
 
-class CommandMsg(msgspec.Struct, frozen=True, array_like=True):
+class CommandMsg(msgspec.Struct, frozen=True, array_like=True, gc=False):
     """COMMAND 0x12: ``command`` is a ``spec.Command``; ``arg`` is 0 for current commands."""
 
     request_id: int

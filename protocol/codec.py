@@ -1,0 +1,504 @@
+"""Messages <-> wire frames: ``encode``, ``decode`` and the ``StreamDecoder``.
+
+Layering: ``spec`` (tables) -> ``frame`` (COBS, CRC) -> this module (payload
+layouts, built once from ``spec`` as precompiled ``struct.Struct`` objects).
+
+The stream decoder is the hot path (every received byte of the link goes
+through it), so its loop is written for speed: one ``bytes.split`` per chunk,
+the COBS C extension, one ``crc_hqx`` call, one ``unpack_from`` and one
+msgspec Struct construction per frame; errors are rare and cost a branch.
+"""
+
+from __future__ import annotations
+
+import struct
+from binascii import crc_hqx
+from collections.abc import Callable
+from dataclasses import dataclass
+from itertools import repeat
+from typing import Any, Final
+
+import msgspec
+from cobs import cobs as _cobs
+
+from protocol.errors import (
+    EncodeError,
+    LengthError,
+    UnknownMessageError,
+    VersionError,
+)
+from protocol.frame import CRC_INIT, MIN_BODY, build_frame, open_frame
+from protocol.messages import (
+    CommandAck,
+    CommandMsg,
+    Event,
+    Hello,
+    Message,
+    ParamAck,
+    ParamGet,
+    Params,
+    ParamSet,
+    Telemetry,
+)
+from protocol.spec import (
+    BODY_MAX,
+    CRC_SIZE,
+    ENCODED_MAX,
+    HEADER_SIZE,
+    MESSAGES,
+    PARAM_FIELDS,
+    PROTOCOL_VERSION,
+    TEXT_SIZE,
+    WIRE_FORMATS,
+    MessageSpec,
+    MsgId,
+)
+
+__all__ = ["DecoderStats", "Received", "StreamDecoder", "decode", "encode", "message_id"]
+
+
+class Received(msgspec.Struct, frozen=True, array_like=True, gc=False):
+    """A decoded frame: its header sequence number and its message."""
+
+    seq: int
+    message: Message
+
+
+@dataclass(frozen=True)
+class DecoderStats:
+    """Counters of a ``StreamDecoder`` since it was created.
+
+    Parameters
+    ----------
+    frames : int
+        Good frames decoded.
+    bytes : int
+        Bytes fed.
+    crc_errors : int
+        Frames with a CRC mismatch.
+    framing_errors : int
+        Invalid COBS, oversize (no delimiter within a maximal frame), or a body
+        length that does not fit its message id.
+    version_errors : int
+        Good CRC, other protocol version.
+    unknown_ids : int
+        Good CRC, message id not in the spec.
+    seq_gaps : int
+        Times the sequence number was not the expected next one.
+    lost_frames : int
+        Sum of the forward gap sizes: frames that never arrived intact.
+        A backward jump (>= 32768 behind: a reboot or a duplicate) counts as
+        a gap but loses nothing.
+
+    """
+
+    frames: int
+    bytes: int
+    crc_errors: int
+    framing_errors: int
+    version_errors: int
+    unknown_ids: int
+    seq_gaps: int
+    lost_frames: int
+
+
+# ---- layouts, built once from spec ------------------------------------------------
+
+_PARAMS_FORMAT: Final = "".join(WIRE_FORMATS[p.wire_type] for p in PARAM_FIELDS)
+_N_PARAMS: Final = len(PARAM_FIELDS)
+
+
+def _format(m: MessageSpec) -> str:
+    return "<" + "".join(
+        _PARAMS_FORMAT if f.wire_type == "params" else WIRE_FORMATS[f.wire_type] for f in m.fields
+    )
+
+
+_STRUCTS: Final[dict[MsgId, struct.Struct]] = {
+    m.msg_id: struct.Struct(_format(m)) for m in MESSAGES
+}
+
+Builder = Callable[[bytes], Message]
+Packer = Callable[[Any], bytes]
+
+
+def _text(raw: bytes) -> str:
+    # NUL-padded ASCII; a non-ASCII byte (firmware bug) must not stop the decoder.
+    return raw.split(b"\x00", 1)[0].decode("ascii", errors="replace")
+
+
+def _flat_builder(cls: Callable[..., Message], layout: struct.Struct) -> Builder:
+    unpack = layout.unpack_from
+
+    def build(body: bytes) -> Message:
+        return cls(*unpack(body, HEADER_SIZE))
+
+    return build
+
+
+def _build_param_ack(body: bytes) -> Message:
+    v = _STRUCTS[MsgId.PARAM_ACK].unpack_from(body, HEADER_SIZE)
+    return ParamAck(v[0], v[1], v[2], Params(*v[3 : 3 + _N_PARAMS]), v[3 + _N_PARAMS])
+
+
+def _build_param_set(body: bytes) -> Message:
+    v = _STRUCTS[MsgId.PARAM_SET].unpack_from(body, HEADER_SIZE)
+    return ParamSet(v[0], Params(*v[1:]))
+
+
+def _build_event(body: bytes) -> Message:
+    code, level, arg, value, text = _STRUCTS[MsgId.EVENT].unpack_from(body, HEADER_SIZE)
+    return Event(code, level, arg, value, _text(text))
+
+
+def _pack_flat(msg_id: MsgId) -> Packer:
+    pack = _STRUCTS[msg_id].pack
+
+    def packer(message: Any) -> bytes:
+        return pack(*msgspec.structs.astuple(message))
+
+    return packer
+
+
+def _pack_param_ack(m: ParamAck) -> bytes:
+    params = msgspec.structs.astuple(m.params)
+    return _STRUCTS[MsgId.PARAM_ACK].pack(m.request_id, m.status, m.field, *params, m.param_hash)
+
+
+def _pack_param_set(m: ParamSet) -> bytes:
+    return _STRUCTS[MsgId.PARAM_SET].pack(m.request_id, *msgspec.structs.astuple(m.params))
+
+
+def _pack_event(m: Event) -> bytes:
+    try:
+        text = m.text.encode("ascii")
+    except UnicodeEncodeError:
+        raise EncodeError(f"EVENT text {m.text!r} is not ASCII") from None
+    if len(text) > TEXT_SIZE:
+        raise EncodeError(f"EVENT text is {len(text)} bytes, at most {TEXT_SIZE} fit")
+    return _STRUCTS[MsgId.EVENT].pack(m.code, m.level, m.arg, m.value, text)
+
+
+_CLASSES: Final[dict[MsgId, type[Message]]] = {
+    MsgId.HELLO: Hello,
+    MsgId.TELEMETRY: Telemetry,
+    MsgId.PARAM_ACK: ParamAck,
+    MsgId.COMMAND_ACK: CommandAck,
+    MsgId.EVENT: Event,
+    MsgId.PARAM_SET: ParamSet,
+    MsgId.PARAM_GET: ParamGet,
+    MsgId.COMMAND: CommandMsg,
+}
+
+_BUILDERS: Final[dict[int, Builder]] = {
+    **{i: _flat_builder(c, _STRUCTS[i]) for i, c in _CLASSES.items()},
+    MsgId.PARAM_ACK: _build_param_ack,
+    MsgId.PARAM_SET: _build_param_set,
+    MsgId.EVENT: _build_event,
+}
+
+_PACKERS: Final[dict[type[Message], tuple[MsgId, Packer]]] = {
+    **{c: (i, _pack_flat(i)) for i, c in _CLASSES.items()},
+    ParamAck: (MsgId.PARAM_ACK, _pack_param_ack),
+    ParamSet: (MsgId.PARAM_SET, _pack_param_set),
+    Event: (MsgId.EVENT, _pack_event),
+}
+
+_BODY_LENGTHS: Final[dict[int, int]] = {
+    i: HEADER_SIZE + s.size + CRC_SIZE for i, s in _STRUCTS.items()
+}
+
+# msg_id -> (body length, builder): one dict lookup per frame in the hot loop.
+_DISPATCH: Final[dict[int, tuple[int, Builder]]] = {
+    i: (_BODY_LENGTHS[i], _BUILDERS[i]) for i in _STRUCTS
+}
+
+
+_TELEMETRY_UNPACK: Final = _STRUCTS[MsgId.TELEMETRY].unpack_from
+_TELEMETRY_BODY: Final = _BODY_LENGTHS[MsgId.TELEMETRY]
+_TELEMETRY_LENGTHS: Final = {_TELEMETRY_BODY}
+# The whole body at once: skip version and id, seq, the fields, skip the CRC.
+_TELEMETRY_BODY_STRUCT: Final = struct.Struct(
+    "<xxH" + _STRUCTS[MsgId.TELEMETRY].format.lstrip("<") + "xx"
+)
+_VERSION_BYTE: Final = bytes([PROTOCOL_VERSION])
+_TELEMETRY_ID_BYTE: Final = bytes([MsgId.TELEMETRY])
+
+# ---- public API -------------------------------------------------------------------
+
+
+def message_id(message: Message) -> MsgId:
+    """The wire id of a message.
+
+    Parameters
+    ----------
+    message : Message
+        Any message Struct.
+
+    Returns
+    -------
+    MsgId
+        Its id.
+
+    Raises
+    ------
+    EncodeError
+        When ``message`` is not a wire message.
+
+    """
+    entry = _PACKERS.get(type(message))
+    if entry is None:
+        raise EncodeError(f"{type(message).__name__} is not a wire message")
+    return entry[0]
+
+
+def encode(message: Message, seq: int) -> bytes:
+    """One complete wire frame for ``message`` (COBS, delimiter included).
+
+    Parameters
+    ----------
+    message : Message
+        The message.
+    seq : int
+        Sequence number of the frame, 0..65535 (the caller keeps the counter).
+
+    Returns
+    -------
+    bytes
+        The frame.
+
+    Raises
+    ------
+    EncodeError
+        When ``seq`` or a field value does not fit its wire type, or the EVENT
+        text is not ASCII of at most 24 bytes.
+
+    """
+    entry = _PACKERS.get(type(message))
+    if entry is None:
+        raise EncodeError(f"{type(message).__name__} is not a wire message")
+    if not 0 <= seq <= 0xFFFF:
+        raise EncodeError(f"seq {seq} outside 0..65535")
+    msg_id, packer = entry
+    try:
+        payload = packer(message)
+    except struct.error as exc:
+        raise EncodeError(f"{type(message).__name__}: {exc}") from None
+    return build_frame(msg_id, seq, payload)
+
+
+def decode(frame: bytes) -> Received:
+    """Decode one frame (with or without its trailing 0x00).
+
+    Parameters
+    ----------
+    frame : bytes
+        One COBS-encoded frame.
+
+    Returns
+    -------
+    Received
+        Sequence number and message.
+
+    Raises
+    ------
+    CobsError, LengthError, CrcError, VersionError, UnknownMessageError
+        (all ``ProtocolError``) with a one-line message.
+
+    """
+    body = open_frame(frame)
+    if body[0] != PROTOCOL_VERSION:
+        raise VersionError(body[0], PROTOCOL_VERSION)
+    entry = _DISPATCH.get(body[1])
+    if entry is None:
+        raise UnknownMessageError(body[1])
+    length, build = entry
+    if len(body) != length:
+        name = MsgId(body[1]).name
+        raise LengthError(f"{name} body is {len(body)} bytes, expected {length}")
+    return Received(body[2] | body[3] << 8, build(body))
+
+
+class StreamDecoder:
+    """Incremental decoder: feed any byte chunks, get typed frames and counters.
+
+    Never raises on bad input: a bad frame is counted (see ``DecoderStats``)
+    and skipped, and decoding resumes after the next 0x00. A partial frame at
+    the end of a chunk is kept for the next ``feed``. Sequence numbers are
+    tracked over every CRC-good frame of this protocol version (its header is
+    trustworthy even when its id or length is not), so ``lost_frames`` counts
+    the frames that never arrived intact.
+    """
+
+    def __init__(self) -> None:
+        self._pending = b""
+        self._discarding = False
+        self._expected: int | None = None
+        self._frames = 0
+        self._bytes = 0
+        self._crc_errors = 0
+        self._framing_errors = 0
+        self._version_errors = 0
+        self._unknown_ids = 0
+        self._seq_gaps = 0
+        self._lost_frames = 0
+
+    @property
+    def stats(self) -> DecoderStats:
+        """The counters so far."""
+        return DecoderStats(
+            frames=self._frames,
+            bytes=self._bytes,
+            crc_errors=self._crc_errors,
+            framing_errors=self._framing_errors,
+            version_errors=self._version_errors,
+            unknown_ids=self._unknown_ids,
+            seq_gaps=self._seq_gaps,
+            lost_frames=self._lost_frames,
+        )
+
+    def reset_sequence(self) -> None:
+        """Forget the expected sequence number (after a reconnect or a robot reboot)."""
+        self._expected = None
+
+    def feed(self, chunk: bytes) -> list[Received]:
+        """Decode the frames completed by ``chunk``.
+
+        Parameters
+        ----------
+        chunk : bytes
+            Received bytes, any length, cut anywhere.
+
+        Returns
+        -------
+        list of Received
+            The good frames completed by this chunk, in order.
+
+        """
+        self._bytes += len(chunk)
+        if self._discarding:
+            # An oversize run was counted already; it ends at the next delimiter.
+            end = chunk.find(0)
+            if end < 0:
+                return []
+            chunk = chunk[end + 1 :]
+            self._discarding = False
+        data = self._pending + chunk if self._pending else chunk
+        parts = data.split(b"\x00")
+        tail = parts.pop()
+        if len(tail) > ENCODED_MAX:
+            self._framing_errors += 1
+            self._discarding = True
+            tail = b""
+        self._pending = tail
+        if not parts:
+            return []
+        if b"" in parts:
+            # Back-to-back delimiters: empty frames, not errors.
+            parts = [p for p in parts if p]
+        try:
+            bodies = list(map(_cobs.decode, parts))
+        except _cobs.DecodeError:
+            bodies = self._decode_each(parts)
+        out = self._all_telemetry(bodies)
+        if out is None:
+            out = self._each(bodies)
+        self._frames += len(out)
+        return out
+
+    def _decode_each(self, parts: list[bytes]) -> list[bytes]:
+        bodies: list[bytes] = []
+        for part in parts:
+            try:
+                bodies.append(_cobs.decode(part))
+            except _cobs.DecodeError:
+                self._framing_errors += 1
+        return bodies
+
+    def _all_telemetry(self, bodies: list[bytes]) -> list[Received] | None:
+        """The bulk path: every body an intact TELEMETRY frame (the usual chunk), else None.
+
+        The checks run as C loops over the whole chunk (``map``, strided
+        slices); only the unpacking and the Struct construction are per frame.
+        """
+        k = len(bodies)
+        if set(map(len, bodies)) != _TELEMETRY_LENGTHS:
+            return None
+        joined = b"".join(bodies)
+        if joined[0::_TELEMETRY_BODY] != _VERSION_BYTE * k:
+            return None
+        if joined[1::_TELEMETRY_BODY] != _TELEMETRY_ID_BYTE * k:
+            return None
+        if any(map(crc_hqx, bodies, repeat(CRC_INIT))):
+            return None
+        out: list[Received] = []
+        append = out.append
+        expected = self._expected
+        for v in _TELEMETRY_BODY_STRUCT.iter_unpack(joined):
+            seq = v[0]
+            if seq != expected:
+                self._count_gap(seq, expected)
+            expected = (seq + 1) & 0xFFFF
+            append(Received(seq, Telemetry(*v[1:])))
+        self._expected = expected
+        return out
+
+    def _each(self, bodies: list[bytes]) -> list[Received]:
+        """Frame by frame: a fast branch for TELEMETRY, ``_slow`` for the rest."""
+        out: list[Received] = []
+        append = out.append
+        telemetry = _TELEMETRY_UNPACK
+        expected = self._expected
+        for body in bodies:
+            if (
+                len(body) == _TELEMETRY_BODY
+                and body[1] == MsgId.TELEMETRY
+                and body[0] == PROTOCOL_VERSION
+                and not crc_hqx(body, CRC_INIT)
+            ):
+                seq = body[2] | body[3] << 8
+                if seq != expected:
+                    self._count_gap(seq, expected)
+                expected = (seq + 1) & 0xFFFF
+                append(Received(seq, Telemetry(*telemetry(body, HEADER_SIZE))))
+                continue
+            # Anything else applies the checks in the C decoder's order.
+            self._expected = expected
+            received = self._slow(body)
+            expected = self._expected
+            if received is not None:
+                append(received)
+        self._expected = expected
+        return out
+
+    def _count_gap(self, seq: int, expected: int | None) -> None:
+        if expected is None:
+            return  # first frame after start or reset_sequence: nothing to compare
+        self._seq_gaps += 1
+        gap = (seq - expected) & 0xFFFF
+        if gap < 0x8000:
+            self._lost_frames += gap
+
+    def _slow(self, body: bytes) -> Received | None:
+        n = len(body)
+        if n > BODY_MAX or n < MIN_BODY:
+            self._framing_errors += 1
+            return None
+        if crc_hqx(body, CRC_INIT):
+            self._crc_errors += 1
+            return None
+        if body[0] != PROTOCOL_VERSION:
+            self._version_errors += 1
+            return None
+        seq = body[2] | body[3] << 8
+        if seq != self._expected:
+            self._count_gap(seq, self._expected)
+        self._expected = (seq + 1) & 0xFFFF
+        entry = _DISPATCH.get(body[1])
+        if entry is None:
+            self._unknown_ids += 1
+            return None
+        if n != entry[0]:
+            self._framing_errors += 1
+            return None
+        return Received(seq, entry[1](body))
