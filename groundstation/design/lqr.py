@@ -440,6 +440,12 @@ def design_lqr(
     """
     checks = _Checks()
     if model is None:
+        if len(q) not in (2, 4):
+            raise checks.fail(
+                "weights",
+                "Q needs 2 (q_phi, q_phidot) or 4 (q_x, q_xdot, q_phi, q_phidot) diagonal "
+                f"weights, got {len(q)}",
+            )
         model = model_for_states(len(q))
     q_values, r_value = _weights(q, r, model, checks)
     if not math.isfinite(initial_tilt_deg):

@@ -24,8 +24,11 @@ Errata of the paper that this module corrects (see ``NOTES.md``):
   the coupling belongs under ``phi`` and the third row is ``phi_dot``'s
   kinematics ``[0, 0, 0, 1]``. Written as printed, the model would not even
   contain ``d(phi)/dt = phi_dot``.
-* eqs. (6)-(10) write ``(l + m l^2)`` where ``(I + m l^2)`` is meant (the
-  state-space form (15) has the correct ``I``).
+* eqs. (6)-(13) write ``(l + m l^2)`` where ``(I + m l^2)`` is meant (the
+  state-space form (15) has the correct ``I``); the constant term of the
+  denominator of (13) is ``b m g l``, not ``b m g``; and (14), printed equal
+  to (13), is ``x/u = ((I + m l^2) s^2 - m g l) / (s (q s^3 + ...))``.
+  The tests check :func:`full_model` against the corrected (13).
 """
 
 from __future__ import annotations

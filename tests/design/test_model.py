@@ -18,21 +18,22 @@ from groundstation.design.model import (
 )
 from groundstation.errors import DesignError
 
-# Table 1, typed in from the paper.
-M, m, l, g, L = 0.285, 0.285, 0.0565, 9.8, 0.113
-I = m * L**2
-DEN = I * (M + m) + M * m * l**2
+# Table 1, typed in from the paper (l_ and I_: E741 forbids the bare symbols).
+M, m, l_, g, L = 0.285, 0.285, 0.0565, 9.8, 0.113
+I_ = m * L**2
+DEN = I_ * (M + m) + M * m * l_**2
 
 
 def test_table_1_defaults() -> None:
     assert (PAPER_PLANT.M, PAPER_PLANT.m, PAPER_PLANT.l, PAPER_PLANT.g, PAPER_PLANT.L) == (
         M,
         m,
-        l,
+        l_,
         g,
         L,
     )
-    assert PAPER_PLANT.I == pytest.approx(0.003639165, rel=1e-12)
+    inertia = PAPER_PLANT.I
+    assert inertia == pytest.approx(0.003639165, rel=1e-12)
     assert PAPER_PLANT.b == DEFAULT_FRICTION_N_S_PER_M == 0.1
 
 
@@ -48,9 +49,9 @@ def test_reduced_model_matches_eq_19() -> None:
 
 def test_input_entry_is_m_l_over_den_not_the_printed_m_l_squared() -> None:
     b2 = float(reduced_model().B[1, 0])
-    assert b2 == pytest.approx(m * l / DEN, rel=1e-12)
+    assert b2 == pytest.approx(m * l_ / DEN, rel=1e-12)
     # eq. (15)/(17) as printed would give 0.39, 18x too small.
-    assert abs(b2 - m * l**2 / DEN) > 6.0
+    assert abs(b2 - m * l_**2 / DEN) > 6.0
 
 
 def test_matrices_are_read_only() -> None:
@@ -64,13 +65,13 @@ def test_full_model_entries_of_eq_15() -> None:
     model = full_model(replace(PAPER_PLANT, b=b))
     expected_a = [
         [0, 1, 0, 0],
-        [0, -(I + m * l**2) * b / DEN, m**2 * g * l**2 / DEN, 0],
+        [0, -(I_ + m * l_**2) * b / DEN, m**2 * g * l_**2 / DEN, 0],
         [0, 0, 0, 1],
-        [0, -m * l * b / DEN, m * g * l * (M + m) / DEN, 0],
+        [0, -m * l_ * b / DEN, m * g * l_ * (M + m) / DEN, 0],
     ]
     np.testing.assert_allclose(model.A, expected_a, rtol=1e-12)
     np.testing.assert_allclose(
-        model.B.ravel(), [0, (I + m * l**2) / DEN, 0, m * l / DEN], rtol=1e-12
+        model.B.ravel(), [0, (I_ + m * l_**2) / DEN, 0, m * l_ / DEN], rtol=1e-12
     )
     assert model.gain_fields == ("k_x", "k_xdot", "k_phi", "k_phidot")
 
@@ -84,8 +85,8 @@ def test_phi_transfer_function_is_eq_13_with_i() -> None:
     for s in (0.3 + 1.1j, 2.0 - 0.5j, 7.5 + 3.0j):
         resolvent = np.linalg.solve(s * np.eye(4) - model.A, model.B)
         phi_over_u = complex(resolvent[2, 0])
-        eq13 = (m * l * s) / (
-            DEN * s**3 + b * (I + m * l**2) * s**2 - m * g * l * (M + m) * s - b * m * g * l
+        eq13 = (m * l_ * s) / (
+            DEN * s**3 + b * (I_ + m * l_**2) * s**2 - m * g * l_ * (M + m) * s - b * m * g * l_
         )
         assert phi_over_u == pytest.approx(eq13, rel=1e-10)
 
@@ -113,7 +114,7 @@ def test_signs_of_the_hardware_contract() -> None:
 
 def test_open_loop_poles() -> None:
     poles = np.sort(np.linalg.eigvals(reduced_model().A).real)
-    root = math.sqrt(m * g * l * (M + m) / DEN)
+    root = math.sqrt(m * g * l_ * (M + m) / DEN)
     np.testing.assert_allclose(poles, [-root, root], rtol=1e-12)
 
 

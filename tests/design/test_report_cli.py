@@ -1,0 +1,156 @@
+"""``groundstation design`` end to end: the paper's numbers in JSON, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from groundstation.cli import main
+from tests.design.test_lqr import PAPER_ROWS
+
+
+def run_design(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "groundstation", "design", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+
+
+def run_in_process(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """The same command through ``cli.main`` without paying the ~2 s interpreter start-up."""
+    capsys.readouterr()
+    try:
+        main(["design", *args])
+        code = 0
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def parse_one_json_line(stdout: str) -> dict[str, object]:
+    lines = stdout.strip().splitlines()
+    assert len(lines) == 1
+    data = json.loads(lines[0])
+    assert isinstance(data, dict)
+    return data
+
+
+def design_json(*args: str) -> dict[str, object]:
+    result = run_design(*args, "--json")
+    assert result.returncode == 0, result.stderr
+    return parse_one_json_line(result.stdout)
+
+
+def design_json_in_process(capsys: pytest.CaptureFixture[str], *args: str) -> dict[str, object]:
+    code, out, err = run_in_process(capsys, *args, "--json")
+    assert code == 0, err
+    return parse_one_json_line(out)
+
+
+@pytest.mark.parametrize(("q11", "q22", "r", "k1", "k2"), PAPER_ROWS)
+def test_json_reproduces_the_paper(q11: float, q22: float, r: float, k1: float, k2: float) -> None:
+    data = design_json("--q11", str(q11), "--q22", str(q22), "--r", str(r))
+    gains = data["K"]
+    assert isinstance(gains, list)
+    assert [round(k, 4) for k in gains] == [k1, k2]
+    assert data["stable"] is True
+    assert data["states"] == 2
+    poles = data["poles"]
+    assert isinstance(poles, list)
+    assert len(poles) == 2
+    assert all(len(p) == 2 and p[0] < 0.0 and p[1] == 0.0 for p in poles)
+    # Trace of A - B K: -(b K2), the closed-form sum of the poles.
+    assert sum(p[0] for p in poles) == pytest.approx(-6.900239783 * gains[1], rel=1e-8)
+
+
+def test_json_of_the_chosen_design_has_everything(capsys: pytest.CaptureFixture[str]) -> None:
+    data = design_json_in_process(capsys)
+    assert data["K"] == pytest.approx([29.6942, 4.1158], abs=5e-5)
+    k_phi, k_phidot = data["K"]
+    assert data["gains"] == {"k_x": 0.0, "k_xdot": 0.0, "k_phi": k_phi, "k_phidot": k_phidot}
+    assert data["settling_time_s"] == pytest.approx(math.log(50) / 8.2595, rel=1e-4)
+    assert data["cost_x0"] == pytest.approx(2.2669, abs=1e-4)
+    assert data["discrete"] is False
+    assert data["rate_hz"] is None
+    checks = data["checks"]
+    assert isinstance(checks, list)
+    assert all(c["passed"] for c in checks)
+    model = data["model"]
+    assert isinstance(model, dict)
+    assert model["plant"]["b"] == 0.1
+
+
+def test_discrete_json(capsys: pytest.CaptureFixture[str]) -> None:
+    data = design_json_in_process(capsys, "--rate", "500")
+    assert data["discrete"] is True
+    assert data["rate_hz"] == 500.0
+    poles = data["poles"]
+    assert isinstance(poles, list)
+    assert all(math.hypot(re, im) < 1.0 for re, im in poles)
+    assert data["K"] == pytest.approx([29.6942, 4.1158], rel=0.03)
+
+
+def test_four_state_json(capsys: pytest.CaptureFixture[str]) -> None:
+    data = design_json_in_process(
+        capsys, "--states", "4", "--qx", "1000", "--qxdot", "100", "--b", "0.1"
+    )
+    gains = data["K"]
+    assert isinstance(gains, list)
+    assert len(gains) == 4
+    assert data["gain_fields"] == ["k_x", "k_xdot", "k_phi", "k_phidot"]
+    assert gains[0] == pytest.approx(-math.sqrt(1000.0 / 3.0), rel=1e-9)
+    assert data["stable"] is True
+    poles = data["poles"]
+    assert isinstance(poles, list)
+    assert all(p[0] < 0.0 for p in poles)
+
+
+def test_table_output(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run_in_process(capsys)
+    assert code == 0, err
+    assert "29.6942" in out
+    assert "4.1158" in out
+    assert "closed loop stable" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--r", "0"), "R = 0 must be > 0"),
+        (("--q22", "-5"), "not positive semidefinite"),
+        (("--states", "4", "--qx", "0", "--qxdot", "0"), "q_x = 0 leaves the position x"),
+        (("--qx", "1"), "--qx only apply to the 4-state model"),
+        (("--states", "4", "--b", "-1"), "b = -1"),
+        (("--rate", "20"), "loop_hz bounds"),
+        (("--q11", "1e6", "--q22", "0", "--r", "0.0001"), "outside the firmware's bounds"),
+        (("--states", "3"), "2 or 4"),
+    ],
+)
+def test_bad_designs_are_one_line_errors(
+    capsys: pytest.CaptureFixture[str], args: tuple[str, ...], message: str
+) -> None:
+    code, out, err = run_in_process(capsys, *args, "--json")
+    assert code == 1
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("groundstation: ")
+    assert message in lines[0]
+
+
+def test_a_bad_design_in_a_subprocess_is_one_line_without_traceback() -> None:
+    result = run_design("--states", "4", "--qx", "0", "--qxdot", "0", "--json")
+    assert result.returncode == 1
+    assert result.stdout == ""
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("groundstation: closed loop is not asymptotically stable")
