@@ -9,6 +9,7 @@ that ``--help`` stays fast.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Annotated, NoReturn
 
 import typer
@@ -81,6 +82,40 @@ def design(  # noqa: PLR0917 (typer maps each option to a parameter)
         b=b,
         tilt_deg=tilt_deg,
     )
+
+
+@app.command()
+def inspect(
+    file: Annotated[Path, typer.Argument(help="A recording (.mcap, or an unfinished .mcap.part).")],
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Summarise a recording: duration, topics, losses, gains, J, settling, pushes."""
+    from groundstation.record.commands import run_inspect_command
+
+    run_inspect_command(file, as_json=json_out)
+
+
+@app.command()
+def export(
+    file: Annotated[Path, typer.Argument(help="A recording (.mcap).")],
+    csv_dir: Annotated[Path, typer.Option("--csv", help="Write one CSV per topic here.")],
+) -> None:
+    """Export a recording as one CSV file per topic."""
+    from groundstation.record.commands import run_export_command
+
+    run_export_command(file, csv_dir=csv_dir)
+
+
+@app.command()
+def salvage(
+    path: Annotated[Path, typer.Argument(help="An unfinished recording (NAME.mcap.part).")],
+    output: Annotated[Path | None, typer.Option(help="Where to write (default NAME.mcap).")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
+) -> None:
+    """Turn an unfinished recording (killed, truncated) into a valid MCAP file."""
+    from groundstation.record.commands import run_salvage_command
+
+    run_salvage_command(path, output=output, overwrite=overwrite)
 
 
 def main(argv: list[str] | None = None) -> None:

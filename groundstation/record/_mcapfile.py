@@ -1,0 +1,233 @@
+"""Low-level MCAP file checks: magic at both ends, and a summary read without chunk indexes.
+
+An unfinished file (the recorder was killed) has no footer and no trailing
+magic; the mcap library then fails late and misleadingly (MCAP-NOTES.md), so
+the state of a file is decided here from its bytes, before any reader runs.
+
+The summary of a finished file is read through its summary offsets, group by
+group, skipping the chunk indexes (the biggest part on long recordings): the
+schemas, channels, statistics, attachment and metadata indexes are all an
+overview needs.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Final, Literal
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Footer,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+__all__ = [
+    "MAGIC",
+    "FileState",
+    "QuickSummary",
+    "file_state",
+    "read_attachment",
+    "read_metadata",
+    "read_quick_summary",
+]
+
+MAGIC: Final = bytes([137, 77, 67, 65, 80, 48, 13, 10])
+_FOOTER_SIZE: Final = 1 + 8 + 8 + 8 + 4
+_RECORD_HEADER: Final = struct.Struct("<BQ")
+
+FileKind = Literal["complete", "unfinished", "empty", "not_mcap"]
+
+
+@dataclass(frozen=True, slots=True)
+class FileState:
+    """What the bytes of a file say it is.
+
+    Attributes
+    ----------
+    kind
+        ``complete`` (magic at both ends), ``unfinished`` (leading magic only:
+        killed or truncated), ``empty`` (0 bytes) or ``not_mcap``.
+    size
+        File size in bytes.
+
+    """
+
+    kind: FileKind
+    size: int
+
+
+def file_state(path: Path) -> FileState:
+    """Classify a file by its leading and trailing magic.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    FileState
+        Its kind and size.
+
+    Raises
+    ------
+    OSError
+        When it cannot be read.
+
+    """
+    with path.open("rb") as f:
+        head = f.read(len(MAGIC))
+        f.seek(0, io.SEEK_END)
+        size = f.tell()
+        if size == 0:
+            return FileState("empty", 0)
+        if head != MAGIC:
+            return FileState("not_mcap", size)
+        if size < 2 * len(MAGIC) + _FOOTER_SIZE:
+            return FileState("unfinished", size)
+        f.seek(-len(MAGIC), io.SEEK_END)
+        tail = f.read(len(MAGIC))
+        if tail != MAGIC:
+            return FileState("unfinished", size)
+        f.seek(-(len(MAGIC) + _FOOTER_SIZE), io.SEEK_END)
+        if f.read(1) != bytes([Opcode.FOOTER]):
+            return FileState("unfinished", size)
+    return FileState("complete", size)
+
+
+@dataclass
+class QuickSummary:
+    """The summary groups a review needs (no chunk indexes)."""
+
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    statistics: Statistics | None = None
+    attachment_indexes: list[AttachmentIndex] = field(default_factory=list)
+    metadata_indexes: list[MetadataIndex] = field(default_factory=list)
+    has_summary: bool = False
+
+
+def _records(data: bytes) -> list[tuple[int, ReadDataStream]]:
+    out: list[tuple[int, ReadDataStream]] = []
+    pos = 0
+    while pos + _RECORD_HEADER.size <= len(data):
+        opcode, length = _RECORD_HEADER.unpack_from(data, pos)
+        pos += _RECORD_HEADER.size
+        body = data[pos : pos + length]
+        if len(body) != length:
+            msg = "summary record runs past its group"
+            raise ValueError(msg)
+        out.append((opcode, ReadDataStream(io.BytesIO(body))))
+        pos += length
+    return out
+
+
+def _collect(summary: QuickSummary, opcode: int, stream: ReadDataStream) -> None:
+    if opcode == Opcode.SCHEMA:
+        schema = Schema.read(stream)
+        summary.schemas[schema.id] = schema
+    elif opcode == Opcode.CHANNEL:
+        channel = Channel.read(stream)
+        summary.channels[channel.id] = channel
+    elif opcode == Opcode.STATISTICS:
+        summary.statistics = Statistics.read(stream)
+    elif opcode == Opcode.ATTACHMENT_INDEX:
+        summary.attachment_indexes.append(AttachmentIndex.read(stream))
+    elif opcode == Opcode.METADATA_INDEX:
+        summary.metadata_indexes.append(MetadataIndex.read(stream))
+
+
+_WANTED: Final = frozenset(
+    {
+        Opcode.SCHEMA,
+        Opcode.CHANNEL,
+        Opcode.STATISTICS,
+        Opcode.ATTACHMENT_INDEX,
+        Opcode.METADATA_INDEX,
+    }
+)
+
+
+def read_quick_summary(f: IO[bytes]) -> QuickSummary:
+    """Read the summary of a complete file, skipping chunk and message indexes.
+
+    Parameters
+    ----------
+    f : binary file
+        A seekable complete MCAP file (see ``file_state``).
+
+    Returns
+    -------
+    QuickSummary
+        ``has_summary`` is False when the writer wrote none.
+
+    Raises
+    ------
+    ValueError, mcap.exceptions.McapError
+        When the footer or summary is corrupt.
+
+    """
+    f.seek(-(len(MAGIC) + _FOOTER_SIZE), io.SEEK_END)
+    footer_pos = f.tell()
+    raw = f.read(_FOOTER_SIZE)
+    opcode, _length = _RECORD_HEADER.unpack_from(raw, 0)
+    if opcode != Opcode.FOOTER:
+        msg = "no footer record before the trailing magic"
+        raise ValueError(msg)
+    footer = Footer.read(ReadDataStream(io.BytesIO(raw[_RECORD_HEADER.size :])))
+    summary = QuickSummary()
+    if footer.summary_start == 0:
+        return summary
+    summary.has_summary = True
+    if footer.summary_offset_start:
+        f.seek(footer.summary_offset_start)
+        offsets_data = f.read(footer_pos - footer.summary_offset_start)
+        groups = [
+            SummaryOffset.read(stream)
+            for code, stream in _records(offsets_data)
+            if code == Opcode.SUMMARY_OFFSET
+        ]
+        for group in groups:
+            if group.group_opcode not in _WANTED:
+                continue
+            f.seek(group.group_start)
+            for code, stream in _records(f.read(group.group_length)):
+                _collect(summary, code, stream)
+        return summary
+    # No summary offsets: read the whole summary section.
+    f.seek(footer.summary_start)
+    for code, stream in _records(f.read(footer_pos - footer.summary_start)):
+        _collect(summary, code, stream)
+    return summary
+
+
+def _read_record_at(f: IO[bytes], offset: int, expected: int) -> ReadDataStream:
+    f.seek(offset)
+    opcode, length = _RECORD_HEADER.unpack(f.read(_RECORD_HEADER.size))
+    if opcode != expected:
+        msg = f"expected record opcode {expected} at offset {offset}, found {opcode}"
+        raise ValueError(msg)
+    return ReadDataStream(io.BytesIO(f.read(length)))
+
+
+def read_attachment(f: IO[bytes], index: AttachmentIndex) -> Attachment:
+    """Read one attachment through its index entry."""
+    record: Attachment = Attachment.read(_read_record_at(f, index.offset, Opcode.ATTACHMENT))
+    return record
+
+
+def read_metadata(f: IO[bytes], index: MetadataIndex) -> Metadata:
+    """Read one metadata record through its index entry."""
+    record: Metadata = Metadata.read(_read_record_at(f, index.offset, Opcode.METADATA))
+    return record

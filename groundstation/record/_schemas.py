@@ -1,0 +1,331 @@
+"""The MCAP topics of a session: one msgspec Struct per topic and its JSON Schema.
+
+Each Struct is the single source of its topic's fields; the JSON Schema the
+recorder registers is derived from it (field name, JSON type) plus a
+description table carrying the units. Foxglove's well-known schemas
+(``foxglove.FrameTransform``, ``foxglove.Log``, ``foxglove.SceneUpdate``) are
+vendored verbatim from ``@foxglove/schemas`` 2.1.0 (MIT, see
+``foxglove/LICENSE``) and loaded from the JSON files beside this module.
+
+Topic field names follow ``ARCHITECTURE.md``; ``/params`` uses the paper's
+names for the LQR entries: ``k1 = k_phi`` (N/rad), ``k2 = k_phidot``
+(N s/rad), ``q11 = q_phi``, ``q22 = q_phidot``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any, Final
+
+import msgspec
+
+__all__ = [
+    "FOXGLOVE_SCHEMAS",
+    "TOPICS",
+    "FrameTransformMsg",
+    "ImuRecord",
+    "LinkRecord",
+    "LogMsg",
+    "ParamsRecord",
+    "Quaternion",
+    "TelemetryRecord",
+    "Time",
+    "TopicSpec",
+    "TruthRecord",
+    "Vector3",
+    "schema_bytes",
+]
+
+_FOXGLOVE_DIR: Final = Path(__file__).with_name("foxglove")
+
+
+class TelemetryRecord(msgspec.Struct, gc=False):
+    """``/telemetry``: one control-loop frame (TELEMETRY) as the robot computed it."""
+
+    seq: int
+    t_mcu_us: int
+    acc_angle_deg: float
+    gyro_rate_dps: float
+    kf_angle_deg: float
+    kf_bias_dps: float
+    u: float
+    J: float
+    mode: str
+    fault: str
+    enc_left: int
+    enc_right: int
+    x_m: float
+    x_dot_mps: float
+    loop_us: int
+    overruns: int
+    tx_dropped: int
+
+
+class ImuRecord(msgspec.Struct, gc=False):
+    """``/imu/raw``: the raw MPU6050 counts of the same frame."""
+
+    seq: int
+    t_mcu_us: int
+    ax: int
+    ay: int
+    az: int
+    gx: int
+    gy: int
+    gz: int
+
+
+class ParamsRecord(msgspec.Struct, gc=False):
+    """``/params``: the parameter set the robot acknowledged as applied (PARAM_ACK, OK)."""
+
+    request_id: int
+    status: str
+    hash: int
+    k1: float
+    k2: float
+    q11: float
+    q22: float
+    r: float
+    kf_q_angle: float
+    kf_q_bias: float
+    kf_r: float
+    loop_hz: int
+    k_x: float
+    k_xdot: float
+    q_x: float
+    q_xdot: float
+    u_max: float
+    arm_window_deg: float
+    tilt_cutoff_deg: float
+    wheel_radius_m: float
+    enc_cpr: int
+
+
+class LinkRecord(msgspec.Struct, gc=False):
+    """``/link``: the link statistics, once a second (totals since the session started)."""
+
+    connected: bool
+    frames: int
+    bytes: int
+    frames_per_s: float
+    bytes_per_s: float
+    lost: int
+    crc_errors: int
+    framing_errors: int
+    latency_ms_p50: float
+    latency_ms_p99: float
+    clock_offset_us: float
+    clock_drift_ppm: float
+    reconnects: int
+
+
+class TruthRecord(msgspec.Struct, gc=False):
+    """``/sim/truth``: the simulated plant's true state (simulation only)."""
+
+    t_sim_s: float
+    phi_deg: float
+    phi_dot_dps: float
+    x_m: float
+    x_dot_mps: float
+
+
+class Time(msgspec.Struct, gc=False):
+    """Foxglove ``time``: seconds and nanoseconds since the Unix epoch."""
+
+    sec: int
+    nsec: int
+
+
+class Vector3(msgspec.Struct, gc=False):
+    """``foxglove.Vector3`` (m)."""
+
+    x: float
+    y: float
+    z: float
+
+
+class Quaternion(msgspec.Struct, gc=False):
+    """``foxglove.Quaternion``."""
+
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class FrameTransformMsg(msgspec.Struct, gc=False):
+    """``foxglove.FrameTransform``: the child frame's pose in the parent frame."""
+
+    timestamp: Time
+    parent_frame_id: str
+    child_frame_id: str
+    translation: Vector3
+    rotation: Quaternion
+
+
+class LogMsg(msgspec.Struct, gc=False):
+    """``foxglove.Log``; ``name`` is ``"<source>.<code>"`` (e.g. ``"sim.push"``)."""
+
+    timestamp: Time
+    level: int
+    message: str
+    name: str
+    file: str
+    line: int
+
+
+_DESCRIPTIONS: Final[dict[str, str]] = {
+    "seq": "frame sequence number of the robot's link (u16, wraps at 65536)",
+    "t_mcu_us": "robot clock at the control-loop iteration (us, u32, wraps)",
+    "acc_angle_deg": "tilt from the accelerometer alone (deg)",
+    "gyro_rate_dps": "gyro pitch rate (deg/s)",
+    "kf_angle_deg": "Kalman-filtered tilt phi (deg)",
+    "kf_bias_dps": "Kalman gyro bias estimate (deg/s)",
+    "u": "control input: force on the cart of the paper's model (N)",
+    "J": "accumulated LQR cost since arming (dimensionless)",
+    "mode": "controller mode: disarmed, calibrating, ready, armed, fault",
+    "fault": "latched fault: none, tilt, imu_timeout, imu_whoami, overrun, encoder, watchdog",
+    "enc_left": "left wheel encoder (counts, quadrature x4)",
+    "enc_right": "right wheel encoder (counts, quadrature x4)",
+    "x_m": "travel along x (m): /telemetry from the mean encoder count, /sim/truth true",
+    "x_dot_mps": "speed along x (m/s): /telemetry low-passed (20 ms), /sim/truth true",
+    "loop_us": "CPU time of the control-loop iteration (us)",
+    "overruns": "control-loop overruns since boot (total)",
+    "tx_dropped": "frames dropped on a full TX buffer since boot (total)",
+    "ax": "raw accelerometer x (counts)",
+    "ay": "raw accelerometer y (counts)",
+    "az": "raw accelerometer z (counts)",
+    "gx": "raw gyro x (counts)",
+    "gy": "raw gyro y (counts)",
+    "gz": "raw gyro z (counts)",
+    "request_id": "request id of the PARAM_SET/PARAM_GET this acknowledges",
+    "status": "acknowledgement status (ok)",
+    "hash": "FNV-1a parameter hash (u32)",
+    "k1": "LQR gain on phi, k_phi (N/rad)",
+    "k2": "LQR gain on phi_dot, k_phidot (N s/rad)",
+    "q11": "LQR weight Q11 on phi (q_phi)",
+    "q22": "LQR weight Q22 on phi_dot (q_phidot)",
+    "r": "LQR weight R on u",
+    "kf_q_angle": "Kalman Q_angle (deg^2/s)",
+    "kf_q_bias": "Kalman Q_bias ((deg/s)^2/s)",
+    "kf_r": "Kalman R (deg^2)",
+    "loop_hz": "control-loop rate (Hz)",
+    "k_x": "LQR gain on x (N/m)",
+    "k_xdot": "LQR gain on x_dot (N s/m)",
+    "q_x": "LQR weight on x",
+    "q_xdot": "LQR weight on x_dot",
+    "u_max": "u at full PWM duty (N)",
+    "arm_window_deg": "arming allowed within this tilt (deg)",
+    "tilt_cutoff_deg": "disarm beyond this tilt (deg)",
+    "wheel_radius_m": "wheel radius (m)",
+    "enc_cpr": "encoder counts per wheel revolution",
+    "connected": "the serial link is open and the robot answered",
+    "frames": "frames received (total)",
+    "bytes": "bytes received (total)",
+    "frames_per_s": "frames received in the last second (1/s)",
+    "bytes_per_s": "bytes received in the last second (B/s)",
+    "lost": "frames lost, from sequence gaps (total)",
+    "crc_errors": "frames with a bad CRC (total)",
+    "framing_errors": "COBS/length/oversize errors (total)",
+    "latency_ms_p50": "frame latency, median (ms)",
+    "latency_ms_p99": "frame latency, 99th percentile (ms)",
+    "clock_offset_us": "robot-to-station clock offset (us)",
+    "clock_drift_ppm": "robot clock drift (ppm)",
+    "reconnects": "reconnects since the session started",
+    "t_sim_s": "simulation time (s)",
+    "phi_deg": "true tilt (deg)",
+    "phi_dot_dps": "true tilt rate (deg/s)",
+}
+
+_JSON_TYPES: Final[dict[type, str]] = {
+    int: "integer",
+    float: "number",
+    str: "string",
+    bool: "boolean",
+}
+
+
+def _struct_schema(struct: type[msgspec.Struct], title: str) -> dict[str, Any]:
+    properties: dict[str, Any] = {}
+    for field in msgspec.structs.fields(struct):
+        kind = field.type
+        if not isinstance(kind, type) or kind not in _JSON_TYPES:
+            msg = f"{struct.__name__}.{field.name}: no JSON type for {kind!r}"
+            raise TypeError(msg)
+        properties[field.name] = {
+            "type": _JSON_TYPES[kind],
+            "description": _DESCRIPTIONS[field.name],
+        }
+    return {
+        "title": title,
+        "description": (struct.__doc__ or "").strip(),
+        "type": "object",
+        "properties": properties,
+        "required": list(properties),
+    }
+
+
+@dataclass(frozen=True, slots=True)
+class TopicSpec:
+    """A topic the recorder registers: its schema name and JSON Schema text."""
+
+    topic: str
+    schema_name: str
+    schema: bytes
+
+
+@cache
+def _foxglove_schema(title: str) -> bytes:
+    return (_FOXGLOVE_DIR / f"{title}.json").read_bytes()
+
+
+def schema_bytes(title: str) -> bytes:
+    """The JSON Schema text registered for a schema name.
+
+    Parameters
+    ----------
+    title : str
+        ``"foxglove.FrameTransform"``, ``"foxglove.Log"``, ``"foxglove.SceneUpdate"``
+        or one of ``groundstation.*`` of ``TOPICS``.
+
+    Returns
+    -------
+    bytes
+        UTF-8 JSON.
+
+    """
+    if title.startswith("foxglove."):
+        return _foxglove_schema(title)
+    for spec in TOPICS:
+        if spec.schema_name == title:
+            return spec.schema
+    msg = f"unknown schema {title!r}"
+    raise KeyError(msg)
+
+
+FOXGLOVE_SCHEMAS: Final = ("foxglove.FrameTransform", "foxglove.Log", "foxglove.SceneUpdate")
+"""Vendored Foxglove schema names."""
+
+
+def _own(topic: str, struct: type[msgspec.Struct], title: str) -> TopicSpec:
+    text = json.dumps(_struct_schema(struct, title), indent=1).encode()
+    return TopicSpec(topic, title, text)
+
+
+def _vendored(topic: str, title: str) -> TopicSpec:
+    return TopicSpec(topic, title, _foxglove_schema(title))
+
+
+TOPICS: Final[tuple[TopicSpec, ...]] = (
+    _own("/telemetry", TelemetryRecord, "groundstation.Telemetry"),
+    _own("/imu/raw", ImuRecord, "groundstation.ImuRaw"),
+    _own("/params", ParamsRecord, "groundstation.Params"),
+    _own("/link", LinkRecord, "groundstation.LinkStats"),
+    _vendored("/tf", "foxglove.FrameTransform"),
+    _vendored("/scene", "foxglove.SceneUpdate"),
+    _vendored("/log", "foxglove.Log"),
+    _own("/sim/truth", TruthRecord, "groundstation.SimTruth"),
+)
+"""Every topic of a session recording, registered at start in this order."""

@@ -1,0 +1,552 @@
+"""The whole-session overview: low-rate series and the session's key numbers.
+
+Review needs link health, J and parameters over a whole session in well under
+a second, but those sparse topics share chunks with the 500 Hz ones: reading
+them alone decompresses the whole file (40 s for an hour, MCAP-NOTES.md). So
+the recorder keeps them in memory as it goes and writes them at finish as one
+attachment, ``overview.json`` (media type ``application/json``), of the
+``Overview`` format below; salvage and the reader rebuild it from the
+messages when it is missing.
+
+Definitions (the numbers ``inspect`` prints):
+
+- release: the first telemetry frame of each stretch in mode ``armed``.
+- in band: ``|kf_angle_deg| < SETTLE_BAND_DEG`` (1 deg).
+- settling time of a release: from the release to the start of the last
+  in-band stretch of its window; the window runs from the release to the first
+  push, disarm, fault or the end of the recording. Settled only if that
+  stretch lasts at least ``SETTLE_HOLD_S`` (0.5 s) and the window did not end
+  in a fault ("for good": it never leaves the band again before the window
+  ends).
+- push recovery: the same, from a push event (a ``/log`` entry whose name
+  ends in ``.push``) to the start of the last in-band stretch before the
+  next push, disarm, fault or the end.
+- max tilt: the largest ``|kf_angle_deg|`` while armed.
+- J at the end: the last ``J`` of a frame while armed (J restarts at each arm).
+
+Times are station receive times (``log_time``); ``t_s`` fields are seconds
+since ``t0_ns``, the first message of the session.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Final
+
+import msgspec
+
+__all__ = [
+    "OVERVIEW_MEDIA_TYPE",
+    "OVERVIEW_NAME",
+    "SETTLE_BAND_DEG",
+    "SETTLE_HOLD_S",
+    "EventEntry",
+    "LinkSeries",
+    "Overview",
+    "OverviewBuilder",
+    "OverviewSummary",
+    "ParamChange",
+    "PushRecovery",
+    "Release",
+    "TelemetryBins",
+    "decode_overview",
+]
+
+OVERVIEW_NAME: Final = "overview.json"
+OVERVIEW_MEDIA_TYPE: Final = "application/json"
+OVERVIEW_FORMAT: Final = "groundstation.overview"
+OVERVIEW_VERSION: Final = 1
+SETTLE_BAND_DEG: Final = 1.0
+SETTLE_HOLD_S: Final = 0.5
+MAX_EVENTS: Final = 20_000
+"""Events kept in the overview; a flood beyond this is counted, not stored."""
+
+_NS: Final = 1_000_000_000
+
+
+class TelemetryBins(msgspec.Struct, kw_only=True):
+    """Telemetry decimated to one bin per ``bin_s``: min/max envelopes, last J and mode."""
+
+    t_s: list[float] = msgspec.field(default_factory=list)
+    frames: list[int] = msgspec.field(default_factory=list)
+    angle_deg_min: list[float] = msgspec.field(default_factory=list)
+    angle_deg_max: list[float] = msgspec.field(default_factory=list)
+    u_min: list[float] = msgspec.field(default_factory=list)
+    u_max: list[float] = msgspec.field(default_factory=list)
+    J_min: list[float] = msgspec.field(default_factory=list)
+    J_max: list[float] = msgspec.field(default_factory=list)
+    J_last: list[float] = msgspec.field(default_factory=list)
+    mode: list[str] = msgspec.field(default_factory=list)
+
+
+class LinkSeries(msgspec.Struct, kw_only=True):
+    """Every ``/link`` message (one a second)."""
+
+    t_s: list[float] = msgspec.field(default_factory=list)
+    connected: list[bool] = msgspec.field(default_factory=list)
+    frames: list[int] = msgspec.field(default_factory=list)
+    frames_per_s: list[float] = msgspec.field(default_factory=list)
+    lost: list[int] = msgspec.field(default_factory=list)
+    crc_errors: list[int] = msgspec.field(default_factory=list)
+    framing_errors: list[int] = msgspec.field(default_factory=list)
+    latency_ms_p50: list[float] = msgspec.field(default_factory=list)
+    latency_ms_p99: list[float] = msgspec.field(default_factory=list)
+
+
+class ParamChange(msgspec.Struct, kw_only=True):
+    """A ``/params`` message: an applied parameter set."""
+
+    t_s: float
+    hash: int
+    k1: float
+    k2: float
+    q11: float
+    q22: float
+    r: float
+    kf_q_angle: float
+    kf_q_bias: float
+    kf_r: float
+    loop_hz: int
+
+
+class EventEntry(msgspec.Struct, kw_only=True):
+    """A ``/log`` entry (level as ``foxglove.Log``: 1 debug .. 4 error)."""
+
+    t_s: float
+    level: int
+    name: str
+    message: str
+
+
+class Release(msgspec.Struct, kw_only=True):
+    """One arming (release) and whether the robot settled after it."""
+
+    t_s: float
+    settled: bool
+    settling_time_s: float | None
+    max_tilt_deg: float
+    ended: str
+    """What closed the window: ``push``, ``disarm``, ``fault`` or ``end``."""
+
+
+class PushRecovery(msgspec.Struct, kw_only=True):
+    """One push and whether the robot recovered from it."""
+
+    t_s: float
+    recovered: bool
+    recovery_time_s: float | None
+    max_tilt_deg: float
+    ended: str
+
+
+class OverviewSummary(msgspec.Struct, kw_only=True):
+    """The session's key numbers (see the module docstring for definitions)."""
+
+    telemetry_frames: int = 0
+    armed_s: float = 0.0
+    max_tilt_deg: float | None = None
+    J_end: float | None = None
+    settling_time_s: float | None = None
+    releases: list[Release] = msgspec.field(default_factory=list)
+    pushes: list[PushRecovery] = msgspec.field(default_factory=list)
+    seq_lost: int = 0
+    seq_resyncs: int = 0
+    link_lost: int | None = None
+    link_crc_errors: int | None = None
+    link_framing_errors: int | None = None
+    firmware: str | None = None
+
+
+class Overview(msgspec.Struct, kw_only=True):
+    """The ``overview.json`` attachment."""
+
+    format: str = OVERVIEW_FORMAT
+    version: int = OVERVIEW_VERSION
+    t0_ns: int = 0
+    t_end_ns: int = 0
+    bin_s: float = 1.0
+    rebuilt: bool = False
+    """True when salvage or the reader rebuilt it from the messages."""
+    telemetry: TelemetryBins = msgspec.field(default_factory=TelemetryBins)
+    link: LinkSeries = msgspec.field(default_factory=LinkSeries)
+    params: list[ParamChange] = msgspec.field(default_factory=list)
+    events: list[EventEntry] = msgspec.field(default_factory=list)
+    events_dropped: int = 0
+    summary: OverviewSummary = msgspec.field(default_factory=OverviewSummary)
+
+
+_DECODER: Final = msgspec.json.Decoder(Overview)
+
+
+def decode_overview(data: bytes) -> Overview:
+    """Parse an ``overview.json`` attachment.
+
+    Parameters
+    ----------
+    data : bytes
+        The attachment's data.
+
+    Returns
+    -------
+    Overview
+        The validated overview.
+
+    Raises
+    ------
+    msgspec.ValidationError, msgspec.DecodeError
+        When the data is not an overview of this format.
+
+    """
+    overview = _DECODER.decode(data)
+    if overview.format != OVERVIEW_FORMAT:
+        msg = f"not a groundstation overview (format {overview.format!r})"
+        raise msgspec.ValidationError(msg)
+    return overview
+
+
+class _Window:
+    """An analysis window: a release or a push, until the next push, disarm, fault or end."""
+
+    __slots__ = ("candidate_ns", "max_tilt_deg", "start_ns")
+
+    def __init__(self, start_ns: int) -> None:
+        self.start_ns = start_ns
+        self.candidate_ns: int | None = None
+        """Start of the current in-band stretch (None while out of band)."""
+        self.max_tilt_deg = 0.0
+
+    def close(self, end_ns: int, ended: str) -> tuple[bool, float | None]:
+        hold_ok = (
+            self.candidate_ns is not None
+            and ended != "fault"
+            and (end_ns - self.candidate_ns) >= SETTLE_HOLD_S * _NS
+        )
+        if not hold_ok or self.candidate_ns is None:
+            return False, None
+        return True, (self.candidate_ns - self.start_ns) / _NS
+
+
+class OverviewBuilder:
+    """Accumulates the overview while recording (or while re-reading a file).
+
+    Every method takes the station receive time ``t_ns`` (ns since the Unix
+    epoch). ``telemetry`` is on the per-frame path and kept lean.
+
+    Parameters
+    ----------
+    bin_s : float
+        Width of a telemetry bin (s).
+
+    """
+
+    def __init__(self, bin_s: float = 1.0) -> None:
+        self._bin_ns = round(bin_s * _NS)
+        self._bin_s = bin_s
+        self._t0_ns: int | None = None
+        self._t_end_ns = 0
+        self._tel = TelemetryBins()
+        self._link = LinkSeries()
+        self._params: list[ParamChange] = []
+        self._events: list[EventEntry] = []
+        self._events_dropped = 0
+        self._summary = OverviewSummary()
+        # The open telemetry bin.
+        self._bin_end_ns = -1
+        self._n = 0
+        self._a_min = self._a_max = self._u_min = self._u_max = 0.0
+        self._j_min = self._j_max = self._j_last = 0.0
+        self._mode = ""
+        # Analysis.
+        self._armed = False
+        self._armed_since_ns = 0
+        self._armed_ns = 0
+        self._last_t_ns = 0
+        self._max_tilt: float | None = None
+        self._j_end: float | None = None
+        self._release: _Window | None = None
+        self._push: _Window | None = None
+
+    def _t(self, t_ns: int) -> float:
+        if self._t0_ns is None:
+            self._t0_ns = t_ns
+        self._t_end_ns = max(self._t_end_ns, t_ns)
+        return round((t_ns - self._t0_ns) / _NS, 6)
+
+    def _close_bin(self) -> None:
+        if self._n == 0:
+            return
+        tel = self._tel
+        assert self._t0_ns is not None
+        start_ns = self._bin_end_ns - self._bin_ns
+        tel.t_s.append(round((start_ns - self._t0_ns) / _NS, 6))
+        tel.frames.append(self._n)
+        tel.angle_deg_min.append(self._a_min)
+        tel.angle_deg_max.append(self._a_max)
+        tel.u_min.append(self._u_min)
+        tel.u_max.append(self._u_max)
+        tel.J_min.append(self._j_min)
+        tel.J_max.append(self._j_max)
+        tel.J_last.append(self._j_last)
+        tel.mode.append(self._mode)
+        self._n = 0
+
+    def telemetry(  # noqa: PLR0912  (inlined min/max: this runs for every frame)
+        self, t_ns: int, angle_deg: float, u: float, j: float, mode: str
+    ) -> None:
+        """One control-loop frame."""
+        if self._t0_ns is None:
+            self._t0_ns = t_ns
+        self._t_end_ns = max(self._t_end_ns, t_ns)
+        if t_ns >= self._bin_end_ns:
+            self._close_bin()
+            k = (t_ns - self._t0_ns) // self._bin_ns
+            self._bin_end_ns = self._t0_ns + (k + 1) * self._bin_ns
+        if self._n == 0:
+            self._a_min = self._a_max = angle_deg
+            self._u_min = self._u_max = u
+            self._j_min = self._j_max = j
+        else:
+            if angle_deg < self._a_min:
+                self._a_min = angle_deg
+            elif angle_deg > self._a_max:
+                self._a_max = angle_deg
+            if u < self._u_min:
+                self._u_min = u
+            elif u > self._u_max:
+                self._u_max = u
+            if j < self._j_min:
+                self._j_min = j
+            elif j > self._j_max:
+                self._j_max = j
+        self._n += 1
+        self._j_last = j
+        self._mode = mode
+        self._summary.telemetry_frames += 1
+        armed = mode == "armed"
+        if armed != self._armed:
+            self._mode_change(t_ns, armed, mode)
+        self._last_t_ns = t_ns
+        if not armed:
+            return
+        self._j_end = j
+        tilt = -angle_deg if angle_deg < 0 else angle_deg
+        if self._max_tilt is None or tilt > self._max_tilt:
+            self._max_tilt = tilt
+        in_band = tilt < SETTLE_BAND_DEG
+        for window in (self._release, self._push):
+            if window is None:
+                continue
+            window.max_tilt_deg = max(window.max_tilt_deg, tilt)
+            if not in_band:
+                window.candidate_ns = None
+            elif window.candidate_ns is None:
+                window.candidate_ns = t_ns
+
+    def _mode_change(self, t_ns: int, armed: bool, mode: str) -> None:
+        if armed:
+            self._armed = True
+            self._armed_since_ns = t_ns
+            self._release = _Window(t_ns)
+            return
+        self._armed = False
+        self._armed_ns += self._last_t_ns - self._armed_since_ns
+        ended = "fault" if mode == "fault" else "disarm"
+        self._close_windows(self._last_t_ns, ended)
+
+    def _close_windows(self, end_ns: int, ended: str) -> None:
+        self._close_release(end_ns, ended)
+        self._close_push(end_ns, ended)
+
+    def _close_release(self, end_ns: int, ended: str) -> None:
+        window = self._release
+        if window is None:
+            return
+        self._release = None
+        settled, settling = window.close(end_ns, ended)
+        self._summary.releases.append(
+            Release(
+                t_s=self._t(window.start_ns),
+                settled=settled,
+                settling_time_s=None if settling is None else round(settling, 6),
+                max_tilt_deg=window.max_tilt_deg,
+                ended=ended,
+            )
+        )
+
+    def _close_push(self, end_ns: int, ended: str) -> None:
+        window = self._push
+        if window is None:
+            return
+        self._push = None
+        recovered, recovery = window.close(end_ns, ended)
+        self._summary.pushes.append(
+            PushRecovery(
+                t_s=self._t(window.start_ns),
+                recovered=recovered,
+                recovery_time_s=None if recovery is None else round(recovery, 6),
+                max_tilt_deg=window.max_tilt_deg,
+                ended=ended,
+            )
+        )
+
+    def push(self, t_ns: int) -> None:
+        """A push (disturbance) at ``t_ns``: closes the release window, opens a push window."""
+        self._t(t_ns)
+        if not self._armed:
+            self._summary.pushes.append(
+                PushRecovery(
+                    t_s=self._t(t_ns),
+                    recovered=False,
+                    recovery_time_s=None,
+                    max_tilt_deg=0.0,
+                    ended="not_armed",
+                )
+            )
+            return
+        self._close_release(t_ns, "push")
+        self._close_push(t_ns, "push")
+        self._push = _Window(t_ns)
+
+    def link(
+        self,
+        t_ns: int,
+        *,
+        connected: bool,
+        frames: int,
+        frames_per_s: float,
+        lost: int,
+        crc_errors: int,
+        framing_errors: int,
+        latency_ms_p50: float,
+        latency_ms_p99: float,
+    ) -> None:
+        """One ``/link`` sample."""
+        link = self._link
+        link.t_s.append(self._t(t_ns))
+        link.connected.append(connected)
+        link.frames.append(frames)
+        link.frames_per_s.append(frames_per_s)
+        link.lost.append(lost)
+        link.crc_errors.append(crc_errors)
+        link.framing_errors.append(framing_errors)
+        link.latency_ms_p50.append(latency_ms_p50)
+        link.latency_ms_p99.append(latency_ms_p99)
+        self._summary.link_lost = lost
+        self._summary.link_crc_errors = crc_errors
+        self._summary.link_framing_errors = framing_errors
+
+    def params(self, t_ns: int, record: dict[str, Any]) -> None:
+        """One ``/params`` message (the applied set), as a dict of its fields."""
+        self._params.append(
+            ParamChange(
+                t_s=self._t(t_ns),
+                hash=int(record["hash"]),
+                k1=float(record["k1"]),
+                k2=float(record["k2"]),
+                q11=float(record["q11"]),
+                q22=float(record["q22"]),
+                r=float(record["r"]),
+                kf_q_angle=float(record["kf_q_angle"]),
+                kf_q_bias=float(record["kf_q_bias"]),
+                kf_r=float(record["kf_r"]),
+                loop_hz=int(record["loop_hz"]),
+            )
+        )
+
+    def event(self, t_ns: int, level: int, name: str, message: str) -> None:
+        """One ``/log`` entry; a name ending in ``.push`` is also a push."""
+        if len(self._events) < MAX_EVENTS:
+            self._events.append(
+                EventEntry(t_s=self._t(t_ns), level=level, name=name, message=message)
+            )
+        else:
+            self._t(t_ns)
+            self._events_dropped += 1
+        if name.endswith(".push"):
+            self.push(t_ns)
+
+    def sequence(self, lost: int, resyncs: int) -> None:
+        """Frames lost and resynchronisations seen in the robot's sequence numbers (totals)."""
+        self._summary.seq_lost = lost
+        self._summary.seq_resyncs = resyncs
+
+    def firmware(self, version: str) -> None:
+        """The firmware version the robot announced (HELLO)."""
+        self._summary.firmware = version
+
+    def feed(self, topic: str, t_ns: int, data: dict[str, Any]) -> None:
+        """Rebuild from a decoded message of a recording (salvage, reader).
+
+        Parameters
+        ----------
+        topic : str
+            The message's topic; unknown topics are ignored.
+        t_ns : int
+            Its log time.
+        data : dict
+            Its decoded JSON.
+
+        """
+        if topic == "/telemetry":
+            self.telemetry(
+                t_ns,
+                float(data["kf_angle_deg"]),
+                float(data["u"]),
+                float(data["J"]),
+                str(data["mode"]),
+            )
+        elif topic == "/link":
+            self.link(
+                t_ns,
+                connected=bool(data.get("connected", True)),
+                frames=int(data["frames"]),
+                frames_per_s=float(data.get("frames_per_s", 0.0)),
+                lost=int(data["lost"]),
+                crc_errors=int(data["crc_errors"]),
+                framing_errors=int(data.get("framing_errors", 0)),
+                latency_ms_p50=float(data.get("latency_ms_p50", 0.0)),
+                latency_ms_p99=float(data["latency_ms_p99"]),
+            )
+        elif topic == "/params":
+            self.params(t_ns, data)
+        elif topic == "/log":
+            self.event(t_ns, int(data["level"]), str(data["name"]), str(data["message"]))
+
+    def build(self, *, rebuilt: bool = False) -> Overview:
+        """The overview so far (closes the open bin and analysis windows in a copy-safe way).
+
+        Parameters
+        ----------
+        rebuilt : bool
+            Mark it as rebuilt from messages rather than recorded live.
+
+        Returns
+        -------
+        Overview
+            Ready to encode with ``msgspec.json.encode``.
+
+        """
+        self._close_bin()
+        self._bin_end_ns = -1
+        end_ns = self._last_t_ns
+        if self._armed:
+            self._armed_ns += end_ns - self._armed_since_ns
+            self._armed_since_ns = end_ns
+        self._close_windows(end_ns, "end")
+        summary = self._summary
+        summary.armed_s = round(self._armed_ns / _NS, 6)
+        summary.max_tilt_deg = self._max_tilt
+        summary.J_end = self._j_end
+        first = summary.releases[0] if summary.releases else None
+        summary.settling_time_s = first.settling_time_s if first is not None else None
+        return Overview(
+            t0_ns=self._t0_ns or 0,
+            t_end_ns=self._t_end_ns,
+            bin_s=self._bin_s,
+            rebuilt=rebuilt,
+            telemetry=self._tel,
+            link=self._link,
+            params=self._params,
+            events=self._events,
+            events_dropped=self._events_dropped,
+            summary=summary,
+        )
