@@ -1,0 +1,216 @@
+"""The live page: shared view (3D, plots, status) plus per-client controls.
+
+One thread, :meth:`LiveApp._run`, sends everything the browsers see, in
+``server.atomic()`` batches at a fixed tick (30 Hz for the 3D pose, plots at
+the rate the slowest browser keeps up with, text at 4 Hz), never per
+telemetry frame. Controls are built per client in ``on_client_connect``; a
+read-only station builds none, so its clients hold no handle that could
+change anything.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from groundstation.ui.controller import Controller, Designer
+from groundstation.ui.live_model import LiveModel
+from groundstation.ui.panels import ClientPanel, KalmanPreviewer, RecorderControl
+from groundstation.ui.plots import WINDOW_S, ClientLag, LivePlots
+from groundstation.ui.rate import RateGovernor
+from groundstation.ui.robot3d import Pose, RobotScene
+from groundstation.ui.status import RecordingState, format_log, format_status
+
+logger = logging.getLogger(__name__)
+
+TICK_HZ = 30.0
+TEXT_HZ = 4.0
+
+
+@dataclass(frozen=True, slots=True)
+class AppOptions:
+    """How the page behaves."""
+
+    read_only: bool = False
+    sim: bool = False
+    title: str = "groundstation"
+
+
+class LiveApp:
+    """The live dashboard on a running viser server.
+
+    Parameters
+    ----------
+    server : viser.ViserServer
+        From :func:`groundstation.ui.server.start_server`.
+    model : LiveModel
+        Registered as a listener of the session by the caller.
+    controller : Controller or None
+        The control rules; None (or ``options.read_only``) serves no control.
+    designer : Designer, optional
+        For the optimal-cost reference beside J.
+
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        model: LiveModel,
+        controller: Controller | None,
+        *,
+        options: AppOptions = AppOptions(),
+        designer: Designer | None = None,
+        recorder: RecorderControl | None = None,
+        kalman_preview: KalmanPreviewer | None = None,
+        last_file: Callable[[], Path | None] = lambda: None,
+    ) -> None:
+        self.server = server
+        self.model = model
+        self.controller = None if options.read_only else controller
+        self.options = options
+        self._designer = designer
+        self._recorder = recorder
+        self._kalman_preview = kalman_preview
+        self._last_file = last_file
+        self._panels: dict[int, ClientPanel] = {}
+        self._panels_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.governor = RateGovernor(max_hz=25.0, min_hz=2.0)
+        self._lag = ClientLag(server)
+        self._p_cache: tuple[tuple[float, float, float], np.ndarray | None] | None = None
+        self.ticks = 0
+
+        server.gui.set_panel_label(options.title)
+        # Docked, so the 3D canvas lies between the plots and the controls.
+        server.gui.main_panel.dock_right()
+        self.scene = RobotScene(server.scene)
+        self.plots = LivePlots(server)
+        self.status_md = server.gui.add_markdown("**Mode:** starting", order=0)
+        if self.controller is None:
+            server.gui.add_markdown("_Read-only view: this station serves no controls._", order=1)
+        with server.gui.add_folder("Log", order=100, expand_by_default=False):
+            self.log_md = server.gui.add_markdown("_no events yet_")
+        server.on_client_connect(self._on_connect)
+        server.on_client_disconnect(self._on_disconnect)
+
+    # -- clients ---------------------------------------------------------------------
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        RobotScene.set_camera(client)
+        if self.controller is None:
+            return
+        panel = ClientPanel(
+            client,
+            self.controller,
+            recorder=self._recorder,
+            kalman_preview=self._kalman_preview,
+            last_file=self._last_file,
+        )
+        with self._panels_lock:
+            self._panels[client.client_id] = panel
+        logger.info("client %d connected (controls built)", client.client_id)
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._panels_lock:
+            self._panels.pop(client.client_id, None)
+
+    def panel(self, client_id: int) -> ClientPanel | None:
+        """The controls of one client (tests)."""
+        with self._panels_lock:
+            return self._panels.get(client_id)
+
+    # -- loop --------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start the update thread."""
+        self._thread = threading.Thread(target=self._run, name="ui-update", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the update thread (the caller stops the server)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        period = 1.0 / TICK_HZ
+        next_t = time.monotonic()
+        next_plot = next_t
+        next_text = next_t
+        while not self._stop.is_set():
+            now = time.monotonic()
+            try:
+                self._tick(now, plots=now >= next_plot, text=now >= next_text)
+            except Exception:  # keep the page alive; the bug is logged
+                logger.exception("UI update failed")
+            if now >= next_plot:
+                rate = self.governor.observe(now, self._lag.lag_s(now))
+                next_plot = now + 1.0 / rate
+            if now >= next_text:
+                next_text = now + 1.0 / TEXT_HZ
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < -period:  # fell behind (a slow tick): do not try to catch up
+                next_t = time.monotonic()
+                delay = 0.0
+            self._stop.wait(max(0.0, delay))
+
+    def _tick(self, now: float, *, plots: bool, text: bool) -> None:
+        if self.controller is not None:
+            self.controller.tick()
+        st = self.model.status()
+        with self.server.atomic():
+            tm = st.telemetry
+            if tm is not None:
+                truth = st.truth if self.options.sim else None
+                self.scene.update(
+                    Pose(
+                        phi_deg=tm.kf_angle_deg,
+                        x_m=st.x_m,
+                        true_phi_deg=truth.phi_deg if truth else None,
+                        true_x_m=truth.x_m if truth else None,
+                    )
+                )
+            if plots:
+                self.plots.update(self.model.window(WINDOW_S), self._j_opt(st))
+            if text:
+                rec = self._recorder.state() if self._recorder is not None else RecordingState()
+                self.status_md.content = format_status(
+                    st, rec, now_s=self.model.now_s(), sim=self.options.sim
+                )
+                self.log_md.content = format_log(st)
+                with self._panels_lock:
+                    panels = list(self._panels.values())
+                for p in panels:
+                    p.refresh()
+        self._lag.mark(now)
+        self.ticks += 1
+
+    def _j_opt(self, st: object) -> float | None:
+        """x0'Px0 for the state at the last ARM, with P of the applied weights."""
+        arm = getattr(st, "arm_state", None)
+        applied = getattr(st, "applied", None)
+        if arm is None or self._designer is None:
+            return None
+        key = (
+            (applied.q_phi, applied.q_phidot, applied.r)
+            if applied is not None
+            else (1650.0, 25.0, 3.0)
+        )
+        if self._p_cache is None or self._p_cache[0] != key:
+            pv = self._designer.lqr(*key)
+            p = np.array(pv.p_matrix) if pv.p_matrix is not None else None
+            self._p_cache = (key, p)
+        p_matrix = self._p_cache[1]
+        if p_matrix is None:
+            return None
+        x0 = np.array(arm)
+        return float(x0 @ p_matrix @ x0)

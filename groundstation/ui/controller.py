@@ -1,0 +1,535 @@
+"""What the browser's controls do, decided on the server (no viser here).
+
+Every control in the page calls one method of :class:`Controller`, from
+viser's thread pool; the session calls :meth:`Controller.on_received` from
+its thread; the UI loop calls :meth:`Controller.tick`. One lock guards the
+state, and nothing is sent to the robot without passing ``rules`` and the
+design checks: a refused value never leaves the station, and the reason is
+kept for the page to show.
+
+Parameter cycle: Apply sends the whole PARAMS set (the applied one with the
+edited fields replaced) -> *pending* until the PARAM_ACK with the same
+request id -> *applied* (the values the robot echoed) or *rejected* (the
+robot's status and field, or the station's design reason). Live mode sends
+the newest candidate at most every ``live_period_s`` and never while a set
+is still pending, so pushes wait for acks.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import msgspec
+
+from groundstation.ui import rules
+from groundstation.ui.rules import Refused
+from protocol.messages import CommandAck, ParamAck, Params
+from protocol.spec import PARAM_FIELDS, Command, CommandStatus, Mode, ParamStatus
+
+logger = logging.getLogger(__name__)
+
+ACK_TIMEOUT_S = 1.0
+
+
+class StationLink(Protocol):
+    """What the controller needs from the session to reach the robot."""
+
+    def send_params(self, params: Params) -> int:
+        """Send PARAM_SET; return its request id (acks arrive via ``on_received``)."""
+
+    def send_command(self, command: Command) -> int:
+        """Send COMMAND; return its request id."""
+
+
+class SimControls(Protocol):
+    """The simulated robot's disturbances (simulation only)."""
+
+    def push(self, rate_rad_s: float) -> None:
+        """Add ``rate_rad_s`` to phi_dot at once."""
+
+    def reset(self) -> None:
+        """Restart the simulated robot (firmware and plant)."""
+
+    def set_tilt(self, tilt_deg: float) -> None:
+        """Hold the body at ``tilt_deg`` (then release)."""
+
+
+@dataclass(frozen=True, slots=True)
+class GainPreview:
+    """A candidate gain set as the design checks see it, before anything is sent."""
+
+    q11: float | None
+    q22: float | None
+    r: float | None
+    k1: float | None
+    k2: float | None
+    poles: tuple[complex, ...]
+    stable: bool
+    settling_time_s: float | None
+    cost_x0: float | None
+    p_matrix: tuple[tuple[float, ...], ...] | None
+    reason: str | None  # why it cannot be sent, None when it can
+
+
+class Designer(Protocol):
+    """The design part as the controller uses it."""
+
+    def lqr(self, q11: float, q22: float, r: float) -> GainPreview:
+        """Design K for (Q11, Q22, R) and check it."""
+
+    def check_k(self, k1: float, k2: float) -> GainPreview:
+        """Check expert gains."""
+
+
+ParamOutcome = Literal["idle", "pending", "applied", "rejected"]
+
+
+@dataclass(frozen=True, slots=True)
+class ParamState:
+    """The parameter cycle as the page shows it."""
+
+    outcome: ParamOutcome
+    text: str
+    applied: Params | None
+    pending: Params | None
+    history_depth: int
+
+
+@dataclass(frozen=True, slots=True)
+class _Pending:
+    request_id: int
+    params: Params
+    what: str
+    t_sent_s: float
+    remember: bool = True  # False for a revert: the replaced set is not a revert target
+
+
+def _f32(x: float) -> float:
+    import struct
+
+    packed: float = struct.unpack("<f", struct.pack("<f", x))[0]
+    return packed
+
+
+def _status_name(status: int) -> str:
+    try:
+        return ParamStatus(status).name
+    except ValueError:
+        return f"status {status}"
+
+
+def _field_name(index: int) -> str:
+    return PARAM_FIELDS[index].name if 0 <= index < len(PARAM_FIELDS) else "-"
+
+
+class Controller:
+    """Server-side state and rules behind every control of the page.
+
+    Parameters
+    ----------
+    link : StationLink
+        Where PARAM_SET and COMMAND go.
+    designer : Designer
+        LQR design and gain checks.
+    sim : SimControls, optional
+        The simulated robot's disturbances; None on a real robot.
+    clock : callable
+        Monotonic seconds (tests pass a fake).
+
+    """
+
+    def __init__(
+        self,
+        link: StationLink,
+        designer: Designer,
+        *,
+        sim: SimControls | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        live_period_s: float = 0.1,
+    ) -> None:
+        self._link = link
+        self._designer = designer
+        self._sim = sim
+        self._clock = clock
+        self._lock = threading.RLock()
+        self._mode: int | None = None
+        self._applied: Params | None = None
+        self._history: list[Params] = []
+        self._pending: _Pending | None = None
+        self._outcome: ParamOutcome = "idle"
+        self._text = "no parameters from the robot yet"
+        self._commands: dict[int, tuple[Command, float]] = {}
+        self._command_text = ""
+        self._live = False
+        self._live_period_s = live_period_s
+        self._live_candidate: tuple[str, Params] | None = None
+        self._last_live_send_s = -1e9
+        self._early_param_acks: dict[int, ParamAck] = {}
+        self._sending = False
+        self._early_command_acks: dict[int, CommandAck] = {}
+        self.revision = 0  # bumped on every visible change, so the page redraws only then
+
+    @property
+    def is_sim(self) -> bool:
+        """True when the simulated robot's disturbances are available."""
+        return self._sim is not None
+
+    # -- listener side (session thread) ---------------------------------------------
+
+    def on_received(self, t_ns: int, received: object) -> None:
+        """Acks and the mode, from the session (``received`` has ``.message``)."""
+        msg = getattr(received, "message", None)
+        with self._lock:
+            if isinstance(msg, ParamAck):
+                self._on_param_ack(msg)
+            elif isinstance(msg, CommandAck):
+                self._on_command_ack(msg)
+            elif msg is not None and hasattr(msg, "mode") and hasattr(msg, "kf_angle_deg"):
+                self._mode = int(msg.mode)
+
+    def on_event(self, t_ns: int, event: object) -> None:
+        """Not needed by the controller."""
+
+    def on_link_stats(self, t_ns: int, stats: object) -> None:
+        """Not needed by the controller."""
+
+    def on_truth(self, t_ns: int, truth: object) -> None:
+        """Not needed by the controller."""
+
+    def _on_param_ack(self, ack: ParamAck) -> None:
+        pending = self._pending
+        if pending is not None and ack.request_id == pending.request_id:
+            self._pending = None
+            if ack.status == ParamStatus.OK:
+                if pending.remember:
+                    self._set_applied(ack.params)
+                else:
+                    self._applied = ack.params
+                p = ack.params
+                self._outcome = "applied"
+                self._text = (
+                    f"{pending.what} applied: robot echoed K1 = {p.k_phi:.4f}, "
+                    f"K2 = {p.k_phidot:.4f}, Q_angle = {p.kf_q_angle:g}, Q_bias = "
+                    f"{p.kf_q_bias:g}, R_measure = {p.kf_r:g}"
+                )
+            else:
+                self._applied = ack.params
+                self._outcome = "rejected"
+                self._text = (
+                    f"{pending.what} rejected by the robot: {_status_name(ack.status)} "
+                    f"(field {_field_name(ack.field)})"
+                )
+        elif self._sending:
+            # The answer overtook the return of send_params (same thread, or a
+            # fast robot): handled in _send once the request id is known.
+            self._early_param_acks[ack.request_id] = ack
+        elif ack.status == ParamStatus.OK and ack.params != self._applied:
+            # An answer to someone else's request (session re-push, PARAM_GET).
+            self._set_applied(ack.params)
+            if self._pending is None:
+                self._outcome = "applied"
+                self._text = "parameters read from the robot"
+        self.revision += 1
+
+    def _set_applied(self, params: Params) -> None:
+        if self._applied is not None and params != self._applied:
+            self._history.append(self._applied)
+            del self._history[:-20]
+        self._applied = params
+
+    def _on_command_ack(self, ack: CommandAck) -> None:
+        sent = self._commands.pop(ack.request_id, None)
+        if sent is None:
+            self._early_command_acks[ack.request_id] = ack
+            while len(self._early_command_acks) > 16:
+                del self._early_command_acks[next(iter(self._early_command_acks))]
+        name = sent[0].name if sent else f"command {ack.command}"
+        try:
+            status = CommandStatus(ack.status).name
+        except ValueError:
+            status = f"status {ack.status}"
+        self._mode = ack.mode
+        mode = Mode(ack.mode).name if ack.mode in Mode._value2member_map_ else str(ack.mode)
+        ok = ack.status == CommandStatus.OK
+        self._command_text = f"{name}: {'OK' if ok else 'refused by the robot: ' + status}"
+        self._command_text += f" (mode {mode})"
+        self.revision += 1
+
+    # -- reading ----------------------------------------------------------------------
+
+    def param_state(self) -> ParamState:
+        """The parameter cycle for display."""
+        with self._lock:
+            return ParamState(
+                self._outcome,
+                self._text,
+                self._applied,
+                self._pending.params if self._pending else None,
+                len(self._history),
+            )
+
+    @property
+    def command_text(self) -> str:
+        """The last command's outcome."""
+        with self._lock:
+            return self._command_text
+
+    @property
+    def live(self) -> bool:
+        """Live tuning on/off."""
+        return self._live
+
+    @property
+    def mode(self) -> int | None:
+        """The robot's last reported mode."""
+        return self._mode
+
+    # -- design previews (no side effects) -------------------------------------------
+
+    def preview_lqr(self, q11: object, q22: object, r: object) -> GainPreview:
+        """Check the widget values and design K; the reason says what is wrong."""
+        try:
+            a, b, c = rules.Q11.check(q11), rules.Q22.check(q22), rules.R.check(r)
+        except Refused as exc:
+            return GainPreview(None, None, None, None, None, (), False, None, None, None, str(exc))
+        return self._designer.lqr(a, b, c)
+
+    def preview_k(self, k1: object, k2: object) -> GainPreview:
+        """Check expert gains."""
+        try:
+            a, b = rules.K1.check(k1), rules.K2.check(k2)
+        except Refused as exc:
+            return GainPreview(None, None, None, None, None, (), False, None, None, None, str(exc))
+        return self._designer.check_k(a, b)
+
+    # -- parameter actions -----------------------------------------------------------
+
+    def _base(self) -> Params:
+        return self._applied if self._applied is not None else Params.defaults()
+
+    def _candidate_lqr(self, q11: object, q22: object, r: object) -> Params:
+        preview = self.preview_lqr(q11, q22, r)
+        if preview.reason is not None:
+            raise Refused(preview.reason)
+        assert preview.k1 is not None and preview.k2 is not None
+        assert preview.q11 is not None and preview.q22 is not None and preview.r is not None
+        return replace_params(
+            self._base(),
+            q_phi=preview.q11,
+            q_phidot=preview.q22,
+            r=preview.r,
+            k_phi=preview.k1,
+            k_phidot=preview.k2,
+        )
+
+    def apply_lqr(self, q11: object, q22: object, r: object) -> str:
+        """Apply the design (Q11, Q22, R) -> K; returns what happened (one line)."""
+        with self._lock:
+            try:
+                params = self._candidate_lqr(q11, q22, r)
+            except Refused as exc:
+                return self._reject(f"station refused: {exc}")
+            return self._send(params, "LQR design")
+
+    def apply_k(self, k1: object, k2: object) -> str:
+        """Apply expert gains K1, K2 (checked for stability first)."""
+        with self._lock:
+            preview = self.preview_k(k1, k2)
+            if preview.reason is not None:
+                return self._reject(f"station refused: {preview.reason}")
+            assert preview.k1 is not None and preview.k2 is not None
+            params = replace_params(self._base(), k_phi=preview.k1, k_phidot=preview.k2)
+            return self._send(params, "K entry")
+
+    def apply_kalman(self, q_angle: object, q_bias: object, r_measure: object) -> str:
+        """Apply the Kalman tuning."""
+        with self._lock:
+            try:
+                a = rules.KF_Q_ANGLE.check(q_angle)
+                b = rules.KF_Q_BIAS.check(q_bias)
+                c = rules.KF_R.check(r_measure)
+            except Refused as exc:
+                return self._reject(f"station refused: {exc}")
+            params = replace_params(self._base(), kf_q_angle=a, kf_q_bias=b, kf_r=c)
+            return self._send(params, "Kalman tuning")
+
+    def revert(self) -> str:
+        """Send the set that was applied before the last change."""
+        with self._lock:
+            if not self._history:
+                return self._reject("nothing to revert to: no earlier applied set")
+            previous = self._history.pop()
+            text = self._send(previous, "revert", remember=False)
+            if self._pending is None:  # not sent: keep it for the next try
+                self._history.append(previous)
+            return text
+
+    def set_live(self, on: object) -> None:
+        """Live tuning: the newest candidate is sent as the acks allow."""
+        with self._lock:
+            self._live = on is True
+            self._live_candidate = None
+            self.revision += 1
+
+    def live_lqr(self, q11: object, q22: object, r: object) -> None:
+        """A slider moved in live mode: remember the candidate for the next push."""
+        with self._lock:
+            if not self._live:
+                return
+            try:
+                self._live_candidate = ("live LQR", self._candidate_lqr(q11, q22, r))
+            except Refused as exc:
+                self._live_candidate = None
+                self._reject(f"station refused: {exc}")
+
+    def tick(self) -> None:
+        """Timeouts and live pushes (called by the UI loop, ~30 Hz)."""
+        with self._lock:
+            now = self._clock()
+            p = self._pending
+            if p is not None and now - p.t_sent_s > ACK_TIMEOUT_S:
+                self._pending = None
+                self._outcome = "rejected"
+                self._text = f"{p.what}: no PARAM_ACK within {ACK_TIMEOUT_S:.0f} s (link down?)"
+                self.revision += 1
+            for rid, (cmd, t_sent) in list(self._commands.items()):
+                if now - t_sent > ACK_TIMEOUT_S:
+                    del self._commands[rid]
+                    self._command_text = f"{cmd.name}: no COMMAND_ACK within {ACK_TIMEOUT_S:.0f} s"
+                    self.revision += 1
+            cand = self._live_candidate
+            if (
+                self._live
+                and cand is not None
+                and self._pending is None
+                and now - self._last_live_send_s >= self._live_period_s
+            ):
+                self._live_candidate = None
+                if cand[1] != self._applied:
+                    self._last_live_send_s = now
+                    self._send(cand[1], cand[0])
+
+    def _send(self, params: Params, what: str, *, remember: bool = True) -> str:
+        if self._pending is not None:
+            return self._reject(
+                f"{what}: the previous set (request {self._pending.request_id}) is still "
+                "waiting for its ack"
+            )
+        self._early_param_acks.clear()
+        self._sending = True
+        try:
+            rid = self._link.send_params(params)
+        except Exception as exc:  # the link's own error: a line, never a traceback
+            logger.warning("sending parameters failed: %s", exc)
+            return self._reject(f"{what}: not sent: {exc}")
+        finally:
+            self._sending = False
+        self._pending = _Pending(rid, params, what, self._clock(), remember)
+        self._outcome = "pending"
+        self._text = (
+            f"{what} pending (request {rid}): K1 = {params.k_phi:.4f}, K2 = {params.k_phidot:.4f}"
+        )
+        self.revision += 1
+        early = self._early_param_acks.pop(rid, None)
+        if early is not None:
+            self._on_param_ack(early)
+        return self._text
+
+    def _reject(self, reason: str) -> str:
+        self._outcome = "rejected"
+        self._text = reason
+        self.revision += 1
+        return reason
+
+    # -- commands --------------------------------------------------------------------
+
+    def command(self, command: Command) -> str:
+        """Send a command if the robot's mode allows it; returns the outcome line."""
+        with self._lock:
+            try:
+                rules.check_command(command, self._mode)
+                if command == Command.SAVE_PARAMS and self._pending is not None:
+                    msg = "SAVE refused: a parameter set is still pending"
+                    raise Refused(msg)
+            except Refused as exc:
+                self._command_text = f"station refused: {exc}"
+                self.revision += 1
+                return self._command_text
+            try:
+                rid = self._link.send_command(command)
+            except Exception as exc:
+                logger.warning("sending %s failed: %s", command.name, exc)
+                self._command_text = f"{command.name}: not sent: {exc}"
+                self.revision += 1
+                return self._command_text
+            self._commands[rid] = (command, self._clock())
+            self._command_text = f"{command.name} sent (request {rid}), waiting for the ack"
+            self.revision += 1
+            early = self._early_command_acks.pop(rid, None)
+            if early is not None:
+                self._on_command_ack(early)
+            return self._command_text
+
+    # -- simulation --------------------------------------------------------------------
+
+    def sim_push(self, rate_rad_s: object) -> str:
+        """Push the simulated robot (an instant change of phi_dot)."""
+        return self._sim_action("push", rules.PUSH_RAD_S, rate_rad_s)
+
+    def sim_tilt(self, tilt_deg: object) -> str:
+        """Set the simulated robot's tilt."""
+        return self._sim_action("set tilt", rules.TILT_DEG, tilt_deg)
+
+    def sim_reset(self) -> str:
+        """Restart the simulated robot."""
+        return self._sim_action("reset", None, None)
+
+    def _sim_action(self, what: str, rng: rules.Range | None, value: object) -> str:
+        with self._lock:
+            sim = self._sim
+            if sim is None:
+                self._command_text = f"station refused: {what} exists only in simulation"
+                self.revision += 1
+                return self._command_text
+            try:
+                v = rng.check(value) if rng is not None else 0.0
+            except Refused as exc:
+                self._command_text = f"station refused: {exc}"
+                self.revision += 1
+                return self._command_text
+        try:
+            if what == "push":
+                sim.push(v)
+            elif what == "set tilt":
+                sim.set_tilt(v)
+            else:
+                sim.reset()
+        except Exception as exc:
+            logger.warning("simulation %s failed: %s", what, exc)
+            text = f"simulation {what} failed: {exc}"
+        else:
+            text = f"simulation: {what}" + (f" {v:g}" if rng is not None else "") + " done"
+        with self._lock:
+            self._command_text = text
+            self.revision += 1
+        return text
+
+
+def replace_params(base: Params, **fields: float) -> Params:
+    """``base`` with ``fields`` replaced, f32 values rounded as the wire rounds them."""
+    rounded = {k: _f32(v) if isinstance(v, float) else v for k, v in fields.items()}
+    return msgspec.structs.replace(base, **rounded)
+
+
+def params_close(a: Params, b: Params, rel: float = 1e-6) -> bool:
+    """Equal up to f32 rounding (the robot echoes f32 values)."""
+    for x, y in zip(msgspec.structs.astuple(a), msgspec.structs.astuple(b), strict=True):
+        if not math.isclose(float(x), float(y), rel_tol=rel, abs_tol=1e-9):
+            return False
+    return True

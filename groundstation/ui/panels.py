@@ -1,0 +1,338 @@
+"""The per-client controls: tuning, Kalman, robot commands, simulation, recording.
+
+Built with ``client.gui`` for each browser that connects (and never for a
+read-only station), so a client only ever holds handles to controls it was
+given: viser routes a GUI message only to the sending client's own handles
+(and to shared ``server.gui`` inputs, of which the station has none).
+
+Every callback passes the value it got to the :class:`Controller`, which
+decides; widget ``min``/``max`` are only what the user sees. A refused value
+snaps the widget back and the reason is shown next to it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
+
+import viser
+
+from groundstation.ui import rules
+from groundstation.ui.controller import Controller, GainPreview
+from groundstation.ui.rules import Refused
+from groundstation.ui.status import RecordingState
+from protocol.messages import Params
+from protocol.spec import Command
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+logger = logging.getLogger(__name__)
+
+
+class RecorderControl(Protocol):
+    """Start/stop recording and the last file, as the record panel needs it."""
+
+    def start(self) -> Path:
+        """Start a new recording; return its path."""
+
+    def stop(self) -> Path | None:
+        """Finish the current recording; return the finished file."""
+
+    def state(self) -> RecordingState:
+        """File, size and duration of the current recording."""
+
+
+class KalmanPreviewer(Protocol):
+    """Runs a candidate Kalman tuning over the last seconds of raw data."""
+
+    def __call__(self, q_angle: float, q_bias: float, r_measure: float, seconds: float) -> str:
+        """A one-paragraph markdown summary of the candidate vs the robot's filter."""
+
+
+def format_preview(p: GainPreview) -> str:
+    """K, poles and stability of a candidate, as markdown."""
+    if p.reason is not None:
+        return f"**Refused:** {p.reason}"
+    poles = ", ".join(_pole(z) for z in p.poles)
+    text = f"**K1** = {p.k1:.4f}, **K2** = {p.k2:.4f}  \n**poles:** {poles}  \n"
+    text += "**stable**" if p.stable else "**UNSTABLE**"
+    if p.settling_time_s is not None:
+        text += f", settles in ~{p.settling_time_s:.2f} s"
+    if p.cost_x0 is not None:
+        text += f", x0'Px0 = {p.cost_x0:.3f} (5 deg)"
+    return text
+
+
+def _pole(z: complex) -> str:
+    if abs(z.imag) < 1e-9:
+        return f"{z.real:.2f}"
+    return f"{z.real:.2f}{z.imag:+.2f}j"
+
+
+@dataclass(slots=True)
+class _Guarded:
+    """A numeric widget whose value is enforced on the server."""
+
+    handle: Any
+    rng: rules.Range
+    good: float
+
+
+class ClientPanel:
+    """All controls of one browser tab."""
+
+    def __init__(
+        self,
+        client: viser.ClientHandle,
+        controller: Controller,
+        *,
+        recorder: RecorderControl | None,
+        kalman_preview: KalmanPreviewer | None,
+        last_file: Callable[[], Path | None],
+    ) -> None:
+        self._client = client
+        self._c = controller
+        self._recorder = recorder
+        self._kalman_preview = kalman_preview
+        self._last_file = last_file
+        self._shown: dict[int, str] = {}
+        gui = client.gui
+        applied = controller.param_state().applied or Params.defaults()
+        self._tabs = gui.add_tab_group(order=10)
+        self._build_tune(applied)
+        self._build_kalman(applied)
+        self._build_robot()
+        self._build_record()
+        self._wire()
+        self._update_preview()
+        self._update_k_preview()
+
+    def _build_tune(self, applied: Params) -> None:
+        gui = self._client.gui
+        with self._tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+            self.q11 = self._slider(rules.Q11, applied.q_phi)
+            self.q22 = self._slider(rules.Q22, applied.q_phidot)
+            self.r = self._slider(rules.R, applied.r)
+            self.preview = gui.add_markdown("")
+            self.live = gui.add_checkbox("Live (10 Hz, waits for acks)", False)
+            self.apply = gui.add_button("Apply", color="green", icon=viser.Icon.SEND)
+            self.revert = gui.add_button("Revert", icon=viser.Icon.ARROW_BACK_UP)
+            self.save = gui.add_button("Save to EEPROM", icon=viser.Icon.DEVICE_FLOPPY)
+            self.param_text = gui.add_markdown("")
+            self.notice = gui.add_markdown("")
+            with gui.add_folder("Expert: K1, K2", expand_by_default=False):
+                self.k1 = self._number(rules.K1, applied.k_phi)
+                self.k2 = self._number(rules.K2, applied.k_phidot)
+                self.k_preview = gui.add_markdown("")
+                self.apply_k = gui.add_button("Apply K", color="orange")
+
+    def _build_kalman(self, applied: Params) -> None:
+        gui = self._client.gui
+        with self._tabs.add_tab("Kalman", viser.Icon.WAVE_SINE):
+            self.kf_q_angle = self._number(rules.KF_Q_ANGLE, applied.kf_q_angle)
+            self.kf_q_bias = self._number(rules.KF_Q_BIAS, applied.kf_q_bias)
+            self.kf_r = self._number(rules.KF_R, applied.kf_r)
+            self.kf_window = self._number(rules.PREVIEW_S, 5.0)
+            self.kf_preview_button = gui.add_button("Preview on the last seconds")
+            self.kf_preview = gui.add_markdown("_press Preview_")
+            self.apply_kf = gui.add_button("Apply Kalman", color="green")
+            self.kf_text = gui.add_markdown("")
+
+    def _build_robot(self) -> None:
+        gui = self._client.gui
+        controller = self._c
+        with self._tabs.add_tab("Robot", viser.Icon.ROBOT):
+            self.arm = gui.add_button("Arm", color="red", icon=viser.Icon.PLAYER_PLAY)
+            self.disarm = gui.add_button("Disarm", icon=viser.Icon.PLAYER_STOP)
+            self.calibrate = gui.add_button("Calibrate", icon=viser.Icon.TARGET)
+            self.reset_j = gui.add_button("Reset J", icon=viser.Icon.REFRESH)
+            self.command_text = gui.add_markdown("")
+            if controller.is_sim:
+                with gui.add_folder("Simulation"):
+                    self.push_size = self._slider(rules.PUSH_RAD_S, 1.0, label="Push (rad/s)")
+                    self.push = gui.add_button("Push", icon=viser.Icon.HAND_STOP)
+                    self.tilt = self._slider(rules.TILT_DEG, 5.0, label="Tilt (deg)")
+                    self.set_tilt = gui.add_button("Set tilt")
+                    self.sim_reset = gui.add_button("Reset simulation")
+
+    def _build_record(self) -> None:
+        gui = self._client.gui
+        with self._tabs.add_tab("Record", viser.Icon.PLAYER_RECORD):
+            self.rec_start = gui.add_button("Start recording", color="red")
+            self.rec_stop = gui.add_button("Stop recording")
+            self.download = gui.add_button("Download last file", icon=viser.Icon.DOWNLOAD)
+            self.rec_text = gui.add_markdown("")
+
+    # -- widgets ----------------------------------------------------------------------
+
+    def _slider(self, rng: rules.Range, value: float, *, label: str | None = None) -> _Guarded:
+        v = rng.clamp(value)
+        h = self._client.gui.add_slider(
+            label or rng.label, min=rng.lo, max=rng.hi, step=rng.step, initial_value=v
+        )
+        return _Guarded(h, rng, v)
+
+    def _number(self, rng: rules.Range, value: float) -> _Guarded:
+        v = rng.clamp(value)
+        h = self._client.gui.add_number(rng.label, v, min=rng.lo, max=rng.hi, step=rng.step)
+        return _Guarded(h, rng, v)
+
+    def _on_value(self, g: _Guarded, then: Callable[[], None]) -> None:
+        def callback(event: viser.GuiEvent[Any]) -> None:
+            if event.client is None:  # our own write-back: no feedback loop
+                return
+            try:
+                g.good = g.rng.check(g.handle.value)
+            except Refused as exc:
+                bad = g.handle.value
+                g.handle.value = g.good  # snap back; the reason stays visible
+                self.notice.content = f"**Refused:** {exc}"
+                logger.info("refused %r for %s from client %s", bad, g.rng.label, event.client_id)
+                return
+            self.notice.content = ""
+            then()
+
+        g.handle.on_update(callback)
+
+    def _button(self, handle: Any, action: Callable[[], object]) -> None:
+        def callback(event: viser.GuiEvent[Any]) -> None:
+            try:
+                action()
+            except Exception:  # a bug must not kill viser's worker; it is logged
+                logger.exception("UI action failed")
+
+        handle.on_click(callback)
+
+    def _wire(self) -> None:
+        c = self._c
+        for g in (self.q11, self.q22, self.r):
+            self._on_value(g, self._design_changed)
+        for g in (self.k1, self.k2):
+            self._on_value(g, self._update_k_preview)
+        for g in (self.kf_q_angle, self.kf_q_bias, self.kf_r, self.kf_window):
+            self._on_value(g, lambda: None)
+        self.live.on_update(lambda e: c.set_live(self.live.value) if e.client is not None else None)
+        self._button(self.apply, lambda: c.apply_lqr(*self._lqr_values()))
+        self._button(self.revert, self._revert)
+        self._button(self.save, lambda: c.command(Command.SAVE_PARAMS))
+        self._button(self.apply_k, lambda: c.apply_k(self.k1.good, self.k2.good))
+        self._button(
+            self.apply_kf,
+            lambda: self._set_kf_text(
+                c.apply_kalman(self.kf_q_angle.good, self.kf_q_bias.good, self.kf_r.good)
+            ),
+        )
+        self._button(self.kf_preview_button, self._run_kalman_preview)
+        self._button(self.arm, lambda: c.command(Command.ARM))
+        self._button(self.disarm, lambda: c.command(Command.DISARM))
+        self._button(self.calibrate, lambda: c.command(Command.CALIBRATE))
+        self._button(self.reset_j, lambda: c.command(Command.RESET_J))
+        if c.is_sim:
+            self._button(self.push, lambda: c.sim_push(self.push_size.good))
+            self._button(self.set_tilt, lambda: c.sim_tilt(self.tilt.good))
+            self._button(self.sim_reset, c.sim_reset)
+        self._button(self.rec_start, self._rec_start)
+        self._button(self.rec_stop, self._rec_stop)
+        self._button(self.download, self._download)
+
+    # -- actions ----------------------------------------------------------------------
+
+    def _lqr_values(self) -> tuple[float, float, float]:
+        return (self.q11.good, self.q22.good, self.r.good)
+
+    def _design_changed(self) -> None:
+        self._update_preview()
+        self._c.live_lqr(*self._lqr_values())
+
+    def _update_preview(self) -> None:
+        self.preview.content = format_preview(self._c.preview_lqr(*self._lqr_values()))
+
+    def _update_k_preview(self) -> None:
+        self.k_preview.content = format_preview(self._c.preview_k(self.k1.good, self.k2.good))
+
+    def _revert(self) -> None:
+        self._c.revert()
+
+    def _set_kf_text(self, text: str) -> None:
+        self.kf_text.content = text
+
+    def _run_kalman_preview(self) -> None:
+        if self._kalman_preview is None:
+            self.kf_preview.content = "_Kalman preview is not available_"
+            return
+        self.kf_preview.content = "_running..._"
+        self.kf_preview.content = self._kalman_preview(
+            self.kf_q_angle.good, self.kf_q_bias.good, self.kf_r.good, self.kf_window.good
+        )
+
+    def _rec_start(self) -> None:
+        if self._recorder is None:
+            self.rec_text.content = "**Refused:** recording is not available"
+            return
+        try:
+            path = self._recorder.start()
+        except Exception as exc:
+            self.rec_text.content = f"**Recording failed:** {exc}"
+            return
+        self.rec_text.content = f"recording to `{path}`"
+
+    def _rec_stop(self) -> None:
+        if self._recorder is None:
+            return
+        path = self._recorder.stop()
+        self.rec_text.content = f"finished `{path}`" if path else "not recording"
+
+    def _download(self) -> None:
+        path = self._last_file()
+        if path is None:
+            self.rec_text.content = "**Refused:** no finished recording yet"
+            return
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            self.rec_text.content = f"**Cannot read** `{path}`: {exc.strerror}"
+            return
+        self._client.send_file_download(path.name, data, save_immediately=True)
+        self.rec_text.content = f"sent `{path.name}` ({len(data) / 1e6:.2f} MB)"
+
+    # -- refresh (UI loop) -----------------------------------------------------------
+
+    def _show(self, handle: Any, text: str) -> None:
+        key = id(handle)
+        if self._shown.get(key) != text:
+            self._shown[key] = text
+            handle.content = text
+
+    def refresh(self) -> None:
+        """Show the controller's shared state (call inside ``server.atomic()``)."""
+        st = self._c.param_state()
+        badge = {"idle": "", "pending": "**PENDING** ", "applied": "**APPLIED** "}.get(
+            st.outcome, "**REJECTED** "
+        )
+        text = badge + st.text
+        if st.applied is not None:
+            a = st.applied
+            text += (
+                f"  \n_robot now:_ K1 = {a.k_phi:.4f}, K2 = {a.k_phidot:.4f}, Q11 = {a.q_phi:g}, "
+                f"Q22 = {a.q_phidot:g}, R = {a.r:g}"
+            )
+        self._show(self.param_text, text)
+        self._show(self.kf_text, text if st.outcome != "idle" else "")
+        self._show(self.command_text, self._c.command_text)
+        if self._recorder is not None:
+            rs = self._recorder.state()
+            if rs.path is not None:
+                rec = f"recording `{rs.path}`: {rs.size_bytes / 1e6:.2f} MB, {rs.duration_s:.0f} s"
+            else:
+                rec = f"not recording; last file `{rs.last_file}`" if rs.last_file else ""
+            if rec:
+                self._show(self.rec_text, rec)
+
+
+def finite_or(value: float, default: float) -> float:
+    """``value`` when finite, else ``default``."""
+    return value if math.isfinite(value) else default

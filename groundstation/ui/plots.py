@@ -1,0 +1,159 @@
+"""The live plots: 10 s rolling uPlot charts, decimated to their pixel width.
+
+Four charts in one panel of known width, so "no more points than pixels" is
+a number, not a guess: tilt (accelerometer, Kalman, and the truth in
+simulation), gyro rate and estimated bias, the input u, and J(t) with the
+optimal cost x0'Px0 from the arming state for reference. Each chart is
+created once and updated in place by assigning ``.data``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+import viser.uplot
+
+from groundstation.ui.decimate import minmax_envelope
+from groundstation.ui.live_model import FloatArray, Window
+
+WINDOW_S = 10.0
+PANEL_WIDTH_PX = 460
+# uPlot's y axis and padding take about 60 px of the panel's width.
+MAX_POINTS = PANEL_WIDTH_PX - 60
+
+_COLORS = {
+    "acc": "#e69f00",
+    "kf": "#0072b2",
+    "truth": "#999999",
+    "gyro": "#009e73",
+    "bias": "#d55e00",
+    "u": "#cc79a7",
+    "J": "#0072b2",
+    "Jopt": "#999999",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class _Chart:
+    key: str
+    title: str
+    unit: str
+    labels: tuple[str, ...]
+    colors: tuple[str, ...]
+
+
+CHARTS = (
+    _Chart("tilt", "Tilt", "deg", ("accel", "Kalman", "true"), ("acc", "kf", "truth")),
+    _Chart("gyro", "Gyro rate and bias", "deg/s", ("gyro", "bias"), ("gyro", "bias")),
+    _Chart("u", "Input u", "N", ("u",), ("u",)),
+    _Chart("J", "Cost J", "-", ("J", "x0'Px0"), ("J", "Jopt")),
+)
+
+
+class LivePlots:
+    """The shared plot panel (``server.gui``: every client sees the same charts)."""
+
+    def __init__(self, server: viser.ViserServer) -> None:
+        self._panel = server.gui.add_panel()
+        self._handles: dict[str, viser.GuiUplotHandle] = {}
+        self.updates = 0
+        empty = np.zeros(2)
+        with self._panel.add_tab("Plots", viser.Icon.CHART_LINE):
+            for chart in CHARTS:
+                series: list[viser.uplot.Series] = [{"label": "t (s)"}]
+                series += [
+                    {"label": lab, "stroke": _COLORS[c], "width": 1.25, "spanGaps": False}
+                    for lab, c in zip(chart.labels, chart.colors, strict=True)
+                ]
+                self._handles[chart.key] = server.gui.add_uplot(
+                    data=(np.array([-WINDOW_S, 0.0]), *([empty] * len(chart.labels))),
+                    series=tuple(series),
+                    title=f"{chart.title} ({chart.unit})",
+                    scales={
+                        "x": {"time": False, "auto": False, "range": (-WINDOW_S, 0.0)},
+                        "y": {"auto": True},
+                    },
+                    legend={"show": True, "live": False},
+                    height=150,
+                )
+        self._panel.dock_left()
+        self._panel.set_width(PANEL_WIDTH_PX)
+
+    @property
+    def handles(self) -> dict[str, viser.GuiUplotHandle]:
+        """The chart handles by key (``tilt``, ``gyro``, ``u``, ``J``)."""
+        return self._handles
+
+    def update(self, window: Window, j_opt: float | None) -> None:
+        """Send the last 10 s, decimated (call inside ``server.atomic()``)."""
+        if window.size < 2:
+            return
+        t = window.col("t_s")
+        x = t - t[-1]
+        truth = _resample(window.truth_t_s, window.truth_phi_deg, t)
+        j_ref = np.full_like(t, np.nan if j_opt is None else j_opt)
+        series: dict[str, tuple[FloatArray, ...]] = {
+            "tilt": (window.col("acc_angle_deg"), window.col("kf_angle_deg"), truth),
+            "gyro": (window.col("gyro_rate_dps"), window.col("kf_bias_dps")),
+            "u": (window.col("u"),),
+            "J": (window.col("J"), j_ref),
+        }
+        for key, ys in series.items():
+            d = minmax_envelope(x, ys, MAX_POINTS, first_index=window.first_index)
+            self._handles[key].data = d.as_uplot()
+        self.updates += 1
+
+
+def _resample(t_src: FloatArray, y_src: FloatArray, t: FloatArray) -> FloatArray:
+    """``y_src`` at the times ``t`` (NaN outside the source's span: no truth, no line)."""
+    if t_src.size < 2:
+        return np.full_like(t, np.nan)
+    order = np.argsort(t_src, kind="stable")
+    ts, ys = t_src[order], y_src[order]
+    out = np.interp(t, ts, ys)
+    out[(t < ts[0]) | (t > ts[-1] + 0.05)] = np.nan
+    return out
+
+
+LagProbe = Callable[[], float]
+
+
+class ClientLag:
+    """How far behind the slowest connected browser is, in seconds.
+
+    Reads viser's per-connection consumption cursors (a private attribute of
+    viser 1.1.1's broadcast buffer); if the attribute is missing in another
+    version, the lag reads 0 and the rate simply stays at its maximum.
+    """
+
+    def __init__(self, server: viser.ViserServer) -> None:
+        self._buffer = getattr(getattr(server, "_websock_server", None), "_broadcast_buffer", None)
+        self._marks: list[tuple[int, float]] = []
+
+    def mark(self, t_s: float) -> None:
+        """Note that everything queued so far was queued at ``t_s`` (after a batch)."""
+        buf = self._buffer
+        if buf is None:
+            return
+        self._marks.append((int(buf.message_counter) - 1, t_s))
+        if len(self._marks) > 256:
+            del self._marks[:128]
+
+    def lag_s(self, t_s: float) -> float:
+        """Age of the oldest marked batch that some client has not taken yet."""
+        buf = self._buffer
+        if buf is None or not self._marks:
+            return 0.0
+        cursors = dict(getattr(buf, "generator_cursors", {}))
+        if not cursors:
+            return 0.0
+        slowest = min(cursors.values())
+        # Drop marks every client has passed.
+        while self._marks and self._marks[0][0] <= slowest:
+            self._marks.pop(0)
+        if not self._marks:
+            return 0.0
+        return max(0.0, t_s - self._marks[0][1])

@@ -1,0 +1,160 @@
+"""The 3D view: the robot at the paper's dimensions, a ghost at the true pose, the ground.
+
+Scene conventions (viser): Z up, quaternions ``wxyz``, children posed
+relative to their parent (``/robot/body`` under ``/robot``). Robot
+conventions (hardware contract): x forward, phi > 0 leans the top *backward*
+(toward -x), wheels positive when rolling forward.
+
+Camera follow without fighting the user's orbit: the robot stays at the
+origin and the ground moves under it by -x (the grid modulo its section size,
+a start line exactly), so every client's camera "follows" at zero cost and a
+user who orbits keeps their view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import viser
+
+# Paper Table 1: L = 0.113 m (body), l = L/2 the centre of mass above the axle.
+BODY_HEIGHT_M = 0.113
+BODY_DEPTH_M = 0.045  # not in the paper: a plausible chassis plate stack
+BODY_WIDTH_M = 0.13
+WHEEL_RADIUS_M = 0.0325  # protocol default wheel_radius_m (65 mm wheels)
+WHEEL_WIDTH_M = 0.026
+IMU_HEIGHT_M = 0.08  # sim default l_imu_m
+GRID_SECTION_M = 0.25
+
+# A cylinder's axis is its local +Z; the wheel axle is along Y.
+_AXLE_WXYZ = (math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0)
+
+
+def pitch_wxyz(angle_rad: float) -> tuple[float, float, float, float]:
+    """Rotation about +Y by ``angle_rad`` (takes +Z toward +X)."""
+    return (math.cos(angle_rad / 2), 0.0, math.sin(angle_rad / 2), 0.0)
+
+
+def body_wxyz(phi_deg: float) -> tuple[float, float, float, float]:
+    """The body's orientation for a tilt phi (positive = top backward, toward -x)."""
+    return pitch_wxyz(-math.radians(phi_deg))
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """What the scene shows at one instant."""
+
+    phi_deg: float
+    x_m: float
+    true_phi_deg: float | None = None
+    true_x_m: float | None = None
+
+
+class RobotScene:
+    """The shared 3D scene (``server.scene``: every client sees the same robot)."""
+
+    def __init__(self, scene: viser.SceneApi, *, wheel_radius_m: float = WHEEL_RADIUS_M) -> None:
+        self._scene = scene
+        self._wheel_radius_m = wheel_radius_m
+        scene.set_up_direction("+z")
+        self._grid = scene.add_grid(
+            "/ground/grid",
+            width=4.0,
+            height=4.0,
+            plane="xy",
+            cell_size=0.05,
+            section_size=GRID_SECTION_M,
+            cell_color=(210, 210, 210),
+            section_color=(150, 150, 150),
+        )
+        self._start_line = scene.add_box(
+            "/ground/start",
+            color=(220, 60, 60),
+            dimensions=(0.006, 0.5, 0.001),
+            cast_shadow=False,
+        )
+        self._robot = self._build("/robot", color=(40, 90, 170), opacity=None)
+        self._ghost = self._build("/ghost", color=(150, 150, 150), opacity=0.35)
+        self._ghost.root.visible = False
+        self._last: Pose | None = None
+
+    @dataclass(slots=True)
+    class _Parts:
+        root: viser.FrameHandle
+        body: viser.FrameHandle
+        wheels: tuple[viser.FrameHandle, viser.FrameHandle]
+
+    def _build(self, name: str, *, color: tuple[int, int, int], opacity: float | None) -> _Parts:
+        s = self._scene
+        r = self._wheel_radius_m
+        root = s.add_frame(name, show_axes=False, position=(0.0, 0.0, r))
+        body = s.add_frame(f"{name}/body", show_axes=False)
+        s.add_box(
+            f"{name}/body/shell",
+            color=color,
+            dimensions=(BODY_DEPTH_M, BODY_WIDTH_M, BODY_HEIGHT_M),
+            position=(0.0, 0.0, BODY_HEIGHT_M / 2),
+            opacity=opacity,
+        )
+        s.add_box(
+            f"{name}/body/imu",
+            color=(230, 170, 30),
+            dimensions=(0.02, 0.016, 0.004),
+            position=(BODY_DEPTH_M / 2 + 0.002, 0.0, IMU_HEIGHT_M),
+            opacity=opacity,
+        )
+        wheels = []
+        for side, y in (("left", 1.0), ("right", -1.0)):
+            wheel = s.add_frame(
+                f"{name}/wheel_{side}",
+                show_axes=False,
+                position=(0.0, y * (BODY_WIDTH_M + WHEEL_WIDTH_M) / 2 * 1.05, 0.0),
+            )
+            s.add_cylinder(
+                f"{name}/wheel_{side}/tire",
+                radius=r,
+                height=WHEEL_WIDTH_M,
+                color=(30, 30, 30),
+                wxyz=_AXLE_WXYZ,
+                opacity=opacity,
+            )
+            # A spoke so that wheel rotation (travel) is visible.
+            s.add_box(
+                f"{name}/wheel_{side}/spoke",
+                color=(240, 240, 240),
+                dimensions=(0.006, WHEEL_WIDTH_M * 1.05, r * 1.9),
+                opacity=opacity,
+            )
+            wheels.append(wheel)
+        return RobotScene._Parts(root, body, (wheels[0], wheels[1]))
+
+    def _pose_parts(self, parts: _Parts, phi_deg: float, x_m: float, offset_m: float) -> None:
+        parts.body.wxyz = body_wxyz(phi_deg)
+        spin = pitch_wxyz(x_m / self._wheel_radius_m)
+        for wheel in parts.wheels:
+            wheel.wxyz = spin
+        parts.root.position = (offset_m, 0.0, self._wheel_radius_m)
+
+    def update(self, pose: Pose) -> None:
+        """Pose everything (call inside ``server.atomic()``)."""
+        if pose == self._last:
+            return
+        self._last = pose
+        self._pose_parts(self._robot, pose.phi_deg, pose.x_m, 0.0)
+        # The world moves by -x under a robot that stays at the origin.
+        self._grid.position = (-math.fmod(pose.x_m, GRID_SECTION_M), 0.0, 0.0)
+        self._start_line.position = (-pose.x_m, 0.0, 0.0)
+        if pose.true_phi_deg is None:
+            self._ghost.root.visible = False
+            return
+        self._ghost.root.visible = True
+        true_x = pose.true_x_m if pose.true_x_m is not None else pose.x_m
+        self._pose_parts(self._ghost, pose.true_phi_deg, true_x, true_x - pose.x_m)
+
+    @staticmethod
+    def set_camera(client: viser.ClientHandle) -> None:
+        """A three-quarter view from the front-left, looking at the body's centre."""
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+        client.camera.position = (0.55, 0.5, 0.3)
+        client.camera.look_at = (0.0, 0.0, 0.07)

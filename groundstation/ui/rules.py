@@ -1,0 +1,104 @@
+"""Server-side rules for every value and command that comes from a browser.
+
+Viser's ``min``/``max``/``disabled`` only change how a widget looks: a client
+can send any number for any widget it has (VISER-NOTES.md). So every value is
+checked here, on the server, before it can change anything: finite, inside
+the range the widget shows, inside the protocol's bounds. Pure functions, no
+viser, so the rules are unit-tested without a browser.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+from protocol.spec import PARAM_FIELDS, Command, Mode
+
+_BOUNDS: Final = {p.name: (float(p.min), float(p.max)) for p in PARAM_FIELDS}
+
+
+class Refused(ValueError):
+    """A value or command the station does not pass on; ``str()`` is the visible reason."""
+
+
+@dataclass(frozen=True, slots=True)
+class Range:
+    """The range a widget shows, enforced on the server too.
+
+    ``param`` names the protocol field whose bounds also apply (the tighter wins).
+    """
+
+    label: str
+    lo: float
+    hi: float
+    step: float
+    param: str | None = None
+
+    def check(self, value: object) -> float:
+        """``value`` as a float, or :class:`Refused` with a one-line reason."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            msg = f"{self.label}: {value!r} is not a number"
+            raise Refused(msg)
+        v = float(value)
+        if not math.isfinite(v):
+            msg = f"{self.label}: {v} is not finite"
+            raise Refused(msg)
+        lo, hi = self.lo, self.hi
+        if self.param is not None:
+            p_lo, p_hi = _BOUNDS[self.param]
+            lo, hi = max(lo, p_lo), min(hi, p_hi)
+        if not lo <= v <= hi:
+            msg = f"{self.label} = {v:g} is outside {lo:g}..{hi:g}"
+            raise Refused(msg)
+        return v
+
+    def clamp(self, value: float) -> float:
+        """The nearest value inside the range (for display of out-of-range state)."""
+        return min(self.hi, max(self.lo, value))
+
+
+# The tuning widgets' ranges: around the paper's designs, within the protocol bounds.
+Q11 = Range("Q11", 0.0, 10000.0, 10.0, "q_phi")
+Q22 = Range("Q22", 0.0, 500.0, 1.0, "q_phidot")
+R = Range("R", 0.01, 100.0, 0.01, "r")
+K1 = Range("K1", 0.0, 500.0, 0.01, "k_phi")
+K2 = Range("K2", 0.0, 100.0, 0.01, "k_phidot")
+KF_Q_ANGLE = Range("Q_angle", 1e-6, 10.0, 1e-4, "kf_q_angle")
+KF_Q_BIAS = Range("Q_bias", 1e-6, 10.0, 1e-4, "kf_q_bias")
+KF_R = Range("R_measure", 1e-4, 1000.0, 0.01, "kf_r")
+PUSH_RAD_S = Range("Push", -5.0, 5.0, 0.1)
+TILT_DEG = Range("Tilt", -30.0, 30.0, 0.5)
+PREVIEW_S = Range("Preview window", 1.0, 30.0, 1.0)
+
+
+def check_command(command: Command, mode: int | None) -> None:
+    """Refuse a command the robot's mode does not allow (the firmware checks again).
+
+    Rules: nothing but DISARM in FAULT; ARM only from READY; CALIBRATE not while
+    ARMED; every command needs a robot that has reported its mode.
+    """
+    if mode is None:
+        msg = f"{command.name}: no telemetry from the robot yet"
+        raise Refused(msg)
+    if command == Command.DISARM:
+        return
+    if mode == Mode.FAULT:
+        msg = f"{command.name} refused in FAULT: disarm first"
+        raise Refused(msg)
+    if command == Command.ARM and mode != Mode.READY:
+        msg = f"ARM needs READY (robot is {_mode(mode)}); calibrate first"
+        raise Refused(msg)
+    if command == Command.CALIBRATE and mode in (Mode.ARMED, Mode.CALIBRATING):
+        msg = f"CALIBRATE refused while {_mode(mode)}"
+        raise Refused(msg)
+    if command == Command.SAVE_PARAMS and mode == Mode.ARMED:
+        msg = "SAVE to EEPROM refused while ARMED (EEPROM writes stall the loop)"
+        raise Refused(msg)
+
+
+def _mode(mode: int) -> str:
+    try:
+        return Mode(mode).name
+    except ValueError:
+        return f"mode {mode}"

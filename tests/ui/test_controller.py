@@ -1,0 +1,158 @@
+import math
+
+import pytest
+
+from groundstation.ui import rules
+from groundstation.ui.controller import Controller
+from groundstation.ui.design_adapter import StationDesigner
+from groundstation.ui.rules import Refused
+from protocol.spec import Command, Mode
+from tests.ui.fakes import FakeRobot
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def make(sim: bool = True, ack: bool = True):
+    robot = FakeRobot()
+    robot.ack_params = ack
+    clock = Clock()
+    c = Controller(robot, StationDesigner(), sim=robot if sim else None, clock=clock)
+    robot.listeners.append(c)
+    robot.step(1)  # the controller learns the mode from telemetry
+    return robot, c, clock
+
+
+def test_apply_sends_the_designed_gains_and_shows_what_the_robot_echoed():
+    robot, c, _ = make()
+    c.apply_lqr(1650.0, 25.0, 1.0)
+    sent = robot.sent_params[-1]
+    # Paper Table 2, first row: K = (46.5885, 6.2051).
+    assert sent.k_phi == pytest.approx(46.5885, abs=1e-3)
+    assert sent.k_phidot == pytest.approx(6.2051, abs=1e-3)
+    assert (sent.q_phi, sent.q_phidot, sent.r) == (1650.0, 25.0, 1.0)
+    st = c.param_state()
+    assert st.outcome == "applied"
+    assert st.applied == sent
+    assert "46.588" in st.text
+
+
+@pytest.mark.parametrize(
+    ("q11", "q22", "r", "reason"),
+    [
+        (float("nan"), 25.0, 3.0, "not finite"),
+        (99999.0, 25.0, 3.0, "outside"),
+        (-1.0, 25.0, 3.0, "outside"),
+        (1650.0, 25.0, 0.0, "outside"),
+        ("1650", 25.0, 3.0, "not a number"),
+        (True, 25.0, 3.0, "not a number"),
+    ],
+)
+def test_bad_weights_never_leave_the_station(q11, q22, r, reason):
+    robot, c, _ = make()
+    text = c.apply_lqr(q11, q22, r)
+    assert reason in text
+    assert robot.sent_params == []
+    assert c.param_state().outcome == "rejected"
+
+
+def test_unstable_expert_gains_are_refused_with_the_design_reason():
+    robot, c, _ = make()
+    text = c.apply_k(1.0, 1.0)
+    assert "not asymptotically stable" in text
+    assert robot.sent_params == []
+    c.apply_k(29.7, 4.1)
+    assert robot.sent_params[-1].k_phi == pytest.approx(29.7, rel=1e-6)
+
+
+def test_pending_until_ack_then_timeout_when_the_robot_does_not_answer():
+    robot, c, clock = make(ack=False)
+    c.apply_kalman(0.002, 0.003, 1.5)
+    assert c.param_state().outcome == "pending"
+    # A second set is refused while the first waits for its ack.
+    assert "still waiting" in c.apply_kalman(0.004, 0.003, 1.5)
+    assert len(robot.sent_params) == 1
+    clock.t = 1.5
+    c.tick()
+    st = c.param_state()
+    assert st.outcome == "rejected"
+    assert "no PARAM_ACK" in st.text
+
+
+def test_revert_goes_back_to_the_set_before_the_last_change():
+    robot, c, _ = make()
+    c.apply_lqr(1650.0, 25.0, 3.0)
+    first = c.param_state().applied
+    c.apply_lqr(1700.0, 30.0, 1.0)
+    assert c.param_state().applied != first
+    c.revert()
+    assert c.param_state().applied == first
+    assert robot.sent_params[-1] == first
+
+
+def test_live_mode_is_rate_limited_and_waits_for_acks():
+    robot, c, clock = make(ack=False)
+    c.set_live(True)
+    c.live_lqr(1650.0, 25.0, 2.0)
+    c.tick()
+    assert len(robot.sent_params) == 1
+    # More slider moves while the first is unacked: nothing sent, newest kept.
+    for q11 in (1700.0, 1750.0, 1800.0):
+        c.live_lqr(q11, 25.0, 2.0)
+        clock.t += 0.05
+        c.tick()
+    assert len(robot.sent_params) == 1
+    # The ack arrives: the newest candidate goes out at the next allowed tick.
+    robot.ack_params = True
+    sent = robot.sent_params[-1]
+    from protocol.messages import ParamAck
+
+    robot._emit(ParamAck(1, 0, 0xFF, sent, 0))
+    clock.t += 0.2
+    c.tick()
+    assert len(robot.sent_params) == 2
+    assert robot.sent_params[-1].q_phi == 1800.0
+
+
+def test_command_rules_are_enforced_on_the_server():
+    robot, c, _ = make()
+    robot.mode = Mode.DISARMED
+    robot.step(1)
+    assert "ARM needs READY" in c.command(Command.ARM)
+    assert robot.sent_commands == []
+    robot.mode = Mode.FAULT
+    robot.step(1)
+    assert "refused in FAULT" in c.command(Command.CALIBRATE)
+    assert "refused in FAULT" in c.command(Command.RESET_J)
+    c.command(Command.DISARM)
+    assert robot.sent_commands == [Command.DISARM]
+    assert "DISARM: OK" in c.command_text
+    c.command(Command.CALIBRATE)
+    c.command(Command.ARM)
+    assert robot.sent_commands[-1] == Command.ARM
+    assert robot.mode == Mode.ARMED
+    assert "ARM: OK" in c.command_text
+
+
+def test_sim_actions_are_checked_and_only_exist_in_simulation():
+    robot, c, _ = make()
+    assert "outside" in c.sim_push(50.0)
+    assert "not finite" in c.sim_push(math.inf)
+    before = robot.phi_dot_dps
+    c.sim_push(1.0)
+    assert robot.phi_dot_dps == pytest.approx(before + math.degrees(1.0))
+    _, real, _ = make(sim=False)
+    assert "only in simulation" in real.sim_push(1.0)
+
+
+def test_ranges_take_the_tighter_of_widget_and_protocol_bounds():
+    assert rules.R.check(0.01) == 0.01
+    with pytest.raises(Refused, match="outside"):
+        rules.K2.check(100.5)
+    with pytest.raises(Refused, match="not finite"):
+        rules.Q22.check(float("-inf"))
