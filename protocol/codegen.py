@@ -16,7 +16,6 @@ macros, which the AVR compiler keeps in flash.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
 from enum import IntEnum
@@ -24,6 +23,7 @@ from pathlib import Path
 from typing import Final
 
 from protocol import spec
+from protocol.codegen_vectors import vectors_header
 from protocol.spec import MESSAGES, PARAM_FIELDS, Field, MessageSpec, WireType
 
 __all__ = ["generate", "main", "outputs"]
@@ -373,49 +373,6 @@ def _source() -> str:
     return "\n".join(out) + "\n"
 
 
-def _c_string(data: bytes) -> str:
-    return '"' + "".join(f"\\x{b:02x}" for b in data) + '"'
-
-
-def _vectors_header() -> str:
-    """The golden vectors as C data, for the host tests (``protocol/c/tests``)."""
-    out: list[str] = [_BANNER]
-    out.append("#ifndef PROTO_VECTORS_GEN_H\n#define PROTO_VECTORS_GEN_H\n")
-    out.append('#include "proto_gen.h"\n')
-    out.append("typedef struct {")
-    out.append("    const char *name;")
-    out.append("    uint8_t msg_id;")
-    out.append("    uint16_t seq;")
-    out.append("    const char *payload; /* expected payload bytes */")
-    out.append("    size_t payload_len;")
-    out.append("    const char *frame;   /* expected wire frame, COBS + 0x00 */")
-    out.append("    size_t frame_len;")
-    out.append("    uint32_t params_hash; /* for PARAMS-carrying messages, else 0 */")
-    out.append("} proto_vector_t;\n")
-    vectors = _load_vectors()
-    out.append("static const proto_vector_t proto_vectors[] = {")
-    for v in vectors:
-        payload = bytes.fromhex(str(v["payload_hex"]))
-        frame = bytes.fromhex(str(v["frame_hex"]))
-        out.append(
-            f'    {{"{v["name"]}", 0x{int(str(v["msg_id"])):02X}u, {int(str(v["seq"]))}u, '
-            f"{_c_string(payload)}, {len(payload)}u, {_c_string(frame)}, {len(frame)}u, "
-            f"0x{int(str(v.get('params_hash', 0))):08X}UL}},"
-        )
-    out.append("};")
-    out.append(f"#define PROTO_VECTOR_COUNT {len(vectors)}u\n")
-    out.append("#endif /* PROTO_VECTORS_GEN_H */")
-    return "\n".join(out) + "\n"
-
-
-def _load_vectors() -> list[dict[str, object]]:
-    vectors: list[dict[str, object]] = []
-    for path in sorted(VECTORS_DIR.glob("*.json")):
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        vectors.extend(doc["vectors"])
-    return vectors
-
-
 def outputs() -> dict[Path, Callable[[], str]]:
     """Every generated file and the function that produces its text.
 
@@ -430,7 +387,7 @@ def outputs() -> dict[Path, Callable[[], str]]:
         C_DIR / "proto_gen.c": _source,
     }
     if any(VECTORS_DIR.glob("*.json")):
-        files[C_DIR / "tests" / "vectors_gen.h"] = _vectors_header
+        files[C_DIR / "tests" / "vectors_gen.h"] = lambda: vectors_header(VECTORS_DIR, _BANNER)
     return files
 
 

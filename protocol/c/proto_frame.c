@@ -61,6 +61,14 @@ static void cobs_put(cobs_writer_t *w, uint8_t byte) {
     if (w->failed) {
         return;
     }
+    if (w->code == 0xFFu) {
+        /* A full block (254 data bytes) ends without an implicit zero. Closed only when
+         * more input follows, so an input ending here gets no extra 0x01 block. */
+        cobs_close_block(w);
+        if (w->failed) {
+            return;
+        }
+    }
     if (byte == 0u) {
         cobs_close_block(w);
         return;
@@ -71,13 +79,9 @@ static void cobs_put(cobs_writer_t *w, uint8_t byte) {
     }
     w->dst[w->pos++] = byte;
     w->code++;
-    if (w->code == 0xFFu) {
-        cobs_close_block(w);
-    }
 }
 
-/* Returns the encoded length, or 0 on overflow. The last block's code byte is written;
- * a block opened by a 0xFF code and left empty is the standard COBS trailer. */
+/* Returns the encoded length, or 0 on overflow; writes the last block's code byte. */
 static size_t cobs_end(cobs_writer_t *w) {
     if (w->failed) {
         return 0;
