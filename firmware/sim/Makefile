@@ -26,7 +26,8 @@ AVR_CC     := avr-gcc
 AVR_CFLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu99 -Wall -Wextra -Werror \
               -I/usr/include/simavr/avr
 AVR_LDFLAGS := -Wl,--undefined=_mmcu,--section-start=.mmcu=0x910000
-TEST_ELFS := $(BUILD)/tests/twi_probe.elf $(BUILD)/tests/uart_flood.elf
+TEST_ELFS := $(BUILD)/tests/twi_probe.elf $(BUILD)/tests/twi_probe_100k.elf \
+             $(BUILD)/tests/uart_flood.elf
 
 all: $(BUILD)/robot-sim $(TEST_ELFS)
 
@@ -44,6 +45,11 @@ $(BUILD)/robot-sim: $(OBJS) $(LIBSIMAVR)
 $(BUILD)/tests/%.elf: tests/%.c
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) $(AVR_LDFLAGS) -o $@ $<
+
+# The same probe at 100 kHz (TWBR = 72): the bus time must scale with TWBR.
+$(BUILD)/tests/twi_probe_100k.elf: tests/twi_probe.c
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_CFLAGS) -DPROBE_TWBR=72 $(AVR_LDFLAGS) -o $@ $<
 
 check: all
 	$(BUILD)/robot-sim --selftest $(BUILD)/tests/twi_probe.elf

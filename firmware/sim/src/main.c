@@ -155,10 +155,19 @@ static void pace(sim_t *s)
 	}
 }
 
+/* Accelerations now: zero while a hand holds the body still. */
+static void accel_now(const sim_t *s, double *x_ddot, double *phi_ddot)
+{
+	*x_ddot = s->held ? 0.0 : s->plant.x_ddot_mps2;
+	*phi_ddot = s->held ? 0.0 : s->plant.phi_ddot_rps2;
+}
+
 static void sample_sensors(sim_t *s)
 {
 	double duty = 0.5 * (fabs(s->motors.duty_left) + fabs(s->motors.duty_right));
-	imu_sample(&s->imu, &s->plant.p, &s->plant.s, s->plant.x_ddot_mps2, s->plant.phi_ddot_rps2,
+	double xdd, pdd;
+	accel_now(s, &xdd, &pdd);
+	imu_sample(&s->imu, &s->plant.p, &s->plant.s, xdd, pdd,
 			duty, 1.0 / s->o.plant_hz, s->mpu.regs[MPU_REG_CONFIG],
 			s->mpu.regs[MPU_REG_GYRO_CONFIG], s->mpu.regs[MPU_REG_ACCEL_CONFIG]);
 	mpu6050_set_sample(&s->mpu, s->imu.raw);
@@ -168,13 +177,13 @@ static void emit_truth(sim_t *s)
 {
 	char line[320];
 	const plant_state_t *st = &s->plant.s;
+	double xdd, pdd;
+	accel_now(s, &xdd, &pdd);
 	snprintf(line, sizeof(line),
 		"{\"type\":\"truth\",\"t\":%.6f,\"phi\":%.7g,\"phi_dot\":%.7g,\"x\":%.7g,"
 		"\"x_dot\":%.7g,\"x_ddot\":%.7g,\"u\":%.5g,\"acc_deg\":%.6g,\"held\":%d,\"fallen\":%d}",
-		sim_time_s(s), st->phi_rad, st->phi_dot_rps, st->x_m, st->x_dot_mps,
-		s->plant.x_ddot_mps2, s->force_n,
-		imu_true_acc_angle_deg(&s->imu, &s->plant.p, st, s->plant.x_ddot_mps2,
-			s->plant.phi_ddot_rps2),
+		sim_time_s(s), st->phi_rad, st->phi_dot_rps, st->x_m, st->x_dot_mps, xdd, s->force_n,
+		imu_true_acc_angle_deg(&s->imu, &s->plant.p, st, xdd, pdd),
 		s->held, s->plant.fallen);
 	control_stream(&s->ctl, line);
 }
@@ -200,6 +209,12 @@ static void hold_at(sim_t *s, double tilt_deg)
 }
 
 static void handle(void *ctx, int id, char *line);
+
+static void poll_control(void *ctx)
+{
+	sim_t *s = (sim_t *)ctx;
+	control_poll(&s->ctl, handle, s);
+}
 
 static void service(sim_t *s)
 {
@@ -501,6 +516,8 @@ int main(int argc, char **argv)
 		}
 	}
 	s->ctl.listen_fd = -1;
+	s->pty.idle = poll_control;
+	s->pty.idle_ctx = s;
 	if (s->o.control_path && control_open(&s->ctl, s->o.control_path) != 0) {
 		fprintf(stderr, "robot-sim: cannot listen on %s: %s\n", s->o.control_path,
 			strerror(errno));
@@ -550,8 +567,16 @@ int main(int argc, char **argv)
 	if (s->o.selftest) {
 		char twi[400];
 		twi_monitor_format(&s->twi, &s->twi.last_burst, twi, sizeof(twi));
-		int ok = s->twi.bursts > 0 && twi_monitor_is_expected_burst(&s->twi.last_burst);
-		printf("{\"type\":\"selftest\",\"ok\":%d,%s}\n", ok, twi);
+		/* 17 bytes of 9 bits (SLA+W, register, SLA+R, 14 data) at the SCL
+		 * period the firmware set, plus at most 25 % of firmware overhead. */
+		unsigned twbr = s->avr->data[0xB8], twps = s->avr->data[0xB9] & 3;
+		unsigned long bit = 16ul + 2ul * twbr * (1ul << (2 * twps));
+		unsigned long bus = 17ul * 9ul * bit;
+		unsigned long long cyc = s->twi.last_burst.end_cycle - s->twi.last_burst.start_cycle;
+		int ok = s->twi.bursts > 0 && twi_monitor_is_expected_burst(&s->twi.last_burst)
+			&& cyc >= bus && cyc <= bus + bus / 4;
+		printf("{\"type\":\"selftest\",\"ok\":%d,\"twbr\":%u,\"twps\":%u,\"bus_cycles\":%lu,%s}\n",
+			ok, twbr, twps, bus, twi);
 		if (!ok)
 			rc = 1;
 	}

@@ -4,6 +4,7 @@
 #include <math.h>
 #include <stdlib.h>
 
+#include "avr_extint.h"
 #include "avr_ioport.h"
 
 /* ATmega328P data-space addresses. */
@@ -93,6 +94,13 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 	m->wheel_radius_m = wheel_radius_m;
 	m->duty_left = m->duty_right = 0.0;
 	m->offset = 0.0;
+	/* PD2/PD3 are also INT0/INT1. simavr 1.6 polls a low INT pin every
+	 * cycle for the (default) low-level trigger, even with the interrupt
+	 * masked, and starts a new poller at each falling edge: a 5x slow-down
+	 * with encoders toggling. Level triggering then acts as a falling edge;
+	 * the firmware uses pin-change interrupts on these pins. */
+	avr_extint_set_strict_lvl_trig(avr, 0, 0);
+	avr_extint_set_strict_lvl_trig(avr, 1, 0);
 	struct {
 		char port;
 		int pin;

@@ -84,10 +84,12 @@ int pty_bridge_init(struct avr_t *avr, pty_bridge_t *b, char uart)
 	}
 	close(s);
 
-	/* The UART prints its output as text lines by default: turn that off. */
+	/* The UART prints its output as text lines by default, and usleeps
+	 * when the firmware reads an empty receiver (POLL_SLEEP): a wall-clock
+	 * delay inside simulated time. Both off; pacing is the harness's job. */
 	uint32_t flags = 0;
 	avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS(uart), &flags);
-	flags &= ~AVR_UART_FLAG_STDIO;
+	flags &= ~(uint32_t)(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP);
 	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS(uart), &flags);
 
 	b->uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(uart), UART_IRQ_INPUT);
@@ -177,6 +179,8 @@ void pty_bridge_service(pty_bridge_t *b, volatile int *stop)
 			drop_all(b);
 			break;
 		}
+		if (b->idle)
+			b->idle(b->idle_ctx);
 	}
 	b->stall_ns += now_ns() - t0;
 }

@@ -39,6 +39,8 @@ typedef struct pty_bridge_t {
 	int attached;
 	uint64_t bytes_out, bytes_written, bytes_dropped, bytes_in, overflows;
 	uint64_t stalls, stall_ns;
+	void (*idle)(void *ctx);      /* called while stalled (the scenario socket) */
+	void *idle_ctx;
 } pty_bridge_t;
 
 /* Open the pty and hook UART `uart` ('0'); returns 0 or -1 (errno set). */

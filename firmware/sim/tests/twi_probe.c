@@ -7,8 +7,11 @@
  *   W <who_am_i hex> err=<n>                   after configuring the MPU6050
  *   P <status codes hex...> cyc=<n> err=<n>    polled 14-byte burst read from 0x3B
  *   I <status codes hex...> cyc=<n> err=<n>    the same, TWI-interrupt driven
- *   D <t_ms> <ax> <ay> <az> <temp> <gx> <gy> <gz>   every 2 ms (Timer2 CTC, 500 Hz)
+ *   D <t_ms> <ax> <ay> <az> <temp> <gx> <gy> <gz>   every 2 ms (Timer2 CTC, 500 Hz);
+ *     t_ms counts Timer2 ticks from reset, so it is simulated time.
+ * TWBR = PROBE_TWBR (default 12: 400 kHz; twi_probe_100k.elf: 72).
  * cyc = CPU cycles from the START request to the STOP (Timer1 at clk/1).
+ * The W, P and I lines repeat every 250 ms (for a reader attached late).
  * Reads "M <signed duty -255..255>\n" on UART0 and drives both L298 channels
  * (OCR0A/OCR0B + direction pins) as the hardware contract says.
  */
@@ -23,6 +26,9 @@ AVR_MCU(F_CPU, "atmega328p");
 
 #define MPU 0x68
 #define TW_WAIT_MAX 20000u
+#ifndef PROBE_TWBR
+#define PROBE_TWBR 12 /* 400 kHz */
+#endif
 
 static int uart_putchar(char c, FILE *f)
 {
@@ -52,6 +58,12 @@ ISR(USART_RX_vect)
 }
 
 static uint8_t codes[32], n_codes, err;
+static volatile uint32_t ticks; /* Timer2 compare matches since reset: 2 ms each */
+
+ISR(TIMER2_COMPA_vect)
+{
+	ticks++;
+}
 
 static uint8_t tw_wait(void)
 {
@@ -199,9 +211,10 @@ int main(void)
 	TCCR2A = (1 << WGM21);
 	TCCR2B = (1 << CS22) | (1 << CS21); /* clk/256 */
 	OCR2A = 124;                        /* 500 Hz */
+	TIMSK2 = (1 << OCIE2A);
 
 	TWSR = 0;
-	TWBR = 12; /* 400 kHz */
+	TWBR = PROBE_TWBR;
 	sei();
 
 	err = 0;
@@ -216,6 +229,8 @@ int main(void)
 	printf("W %02x err=%u\n", who, err);
 
 	uint8_t buf[14];
+	uint32_t t_ms2 = 0; /* the last tick served */
+again:
 	err = 0;
 	n_codes = 0;
 	uint16_t t0 = TCNT1;
@@ -240,12 +255,19 @@ int main(void)
 		err |= 1;
 	print_codes('I', (uint16_t)(t1 - t0));
 
-	uint32_t t_ms2 = 0; /* 2 ms ticks */
 	for (;;) {
-		while (!(TIFR2 & (1 << OCF2A)))
-			;
-		TIFR2 = (1 << OCF2A);
-		t_ms2++;
+		/* Repeat the W/P/I report every 250 ms for a reader that attached late. */
+		if (t_ms2 % 125 == 124) {
+			printf("W %02x err=0\n", who);
+			goto again;
+		}
+		uint32_t now;
+		do {
+			cli();
+			now = ticks;
+			sei();
+		} while (now == t_ms2);
+		t_ms2 = now;
 		err = 0;
 		n_codes = 0;
 		mpu_read(0x3B, buf, 14);

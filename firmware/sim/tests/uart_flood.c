@@ -3,7 +3,7 @@
  *
  * Sends 38-byte frames back to back, interrupt-driven from UDRE (as the
  * real firmware's TX does): "F" + 8 hex digits of a frame counter + 28
- * filler bytes + "\n". The first byte received switches to echo mode:
+ * filler bytes ('a' + counter mod 16) + "\n". The first byte received switches to echo mode:
  * from then on every received byte (including that one) is sent back and
  * nothing else.
  */
@@ -21,14 +21,37 @@ static volatile uint8_t echo;
 static volatile uint8_t ring[64];
 static volatile uint8_t r_head, r_tail;
 
+/* Next frame: increment the 8 ASCII hex digits in place (no 32-bit shifts:
+ * the UDRE ISR must stay short enough to keep the line saturated). */
 static void make_frame(uint32_t n)
 {
-	static const char hex[] = "0123456789abcdef";
+	uint8_t i = 8;
+	for (;;) {
+		uint8_t c = frame[i];
+		if (c == '9') {
+			frame[i] = 'a';
+			break;
+		}
+		if (c != 'f') {
+			frame[i] = (uint8_t)(c + 1);
+			break;
+		}
+		frame[i] = '0';
+		if (--i == 0)
+			break;
+	}
+	uint8_t f = (uint8_t)('a' + (n & 15));
+	for (i = 9; i < 37; i++)
+		frame[i] = f;
+}
+
+static void first_frame(void)
+{
 	frame[0] = 'F';
-	for (uint8_t i = 0; i < 8; i++)
-		frame[1 + i] = (uint8_t)hex[(n >> (28 - 4 * i)) & 15];
+	for (uint8_t i = 1; i < 9; i++)
+		frame[i] = '0';
 	for (uint8_t i = 9; i < 37; i++)
-		frame[i] = (uint8_t)('a' + (uint8_t)(n + i) % 26);
+		frame[i] = 'a';
 	frame[37] = '\n';
 }
 
@@ -67,7 +90,7 @@ int main(void)
 	UCSR0A = (1 << U2X0);
 	UBRR0 = 1;
 	UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
-	make_frame(0);
+	first_frame();
 	UCSR0B = (1 << TXEN0) | (1 << RXEN0) | (1 << RXCIE0) | (1 << UDRIE0);
 	sei();
 	for (;;)

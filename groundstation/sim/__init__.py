@@ -1,0 +1,35 @@
+"""The simulated robot: the real firmware ELF in simavr, on a serial port.
+
+``SimulatedRobot`` starts ``firmware/sim/build/robot-sim`` (building it if
+needed) with a firmware ELF, exposes the UART as a pty path that pyserial
+opens exactly like ``/dev/ttyUSB0``, and talks to the harness's scenario
+socket: hold/release, push, reset, tilt, noise, IMU unplug, and the
+ground-truth stream (``groundstation.listener.SimTruth``).
+See ``firmware/sim/README.md`` for the harness and its socket protocol.
+"""
+
+from groundstation.sim._harness import (
+    DEFAULT_ELF as DEFAULT_ELF,
+)
+from groundstation.sim._harness import (
+    HARNESS as HARNESS,
+)
+from groundstation.sim._harness import (
+    ensure_firmware as ensure_firmware,
+)
+from groundstation.sim._harness import (
+    ensure_harness as ensure_harness,
+)
+from groundstation.sim._robot import SimConfig as SimConfig
+from groundstation.sim._robot import SimulatedRobot as SimulatedRobot
+from groundstation.sim._robot import TruthSample as TruthSample
+
+__all__ = [
+    "DEFAULT_ELF",
+    "HARNESS",
+    "SimConfig",
+    "SimulatedRobot",
+    "TruthSample",
+    "ensure_firmware",
+    "ensure_harness",
+]

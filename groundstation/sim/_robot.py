@@ -1,0 +1,538 @@
+"""``SimulatedRobot``: one robot-sim process, its pty and its scenario socket."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import logging
+import queue
+import shutil
+import socket
+import subprocess
+import tempfile
+import threading
+import time
+import weakref
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, Self
+
+from groundstation.errors import SimError
+from groundstation.listener import SimTruth
+from groundstation.sim._harness import ensure_firmware, ensure_harness
+
+__all__ = ["SimConfig", "SimulatedRobot", "TruthSample"]
+
+_log = logging.getLogger(__name__)
+
+_RAD_TO_DEG = 57.29577951308232
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """Options of one simulated robot (robot-sim's command line; see its ``--help``).
+
+    Attributes
+    ----------
+    seed
+        Noise seed: equal seeds give equal runs.
+    tilt_deg
+        Initial tilt, positive = leaning backward (toward -x).
+    hold
+        Hold the body at ``tilt_deg`` until the firmware drives the motors (it armed).
+    speed
+        Simulated seconds per wall second; 0 runs as fast as the CPU allows.
+    duration_s
+        Stop after this much simulated time (None: until closed).
+    accel_density_ug, gyro_density_mdps
+        White-noise densities, ug/sqrt(Hz) and mdeg/s/sqrt(Hz) (datasheet: 400, 5).
+    gyro_bias_dps, bias_rw_dps
+        Initial gyro bias on the pitch axis (chip Y) and its random walk (deg/s/sqrt(s)).
+    vib_g
+        Accelerometer vibration noise (std, g) at full motor duty.
+    l_imu_m
+        Height of the MPU6050 above the axle.
+    friction_nspm
+        Wheel friction b (N s/m), not given by the paper.
+    u_max_n, enc_cpr, wheel_radius_m
+        Force at full duty, encoder counts per wheel revolution, wheel radius.
+    plant_hz
+        RK4 step rate of the plant (>= 1000).
+
+    """
+
+    seed: int = 1
+    tilt_deg: float = 5.0
+    hold: bool = True
+    speed: float = 1.0
+    duration_s: float | None = None
+    accel_density_ug: float = 400.0
+    gyro_density_mdps: float = 5.0
+    gyro_bias_dps: float = 1.5
+    bias_rw_dps: float = 0.005
+    vib_g: float = 0.0
+    l_imu_m: float = 0.08
+    friction_nspm: float = 0.1
+    u_max_n: float = 10.0
+    enc_cpr: int = 1496
+    wheel_radius_m: float = 0.0325
+    plant_hz: float = 1000.0
+
+    def args(self) -> list[str]:
+        """The robot-sim options for this configuration."""
+        out = [
+            f"--seed={self.seed}",
+            f"--tilt={self.tilt_deg}",
+            f"--speed={self.speed}",
+            f"--accel-density={self.accel_density_ug}",
+            f"--gyro-density={self.gyro_density_mdps}",
+            f"--gyro-bias={self.gyro_bias_dps}",
+            f"--bias-rw={self.bias_rw_dps}",
+            f"--vib={self.vib_g}",
+            f"--l-imu={self.l_imu_m}",
+            f"--friction={self.friction_nspm}",
+            f"--u-max={self.u_max_n}",
+            f"--enc-cpr={self.enc_cpr}",
+            f"--wheel-radius={self.wheel_radius_m}",
+            f"--plant-hz={self.plant_hz}",
+        ]
+        if not self.hold:
+            out.append("--no-hold")
+        if self.duration_s is not None:
+            out.append(f"--duration={self.duration_s}")
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class TruthSample:
+    """One record of the harness's truth stream (SI units, phi positive backward)."""
+
+    t_sim_s: float
+    phi_rad: float
+    phi_dot_rps: float
+    x_m: float
+    x_dot_mps: float
+    x_ddot_mps2: float
+    u_n: float
+    acc_angle_deg: float
+    held: bool
+    fallen: bool
+
+    @classmethod
+    def from_record(cls, r: dict[str, Any]) -> TruthSample:
+        """Build from one decoded ``{"type": "truth", ...}`` line."""
+        return cls(
+            t_sim_s=float(r["t"]),
+            phi_rad=float(r["phi"]),
+            phi_dot_rps=float(r["phi_dot"]),
+            x_m=float(r["x"]),
+            x_dot_mps=float(r["x_dot"]),
+            x_ddot_mps2=float(r["x_ddot"]),
+            u_n=float(r["u"]),
+            acc_angle_deg=float(r["acc_deg"]),
+            held=bool(r["held"]),
+            fallen=bool(r["fallen"]),
+        )
+
+    def to_sim_truth(self) -> SimTruth:
+        """The station's ``SimTruth`` (degrees) for ``/sim/truth``."""
+        return SimTruth(
+            t_sim_s=self.t_sim_s,
+            phi_deg=self.phi_rad * _RAD_TO_DEG,
+            phi_dot_dps=self.phi_dot_rps * _RAD_TO_DEG,
+            x_m=self.x_m,
+            x_dot_mps=self.x_dot_mps,
+        )
+
+
+_CLOSED = object()
+
+
+class SimulatedRobot:
+    """The real firmware ELF running in the simulated robot, on a pty.
+
+    Use as a context manager; ``close()`` always stops the process (also on
+    errors and Ctrl-C) and never hangs.
+
+    Parameters
+    ----------
+    elf
+        Firmware ELF; default ``firmware/build/robot.elf`` (built if missing).
+    config
+        Harness options; ``seed``, ``tilt_deg``, ``fast`` and ``speed`` override it.
+    fast
+        Run as fast as possible (``speed = 0``) instead of in real time.
+    build
+        Build the harness (and the default firmware) when missing or stale.
+    start_timeout_s
+        How long to wait for the harness to report ready.
+
+    Examples
+    --------
+    >>> with SimulatedRobot(seed=3) as robot:  # doctest: +SKIP
+    ...     port = serial.Serial(robot.port, 1_000_000, timeout=0.1)
+    ...     robot.push(1.0)
+
+    """
+
+    def __init__(
+        self,
+        elf: str | Path | None = None,
+        *,
+        config: SimConfig | None = None,
+        seed: int | None = None,
+        tilt_deg: float | None = None,
+        fast: bool = False,
+        speed: float | None = None,
+        build: bool = True,
+        start_timeout_s: float = 15.0,
+    ) -> None:
+        cfg = config or SimConfig()
+        changes: dict[str, Any] = {}
+        if seed is not None:
+            changes["seed"] = seed
+        if tilt_deg is not None:
+            changes["tilt_deg"] = tilt_deg
+        if fast:
+            changes["speed"] = 0.0
+        if speed is not None:
+            changes["speed"] = speed
+        self.config = dataclasses.replace(cfg, **changes)
+        harness = ensure_harness(build=build)
+        self.elf = ensure_firmware(Path(elf) if elf is not None else None, build=build)
+
+        self._dir = Path(tempfile.mkdtemp(prefix="robot-sim-"))
+        self._link = self._dir / "ttySIM0"
+        self._sock_path = self._dir / "control.sock"
+        self._log_path = self._dir / "robot-sim.log"
+        self._lock = threading.Lock()
+        self._replies: queue.Queue[dict[str, Any]] = queue.Queue()
+        self._truth: queue.Queue[Any] = queue.Queue(maxsize=200_000)
+        self._events: queue.Queue[dict[str, Any]] = queue.Queue()
+        self._stdout_lines: queue.Queue[Any] = queue.Queue()
+        self._callbacks: list[Callable[[SimTruth], None]] = []
+        self._closed = False
+        self._sock: socket.socket | None = None
+        self.ready: dict[str, Any] = {}
+        self.exit_record: dict[str, Any] | None = None
+        self.selftest_record: dict[str, Any] | None = None
+
+        cmd = [
+            str(harness),
+            *self.config.args(),
+            f"--pty-link={self._link}",
+            f"--control={self._sock_path}",
+            str(self.elf),
+        ]
+        _log.info("starting %s", " ".join(cmd))
+        self._stderr = self._log_path.open("wb")
+        try:
+            self._proc = subprocess.Popen(
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=self._stderr,
+                start_new_session=True,
+            )
+        except OSError as exc:
+            self._stderr.close()
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise SimError(f"cannot start the simulator {harness}: {exc}") from exc
+        self._finalizer = weakref.finalize(self, _kill, self._proc)
+        assert self._proc.stdout is not None
+        self._stdout_thread = threading.Thread(
+            target=self._read_stdout,
+            args=(self._proc.stdout,),
+            name="robot-sim-stdout",
+            daemon=True,
+        )
+        self._stdout_thread.start()
+        self._reader: threading.Thread | None = None
+        try:
+            self._wait_ready(start_timeout_s)
+            self._connect()
+        except BaseException:
+            self.close()
+            raise
+
+    # ----------------------------------------------------------------- start-up
+    def _read_stdout(self, stream: IO[bytes]) -> None:
+        for raw in stream:
+            try:
+                record = json.loads(raw)
+            except ValueError:
+                continue
+            kind = record.get("type")
+            if kind == "exit":
+                self.exit_record = record
+            elif kind == "selftest":
+                self.selftest_record = record
+            self._stdout_lines.put(record)
+        self._stdout_lines.put(_CLOSED)
+
+    def _last_log_line(self) -> str:
+        with contextlib.suppress(OSError):
+            lines = self._log_path.read_text(errors="replace").strip().splitlines()
+            if lines:
+                return lines[-1]
+        return "no message"
+
+    def _wait_ready(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise SimError(f"the simulator did not start within {timeout_s:g} s")
+            try:
+                record = self._stdout_lines.get(timeout=left)
+            except queue.Empty:
+                continue
+            if record is _CLOSED:
+                self._proc.wait(timeout=5)
+                raise SimError(
+                    f"the simulator exited at start-up ({self._proc.returncode}): "
+                    f"{self._last_log_line()}"
+                )
+            if record.get("type") == "ready":
+                self.ready = record
+                return
+
+    def _connect(self) -> None:
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        sock.settimeout(5.0)
+        try:
+            sock.connect(str(self._sock_path))
+        except OSError as exc:
+            sock.close()
+            raise SimError(f"cannot connect to the simulator's socket: {exc}") from exc
+        sock.settimeout(None)
+        self._sock = sock
+        self._reader = threading.Thread(
+            target=self._read_socket, args=(sock,), name="robot-sim-control", daemon=True
+        )
+        self._reader.start()
+
+    def _read_socket(self, sock: socket.socket) -> None:
+        buf = b""
+        while True:
+            try:
+                chunk = sock.recv(65536)
+            except OSError:
+                break
+            if not chunk:
+                break
+            buf += chunk
+            *lines, buf = buf.split(b"\n")
+            for line in lines:
+                self._dispatch(line)
+        self._replies.put({"type": "error", "msg": "the simulator closed its socket"})
+        self._put_truth(_CLOSED)
+
+    def _dispatch(self, line: bytes) -> None:
+        try:
+            record = json.loads(line)
+        except ValueError:
+            return
+        kind = record.get("type")
+        if kind == "truth":
+            sample = TruthSample.from_record(record)
+            self._put_truth(sample)
+            if self._callbacks:
+                truth = sample.to_sim_truth()
+                for cb in list(self._callbacks):
+                    cb(truth)
+        elif kind == "event":
+            self._events.put(record)
+        else:
+            self._replies.put(record)
+
+    def _put_truth(self, item: Any) -> None:
+        while True:
+            try:
+                self._truth.put_nowait(item)
+                return
+            except queue.Full:
+                with contextlib.suppress(queue.Empty):
+                    self._truth.get_nowait()  # keep the newest
+
+    # ----------------------------------------------------------------- requests
+    def request(self, line: str, *, timeout_s: float = 10.0) -> dict[str, Any]:
+        """Send one scenario request (``firmware/sim/README.md``) and return the answer.
+
+        Raises
+        ------
+        SimError
+            The harness answered with an error, did not answer, or is gone.
+
+        """
+        if self._closed or self._sock is None:
+            raise SimError("the simulated robot is closed")
+        with self._lock:
+            try:
+                self._sock.sendall(line.encode() + b"\n")
+            except OSError as exc:
+                raise SimError(f"the simulator is gone: {exc}") from exc
+            try:
+                reply = self._replies.get(timeout=timeout_s)
+            except queue.Empty:
+                raise SimError(
+                    f"the simulator did not answer {line.split(maxsplit=1)[0]!r}"
+                ) from None
+        if reply.get("type") == "error":
+            raise SimError(f"simulator: {reply.get('msg', 'error')} ({line})")
+        return reply
+
+    @property
+    def port(self) -> str:
+        """The serial port path (a stable symlink to the pty) to open with pyserial."""
+        return str(self._link)
+
+    @property
+    def pty_path(self) -> str:
+        """The pty slave itself (``/dev/pts/N``)."""
+        return str(self.ready.get("pty", ""))
+
+    def push(self, impulse_rad_s: float) -> float:
+        """Change phi_dot at once by ``impulse_rad_s``; returns the new phi_dot (rad/s)."""
+        return float(self.request(f"push {impulse_rad_s!r}")["phi_dot"])
+
+    def reset(self) -> None:
+        """Put the robot back at the set tilt, x = 0, held until the firmware drives."""
+        self.request("reset")
+
+    def set_tilt(self, tilt_deg: float) -> None:
+        """Place the body at ``tilt_deg`` (phi_dot = 0); also the tilt of later resets."""
+        self.request(f"tilt {tilt_deg!r}")
+
+    def hold(self, tilt_deg: float | None = None) -> None:
+        """Hold the body (at ``tilt_deg`` or the set tilt) until the firmware drives."""
+        self.request("hold" if tilt_deg is None else f"hold {tilt_deg!r}")
+
+    def release(self) -> None:
+        """Let go of the body now."""
+        self.request("release")
+
+    def set_noise(self, accel_density_ug: float, gyro_density_mdps: float) -> None:
+        """Change the white-noise densities (ug/sqrt(Hz), mdeg/s/sqrt(Hz))."""
+        self.request(f"noise {accel_density_ug!r} {gyro_density_mdps!r}")
+
+    def set_imu_connected(self, connected: bool) -> None:
+        """Unplug (False) or plug back (True) the MPU6050: it stops answering on TWI."""
+        self.request("imu on" if connected else "imu off")
+
+    def status(self) -> dict[str, Any]:
+        """Harness statistics: time, pty bytes, stalls, real-time factor, CPU share."""
+        return self.request("status")
+
+    def twi_report(self) -> dict[str, Any]:
+        """The last 14-byte TWI burst the firmware made: status codes, cycles, us."""
+        return self.request("twi")
+
+    def wait_event(self, name: str, *, timeout_s: float = 10.0) -> dict[str, Any]:
+        """Wait for a harness event (``released``, ``fallen``); returns its record.
+
+        Raises
+        ------
+        SimError
+            It did not happen within ``timeout_s`` wall seconds.
+
+        """
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                record = self._events.get(timeout=left)
+            except queue.Empty:
+                break
+            if record.get("event") == name:
+                return record
+        raise SimError(f"no {name!r} from the simulator within {timeout_s:g} s")
+
+    def stream_truth(self, rate_hz: float = 100.0) -> None:
+        """Start (rate > 0) or stop (0) the truth stream at ``rate_hz`` simulated."""
+        self.request(f"truth {rate_hz!r}")
+
+    def truth_samples(
+        self, rate_hz: float = 100.0, *, timeout_s: float | None = None
+    ) -> Iterator[TruthSample]:
+        """Yield full truth records until closed (or ``timeout_s`` without one)."""
+        self.stream_truth(rate_hz)
+        while True:
+            try:
+                item = self._truth.get(timeout=timeout_s)
+            except queue.Empty:
+                return
+            if item is _CLOSED:
+                return
+            yield item
+
+    def truth(
+        self, rate_hz: float = 100.0, *, timeout_s: float | None = None
+    ) -> Iterator[SimTruth]:
+        """Yield the true state as ``SimTruth`` (for ``/sim/truth``) until closed."""
+        for sample in self.truth_samples(rate_hz, timeout_s=timeout_s):
+            yield sample.to_sim_truth()
+
+    def on_truth(self, callback: Callable[[SimTruth], None], rate_hz: float = 100.0) -> None:
+        """Call ``callback`` from the reader thread for every truth record."""
+        self._callbacks.append(callback)
+        self.stream_truth(rate_hz)
+
+    # ----------------------------------------------------------------- shutdown
+    @property
+    def running(self) -> bool:
+        """True while the harness process runs."""
+        return self._proc.poll() is None
+
+    def close(self) -> None:
+        """Stop the harness (SIGTERM, then SIGKILL) and clean up; never hangs."""
+        if self._closed:
+            return
+        self._closed = True
+        _kill(self._proc)
+        if self._sock is not None:
+            with contextlib.suppress(OSError):
+                self._sock.shutdown(socket.SHUT_RDWR)
+            self._sock.close()
+        for thread in (self._reader, self._stdout_thread):
+            if thread is not None:
+                thread.join(timeout=2.0)
+        if self._proc.stdout is not None:
+            with contextlib.suppress(OSError):
+                self._proc.stdout.close()
+        self._stderr.close()
+        self._finalizer.detach()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def log_text(self) -> str:
+        """The harness's stderr so far (empty after close)."""
+        with contextlib.suppress(OSError):
+            return self._log_path.read_text(errors="replace")
+        return ""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def _kill(proc: subprocess.Popen[bytes]) -> None:
+    """SIGTERM, wait up to 3 s, then SIGKILL: the harness checks its stop flag every 1 ms."""
+    if proc.poll() is None:
+        with contextlib.suppress(OSError):
+            proc.terminate()
+        try:
+            proc.wait(timeout=3.0)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(OSError):
+                proc.kill()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=3.0)
