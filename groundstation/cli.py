@@ -118,6 +118,16 @@ def salvage(
     run_salvage_command(path, output=output, overwrite=overwrite)
 
 
+@app.command()
+def ports(
+    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON array.")] = False,
+) -> None:
+    """List serial ports with their USB ids (device, description, VID:PID, serial number)."""
+    from groundstation.link.ports_report import print_ports
+
+    print_ports(as_json=json_out)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the command line; never show a traceback for a user's mistake."""
     try:

@@ -55,11 +55,20 @@ def check_hello(hello: Hello, url: str) -> None:
         )
 
 
-def reboot_reason(previous: Hello, hello: Hello) -> str | None:
+#: A HELLO may look younger than expected by this much without being a reboot (ms):
+#: covers a station stall between reads and the HELLO being stamped before it is sent.
+REBOOT_SLACK_MS = 250.0
+#: ... plus this fraction of the elapsed time: resonator tolerance (0.5 %) with margin.
+REBOOT_SLACK_FRACTION = 0.01
+
+
+def reboot_reason(previous: Hello, hello: Hello, *, elapsed_ms: float = 0.0) -> str | None:
     """Why ``hello`` shows a reboot since ``previous``, or ``None`` when it does not.
 
-    The robot's uptime only grows while it runs (the u32 ms counter would wrap
-    only after 49 days), also while the station was unplugged from it.
+    The robot's uptime only grows, and at the station's pace, also while the
+    station was unplugged from it: a HELLO younger than ``previous`` plus the
+    station time that passed (less a slack) comes from a new boot. (The u32 ms
+    counter would wrap only after 49 days.)
 
     Parameters
     ----------
@@ -67,12 +76,15 @@ def reboot_reason(previous: Hello, hello: Hello) -> str | None:
         The last HELLO accepted from this robot.
     hello
         The new HELLO.
+    elapsed_ms
+        Station time between receiving the two (ms).
 
     """
-    if hello.uptime_ms < previous.uptime_ms:
+    expected_ms = previous.uptime_ms + elapsed_ms * (1.0 - REBOOT_SLACK_FRACTION)
+    if hello.uptime_ms < previous.uptime_ms or hello.uptime_ms + REBOOT_SLACK_MS < expected_ms:
         return (
-            f"robot rebooted (uptime {previous.uptime_ms / 1000:.1f} s -> "
-            f"{hello.uptime_ms / 1000:.1f} s, reset cause "
+            f"robot rebooted (uptime {hello.uptime_ms / 1000:.1f} s, expected "
+            f"{expected_ms / 1000:.1f} s or more; reset cause "
             f"{_enum_name(ResetCause, hello.reset_cause)})"
         )
     return None

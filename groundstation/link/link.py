@@ -118,6 +118,7 @@ class Link:
         self._port: SerialPort | None = None
         self._state: LinkState = "closed"
         self._hello: Hello | None = None
+        self._hello_mono_ns = 0  # when it was received
         self._tx_seq = 0
         self._decoder = codec.StreamDecoder()
         self._syncing = True
@@ -478,10 +479,15 @@ class Link:
                 self._sink(LinkProblem(t_ns, str(exc)))
             return False
         previous = self._hello
-        reason = None if previous is None else reboot_reason(previous, hello)
+        now_ns = time.monotonic_ns()
+        reason = None
+        if previous is not None:
+            elapsed_ms = (now_ns - self._hello_mono_ns) * 1e-6
+            reason = reboot_reason(previous, hello, elapsed_ms=elapsed_ms)
         if reason is not None:
             self._meter.on_reboot()
         self._hello = hello
+        self._hello_mono_ns = now_ns
         if self._state == "handshake":
             self._flush(t_ns, deliver)
             reconnect = self._connected_once
