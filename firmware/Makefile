@@ -17,7 +17,7 @@ MCU     := atmega328p
 CORE_SRC  := $(wildcard core/*.c)
 PROTO_SRC := $(wildcard $(PROTO)/*.c)
 HAL_SRC   := $(wildcard hal/avr/*.c)
-APP_SRC   := app/main.c
+APP_SRC   := app/main.c app/mmcu.c
 CORE_HDR  := $(wildcard core/*.h) $(wildcard $(PROTO)/*.h)
 
 WARN := -std=c99 -Wall -Wextra -Werror
@@ -38,10 +38,11 @@ TOOL_BIN  := $(patsubst tools/%.c,$(HOST)/%,$(TOOL_SRC))
 # ---- AVR --------------------------------------------------------------------
 AVR_CC     := avr-gcc
 SIMAVR_INC := $(shell pkg-config --cflags-only-I simavr-avr 2>/dev/null || echo -I/usr/include/simavr/avr)
-AVR_CFLAGS := $(WARN) -Os -mmcu=$(MCU) -DF_CPU=$(F_CPU) -ffunction-sections -fdata-sections \
+AVR_EXTRA ?= -flto
+AVR_CFLAGS := $(AVR_EXTRA) $(WARN) -Os -mmcu=$(MCU) -DF_CPU=$(F_CPU) -ffunction-sections -fdata-sections \
               -fshort-enums -Icore -Ihal -I$(PROTO) $(SIMAVR_INC)
 # The .mmcu section tells simavr the MCU and clock; keep it although nothing references it.
-AVR_LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections -Wl,--undefined=_mmcu,--section-start=.mmcu=0x910000
+AVR_LDFLAGS := $(AVR_EXTRA) -mmcu=$(MCU) -Wl,--gc-sections -Wl,--undefined=_mmcu,--section-start=.mmcu=0x910000
 AVR_OBJ := $(patsubst %.c,$(AVROBJ)/%.o,$(CORE_SRC) $(HAL_SRC) $(APP_SRC)) \
            $(patsubst $(PROTO)/%.c,$(AVROBJ)/proto/%.o,$(PROTO_SRC))
 
@@ -59,6 +60,10 @@ $(BUILD)/robot.hex: $(BUILD)/robot.elf
 $(AVROBJ)/proto/%.o: $(PROTO)/%.c $(CORE_HDR)
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -c -o $@ $<
+
+$(AVROBJ)/app/mmcu.o: app/mmcu.c
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(filter-out -flto,$(AVR_CFLAGS)) -fno-lto -c -o $@ $<
 
 $(AVROBJ)/%.o: %.c $(CORE_HDR) hal/hal.h
 	@mkdir -p $(dir $@)

@@ -3,12 +3,49 @@
  */
 #include "params.h"
 
+#include <string.h>
+
 #include "proto_frame.h"
+
+/*
+ * Table-driven check over the packed block: the generated proto_params_check
+ * is unrolled (~1.4 KB of AVR flash); this loop with proto_param_bounds gives
+ * the same answers (first failing field in table order) in a fraction of it.
+ */
+uint8_t params_check(const proto_params_t *p, uint8_t *field)
+{
+    uint8_t b[PROTO_PARAMS_LEN];
+    proto_pack_params(p, b);
+    for (uint8_t i = 0; i < PROTO_PARAM_COUNT; i++) {
+        float v, lo, hi;
+        if (i < PROTO_PARAM_LOOP_HZ_INDEX) { /* the 16 f32 fields come first */
+            const uint8_t *q = b + 4u * i;
+            const uint32_t u = (uint32_t)q[0] | (uint32_t)q[1] << 8 | (uint32_t)q[2] << 16 |
+                               (uint32_t)q[3] << 24;
+            memcpy(&v, &u, sizeof v);
+            /* v - v is 0 for every finite v and NaN for NaN and +-inf. */
+            if (!(v - v == 0.0f)) {
+                *field = i;
+                return PROTO_PARAM_STATUS_NOT_FINITE;
+            }
+        } else {
+            const uint8_t *q = b + 64u + 2u * (i - PROTO_PARAM_LOOP_HZ_INDEX);
+            v = (float)(uint16_t)(q[0] | (uint16_t)q[1] << 8);
+        }
+        proto_param_bounds(i, &lo, &hi);
+        if (v < lo || v > hi) {
+            *field = i;
+            return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+        }
+    }
+    *field = PROTO_FIELD_NONE;
+    return PROTO_PARAM_STATUS_OK;
+}
 
 uint8_t params_validate(const proto_params_t *req, const proto_params_t *cur, uint8_t mode,
                         uint8_t *field)
 {
-    const uint8_t status = proto_params_check(req, field);
+    const uint8_t status = params_check(req, field);
     if (status != PROTO_PARAM_STATUS_OK) {
         return status;
     }
@@ -45,7 +82,7 @@ uint8_t params_image_load(const uint8_t *img, proto_params_t *p)
     if (!blank && img[0] == PARAMS_IMAGE_VERSION && img[1] == PROTO_PARAMS_LEN &&
         proto_crc16(img, PARAMS_IMAGE_LEN) == 0u &&
         proto_unpack_params(img + 2, PROTO_PARAMS_LEN, &loaded) == 0 &&
-        proto_params_check(&loaded, &field) == PROTO_PARAM_STATUS_OK) {
+        params_check(&loaded, &field) == PROTO_PARAM_STATUS_OK) {
         *p = loaded;
         return PROTO_PARAM_SOURCE_EEPROM;
     }

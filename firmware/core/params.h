@@ -21,6 +21,13 @@
 #define PARAMS_EEPROM_ADDR 0u
 
 /*
+ * Bounds only: PROTO_PARAM_STATUS_OK, or NOT_FINITE / OUT_OF_BOUNDS with
+ * *field = the first failing field in table order (PROTO_FIELD_NONE if OK).
+ * Same contract as the generated proto_params_check, in less flash.
+ */
+uint8_t params_check(const proto_params_t *p, uint8_t *field);
+
+/*
  * Check a requested set against the bounds and the robot's mode.
  * Returns PROTO_PARAM_STATUS_OK, NOT_FINITE or OUT_OF_BOUNDS (first failing
  * field in table order), or REFUSED_MODE when loop_hz would change while

@@ -8,38 +8,22 @@
 #include "fastmath.h"
 #include "lqr.h"
 
-/* Short texts for the station's log; the code and arg carry the meaning. */
-static const char *fault_text(uint8_t fault)
+/*
+ * EVENT frames carry no text: string literals would live in the AVR's RAM
+ * (.data), and code + arg say it all; the station renders the words.
+ */
+static void event(robot_t *r, uint8_t code, uint8_t level, int32_t arg, float value)
 {
-    switch (fault) {
-    case PROTO_FAULT_TILT:
-        return "tilt";
-    case PROTO_FAULT_IMU_TIMEOUT:
-        return "imu timeout";
-    case PROTO_FAULT_IMU_WHOAMI:
-        return "imu whoami";
-    case PROTO_FAULT_OVERRUN:
-        return "overrun";
-    case PROTO_FAULT_WATCHDOG:
-        return "watchdog";
-    default:
-        return "fault";
-    }
-}
-
-static void event(robot_t *r, uint8_t code, uint8_t level, int32_t arg, float value,
-                  const char *text)
-{
-    link_send_event(&r->link, code, level, arg, value, text);
+    link_send_event(&r->link, code, level, arg, value, NULL);
 }
 
 /* ctrl's hook: every transition is reported in the iteration it happens. */
 static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
 {
     robot_t *r = (robot_t *)ctx;
-    event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f, "mode");
+    event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f);
     if (mode == PROTO_MODE_FAULT) {
-        event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f, fault_text(fault));
+        event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f);
         r->imu_fault_latched =
             (fault == PROTO_FAULT_IMU_TIMEOUT || fault == PROTO_FAULT_IMU_WHOAMI);
     }
@@ -114,11 +98,11 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->hello_ticks = r->params.loop_hz;
 
     send_hello(r);
-    event(r, PROTO_EVENT_BOOT, PROTO_LEVEL_INFO, reset_cause, 0.0f, "boot");
+    event(r, PROTO_EVENT_BOOT, PROTO_LEVEL_INFO, reset_cause, 0.0f);
     if (r->param_source != PROTO_PARAM_SOURCE_EEPROM) {
         const uint8_t corrupt = r->param_source == PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS;
         event(r, PROTO_EVENT_EEPROM_DEFAULTS, corrupt ? PROTO_LEVEL_WARNING : PROTO_LEVEL_INFO,
-              r->param_source, 0.0f, corrupt ? "eeprom corrupt" : "defaults");
+              r->param_source, 0.0f);
     }
     if (imu_status == ROBOT_IMU_WHOAMI) {
         ctrl_fault(&r->ctrl, PROTO_FAULT_IMU_WHOAMI);
@@ -145,7 +129,7 @@ void robot_eeprom_done(robot_t *r, uint8_t ok)
 {
     r->saving = 0;
     event(r, PROTO_EVENT_EEPROM_SAVED, ok ? PROTO_LEVEL_INFO : PROTO_LEVEL_ERROR, ok ? 0 : -1,
-          0.0f, ok ? "saved" : "eeprom verify failed");
+          0.0f);
 }
 
 static uint8_t command(robot_t *r, uint8_t cmd, robot_out_t *out)
@@ -233,7 +217,7 @@ static uint8_t handle_frame(robot_t *r, const proto_frame_t *f, robot_out_t *out
         const uint8_t st = params_validate(&s.params, &r->params, r->ctrl.mode, &field);
         if (st != PROTO_PARAM_STATUS_OK) {
             send_param_ack(r, s.request_id, st, field);
-            event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f, "rejected");
+            event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f);
             return 0;
         }
         r->pending = s.params;
@@ -257,7 +241,7 @@ static void apply_pending(robot_t *r, robot_out_t *out)
     const uint8_t st = params_validate(&r->pending, &r->params, r->ctrl.mode, &field);
     if (st != PROTO_PARAM_STATUS_OK) {
         send_param_ack(r, r->pending_request, st, field);
-        event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f, "rejected");
+        event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f);
         return;
     }
     if (r->pending.loop_hz != r->params.loop_hz) {
@@ -267,7 +251,7 @@ static void apply_pending(robot_t *r, robot_out_t *out)
     derive(r);
     send_param_ack(r, r->pending_request, PROTO_PARAM_STATUS_OK, PROTO_FIELD_NONE);
     event(r, PROTO_EVENT_PARAMS_APPLIED, PROTO_LEVEL_INFO, (int32_t)proto_params_hash(&r->params),
-          0.0f, "applied");
+          0.0f);
 }
 
 void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
@@ -285,7 +269,7 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
 
     /* timing: a missed tick is an overrun; uptime advances by the ticks that passed */
     const uint16_t ticks = in->ticks ? in->ticks : 1u;
-    const uint8_t late = ticks > 1u;
+    const uint8_t late = in->late || ticks > 1u;
     if (late) {
         r->overruns++;
     }
@@ -308,8 +292,7 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
         /* 3. interlocks that need a sample */
         if (ctrl_calib_sample(&r->ctrl, gyro_rate_dps, acc_angle_deg)) {
             kf_reset(&r->kf, r->ctrl.calib_angle_deg, r->ctrl.calib_bias_dps);
-            event(r, PROTO_EVENT_CALIBRATION_DONE, PROTO_LEVEL_INFO, 0, r->ctrl.calib_bias_dps,
-                  "calibrated");
+            event(r, PROTO_EVENT_CALIBRATION_DONE, PROTO_LEVEL_INFO, 0, r->ctrl.calib_bias_dps);
         }
         ctrl_check_tilt(&r->ctrl, r->kf.angle_deg, r->params.tilt_cutoff_deg);
     } else if (in->imu_status == ROBOT_IMU_TIMEOUT || in->imu_status == ROBOT_IMU_WHOAMI) {
@@ -378,8 +361,7 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
         send_hello(r);
         if (r->link.tx_dropped != r->tx_dropped_reported) {
             r->tx_dropped_reported = r->link.tx_dropped;
-            event(r, PROTO_EVENT_TX_OVERFLOW, PROTO_LEVEL_WARNING, r->link.tx_dropped, 0.0f,
-                  "tx overflow");
+            event(r, PROTO_EVENT_TX_OVERFLOW, PROTO_LEVEL_WARNING, r->link.tx_dropped, 0.0f);
         }
     } else {
         r->hello_ticks -= ticks;

@@ -50,6 +50,7 @@ typedef struct {
     uint32_t t_us;             /* MCU clock when the sample was taken */
     int32_t enc_left, enc_right;
     uint16_t ticks;            /* timer ticks since the previous iteration (1 = on time) */
+    uint8_t late;              /* the tick was already due when the loop got to it (overrun) */
     uint16_t loop_us_prev;     /* CPU time of the previous iteration */
 } robot_in_t;
 

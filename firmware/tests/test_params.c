@@ -181,8 +181,35 @@ static void test_bad_images_give_defaults(void)
     expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
 }
 
+/* params_check (table-driven, small) gives the generated check's answers on random sets. */
+static void test_check_agrees_with_generated(void)
+{
+    uint32_t x = 2463534242u;
+    for (int n = 0; n < 200000; n++) {
+        proto_params_t p = defaults();
+        uint8_t b[PROTO_PARAMS_LEN];
+        proto_pack_params(&p, b);
+        for (int k = 0; k < 3; k++) { /* scramble a few bytes */
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            b[(x >> 8) % PROTO_PARAMS_LEN] = (uint8_t)x;
+        }
+        proto_unpack_params(b, sizeof b, &p);
+        uint8_t f1 = 0, f2 = 0;
+        const uint8_t s1 = params_check(&p, &f1);
+        const uint8_t s2 = proto_params_check(&p, &f2);
+        CHECK_EQ_INT(s1, s2);
+        CHECK_EQ_INT(f1, f2);
+        if (s1 != s2 || f1 != f2) {
+            break;
+        }
+    }
+}
+
 int main(void)
 {
+    test_check_agrees_with_generated();
     test_defaults_are_the_paper_design();
     test_every_float_field_rejects_nan_inf_and_out_of_bounds();
     test_u16_fields_and_first_failure_wins();

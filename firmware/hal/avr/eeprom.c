@@ -1,0 +1,64 @@
+/*
+ * eeprom.c - blocking reads, non-blocking writes (one byte per poll).
+ *
+ * A byte write takes ~3.4 ms, longer than a loop period: hal_eeprom_poll
+ * starts the next byte only when the previous one has finished (EEPE clear)
+ * and skips bytes that already hold the value (less wear, faster saves).
+ * The whole image is read back at the end.
+ */
+#include <avr/eeprom.h>
+#include <avr/interrupt.h>
+#include <avr/io.h>
+
+#include "hal.h"
+
+static const uint8_t *wr_buf;
+static uint16_t wr_addr;
+static uint8_t wr_len, wr_idx, wr_active;
+
+void hal_eeprom_read(uint16_t addr, uint8_t *buf, uint8_t len)
+{
+    eeprom_read_block(buf, (const void *)addr, len);
+}
+
+void hal_eeprom_write_start(uint16_t addr, const uint8_t *buf, uint8_t len)
+{
+    wr_buf = buf;
+    wr_addr = addr;
+    wr_len = len;
+    wr_idx = 0;
+    wr_active = 1;
+}
+
+uint8_t hal_eeprom_poll(void)
+{
+    if (!wr_active) {
+        return HAL_EEPROM_IDLE;
+    }
+    if (EECR & _BV(EEPE)) {
+        return HAL_EEPROM_BUSY;
+    }
+    while (wr_idx < wr_len) {
+        const uint16_t a = wr_addr + wr_idx;
+        const uint8_t v = wr_buf[wr_idx++];
+        EEAR = a;
+        EECR |= _BV(EERE);
+        if (EEDR == v) {
+            continue; /* already there */
+        }
+        EEDR = v;
+        const uint8_t sreg = SREG;
+        cli(); /* EEMPE then EEPE within four cycles */
+        EECR |= _BV(EEMPE);
+        EECR |= _BV(EEPE);
+        SREG = sreg;
+        return HAL_EEPROM_BUSY;
+    }
+    wr_active = 0;
+    for (uint8_t i = 0; i < wr_len; i++) {
+        if (eeprom_read_byte((const uint8_t *)(wr_addr + i)) != wr_buf[i]) {
+            return HAL_EEPROM_FAILED;
+        }
+    }
+    return HAL_EEPROM_DONE;
+}
