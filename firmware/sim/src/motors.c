@@ -50,6 +50,24 @@ double motors_force_n(motors_t *m)
 	return 0.5 * (m->duty_left + m->duty_right) * m->u_max_n;
 }
 
+#define ENC_MASK_C 0x01u                       /* PC0 */
+#define ENC_MASK_D ((1u << 2) | (1u << 3) | (1u << 4)) /* PD2 PD3 PD4 */
+
+/* Drive one encoder line: the external level (over any pull-up), then the
+ * pin IRQ, which sets PINx and raises the pin-change interrupt. */
+static void drive(encoder_t *e, char port, uint8_t bit, avr_irq_t *irq, uint8_t level)
+{
+	motors_t *m = e->m;
+	uint8_t *ext = port == 'C' ? &m->ext_c : &m->ext_d;
+	*ext = (uint8_t)((*ext & ~(1u << bit)) | ((unsigned)level << bit));
+	avr_ioport_external_t x = {
+		.mask = port == 'C' ? ENC_MASK_C : ENC_MASK_D,
+		.value = *ext,
+	};
+	avr_ioctl(e->avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(port), &x);
+	avr_raise_irq(irq, level);
+}
+
 /* Gray code position of a count: (A, B) for count mod 4 = 0..3 is
  * 00, 10, 11, 01: counting up, A changes first (A leads B). */
 static void put_pins(encoder_t *e, int64_t count)
@@ -60,11 +78,11 @@ static void put_pins(encoder_t *e, int64_t count)
 	 * interrupt on every notify, changed or not. */
 	if (e->a != a[q] || e->force) {
 		e->a = a[q];
-		avr_raise_irq(e->pin_a, a[q]);
+		drive(e, e->port_a, e->bit_a, e->pin_a, a[q]);
 	}
 	if (e->b != b[q] || e->force) {
 		e->b = b[q];
-		avr_raise_irq(e->pin_b, b[q]);
+		drive(e, e->port_b, e->bit_b, e->pin_b, b[q]);
 	}
 	e->force = 0;
 }
@@ -94,6 +112,7 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 	m->wheel_radius_m = wheel_radius_m;
 	m->duty_left = m->duty_right = 0.0;
 	m->offset = 0.0;
+	m->ext_c = m->ext_d = 0;
 	/* PD2/PD3 are also INT0/INT1. simavr 1.6 polls a low INT pin every
 	 * cycle for the (default) low-level trigger, even with the interrupt
 	 * masked, and starts a new poller at each falling edge: a 5x slow-down
@@ -108,6 +127,11 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 	for (int w = 0; w < 2; w++) {
 		encoder_t *e = &m->enc[w];
 		e->avr = avr;
+		e->m = m;
+		e->port_a = pins[w][0].port;
+		e->bit_a = (uint8_t)pins[w][0].pin;
+		e->port_b = pins[w][1].port;
+		e->bit_b = (uint8_t)pins[w][1].pin;
 		e->pin_a = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(pins[w][0].port), pins[w][0].pin);
 		e->pin_b = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(pins[w][1].port), pins[w][1].pin);
 		e->emitted = e->target = 0;

@@ -16,6 +16,9 @@
  * its angle is x/r + phi (rolling forward, body leaning backward both turn
  * the wheel forward relative to the body). Edges are spread evenly over
  * the plant step by a cycle timer, so a pin-change ISR sees every one.
+ * The encoder outputs drive the pins as push-pull outputs: they are
+ * declared to simavr as "external" levels, which win over the pull-ups the
+ * firmware enables (else every PORTD write would force them back to 1).
  */
 #ifndef SIM_MOTORS_H
 #define SIM_MOTORS_H
@@ -26,7 +29,10 @@
 
 typedef struct encoder_t {
 	struct avr_t *avr;
+	struct motors_t *m;
 	avr_irq_t *pin_a, *pin_b;
+	char port_a, port_b;
+	uint8_t bit_a, bit_b;
 	int64_t emitted;         /* count already on the pins */
 	int64_t target;          /* count to reach */
 	avr_cycle_count_t spacing;
@@ -41,6 +47,7 @@ typedef struct motors_t {
 	double wheel_radius_m;
 	double offset;           /* counts: keeps the pins still across a reset */
 	encoder_t enc[2];        /* left, right */
+	uint8_t ext_c, ext_d;    /* encoder levels driven on ports C and D */
 	double duty_left, duty_right;   /* signed, -1..1 */
 } motors_t;
 
