@@ -37,6 +37,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
+from enum import IntEnum
 from queue import Empty, SimpleQueue
 
 import msgspec
@@ -54,9 +55,11 @@ from groundstation.link.link import Link, LinkConfig
 from groundstation.link.stats import LinkStats
 from groundstation.listener import EventLevel, SessionListener, SimTruth, StationEvent
 from groundstation.session_params import (
+    GainCache,
     InFlight,
     ParamsBook,
     check_params_station,
+    field_name,
     to_wire,
 )
 from groundstation.session_ring import TelemetryRing, TelemetryWindow
@@ -90,6 +93,7 @@ from protocol.spec import (
     Mode,
     ParamSource,
     ParamStatus,
+    ResetCause,
 )
 from protocol.spec import EventLevel as WireLevel
 
@@ -167,6 +171,30 @@ def _enum_name(enum: type[EventCode] | type[ParamSource], value: int) -> str:
         return f"code_{value}"
 
 
+def _name_of(enum: type[IntEnum], value: int) -> str:
+    try:
+        return enum(value).name
+    except ValueError:
+        return f"#{value}"
+
+
+def _event_detail(event: Event) -> str:
+    """What a robot EVENT's ``arg``/``value`` mean, per ``EventCode``."""
+    arg = event.arg
+    details: dict[int, Callable[[], str]] = {
+        EventCode.BOOT: lambda: f"reset cause {_name_of(ResetCause, arg)}",
+        EventCode.MODE_CHANGE: lambda: f"mode {_name_of(Mode, arg).lower()}",
+        EventCode.FAULT: lambda: f"fault {_name_of(Fault, arg)}",
+        EventCode.PARAMS_REJECTED: lambda: f"field {field_name(arg) or arg}",
+        EventCode.TX_OVERFLOW: lambda: f"{arg} frames dropped",
+        EventCode.CALIBRATION_DONE: lambda: f"gyro bias {event.value:.3f} dps",
+    }
+    detail = details.get(event.code)
+    if detail is not None:
+        return detail()
+    return f"arg {arg}, value {event.value:g}" if arg or event.value else ""
+
+
 class Session:
     """The station's state hub for one robot.
 
@@ -193,6 +221,7 @@ class Session:
         self._listeners: list[SessionListener] = []
         self._ring = TelemetryRing(self._options.buffer_capacity)
         self._book = ParamsBook()
+        self._gain_cache: GainCache = {}
         self._commands: dict[int, _PendingCommand] = {}
         self._request_ids = itertools.count(1)
         self._get_request_id: int | None = None
@@ -362,6 +391,7 @@ class Session:
             params,
             model=self._options.model,
             rate_hz=float(params.loop_hz) if self._options.check_at_loop_rate else None,
+            gain_cache=self._gain_cache,
         )
         if status == ParamStatus.OK:
             wire = to_wire(params)
@@ -767,8 +797,9 @@ class Session:
     def _on_robot_event(self, t_ns: int, event: Event) -> None:
         level = _LEVELS.get(event.level, "info")
         code = _enum_name(EventCode, event.code)
-        detail = f" (arg {event.arg}, value {event.value:g})" if event.arg or event.value else ""
-        self._event(t_ns, level, "robot", code, f"{event.text}{detail}".strip())
+        text = event.text or code.replace("_", " ")
+        detail = _event_detail(event)
+        self._event(t_ns, level, "robot", code, f"{text}: {detail}" if detail else text)
 
     def _on_link_up(self, item: LinkUp) -> None:
         hello = item.hello

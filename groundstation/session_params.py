@@ -32,7 +32,7 @@ from protocol.spec import PARAM_FIELDS, ParamStatus
 if TYPE_CHECKING:
     from groundstation.design.model import LinearModel
 
-__all__ = ["InFlight", "ParamsBook", "check_params_station", "field_name", "to_wire"]
+__all__ = ["GainCache", "InFlight", "ParamsBook", "check_params_station", "field_name", "to_wire"]
 
 _PARAMS_LAYOUT = struct.Struct(
     "<" + "".join("f" if p.wire_type == "f32" else "H" for p in PARAM_FIELDS)
@@ -56,10 +56,24 @@ def to_wire(params: Params) -> Params:
     return Params(*_PARAMS_LAYOUT.unpack(pack_params(params)))
 
 
+GainCache = dict[tuple[float, ...], str]
+"""Design-check verdicts by ``(k_x, k_xdot, k_phi, k_phidot, rate_hz)``: "" when stable."""
+
+_GAIN_CACHE_MAX = 256
+
+
 def check_params_station(
-    params: Params, *, model: LinearModel | None, rate_hz: float | None
+    params: Params,
+    *,
+    model: LinearModel | None,
+    rate_hz: float | None,
+    gain_cache: GainCache | None = None,
 ) -> tuple[ParamStatus, str | None, str]:
     """Check a set before it may be sent.
+
+    The design check (python-control, tens of ms on a busy 2-core host) runs once per
+    distinct gain vector and rate when a ``gain_cache`` is given (one per model),
+    so changing only, say, the Kalman noise is cheap.
 
     Returns
     -------
@@ -88,10 +102,20 @@ def check_params_station(
     from groundstation.design.lqr import validate_gains
 
     gains = tuple(float(getattr(params, name)) for name in _GAIN_FIELDS)
-    try:
-        validate_gains(gains, model=model, rate_hz=rate_hz)
-    except DesignError as exc:
-        return ParamStatus.UNSTABLE, None, f"gains refused: {exc}"
+    key = (*gains, -1.0 if rate_hz is None else rate_hz)
+    verdict = None if gain_cache is None else gain_cache.get(key)
+    if verdict is None:
+        try:
+            validate_gains(gains, model=model, rate_hz=rate_hz)
+            verdict = ""
+        except DesignError as exc:
+            verdict = f"gains refused: {exc}"
+        if gain_cache is not None:
+            if len(gain_cache) >= _GAIN_CACHE_MAX:
+                gain_cache.clear()
+            gain_cache[key] = verdict
+    if verdict:
+        return ParamStatus.UNSTABLE, None, verdict
     return ParamStatus.OK, None, ""
 
 

@@ -55,20 +55,25 @@ def check_hello(hello: Hello, url: str) -> None:
         )
 
 
-#: A HELLO may look younger than expected by this much without being a reboot (ms):
-#: covers a station stall between reads and the HELLO being stamped before it is sent.
+#: After a reconnect, a HELLO may look younger than expected by this much (ms) without
+#: being a new boot: the HELLO is stamped before it is sent and the station may stall.
 REBOOT_SLACK_MS = 250.0
-#: ... plus this fraction of the elapsed time: resonator tolerance (0.5 %) with margin.
-REBOOT_SLACK_FRACTION = 0.01
+#: ... and the robot's clock may run this much slower than the station's over the gap.
+#: A real resonator is within 0.5 %; the simulated robot falls behind real time on a
+#: loaded host (10 % and more was measured), so only half the elapsed time is required.
+REBOOT_MIN_RATE = 0.5
 
 
-def reboot_reason(previous: Hello, hello: Hello, *, elapsed_ms: float = 0.0) -> str | None:
+def reboot_reason(previous: Hello, hello: Hello, *, elapsed_ms: float | None = None) -> str | None:
     """Why ``hello`` shows a reboot since ``previous``, or ``None`` when it does not.
 
-    The robot's uptime only grows, and at the station's pace, also while the
-    station was unplugged from it: a HELLO younger than ``previous`` plus the
-    station time that passed (less a slack) comes from a new boot. (The u32 ms
-    counter would wrap only after 49 days.)
+    The robot's uptime only grows (the u32 ms counter would wrap only after 49
+    days), so a HELLO younger than the previous one is a new boot. While connected
+    that is the whole test: every boot starts with a HELLO at uptime ~0, and one
+    arrives every second. Across a reconnect (``elapsed_ms`` given: station time
+    since ``previous`` arrived) the robot may have rebooted early in the gap, e.g.
+    through the DTR reset of reopening an Arduino, so its uptime must also have
+    grown by at least ``REBOOT_MIN_RATE`` of the time that passed, less a slack.
 
     Parameters
     ----------
@@ -77,14 +82,16 @@ def reboot_reason(previous: Hello, hello: Hello, *, elapsed_ms: float = 0.0) -> 
     hello
         The new HELLO.
     elapsed_ms
-        Station time between receiving the two (ms).
+        Station time between receiving the two (ms), after a reconnect only.
 
     """
-    expected_ms = previous.uptime_ms + elapsed_ms * (1.0 - REBOOT_SLACK_FRACTION)
-    if hello.uptime_ms < previous.uptime_ms or hello.uptime_ms + REBOOT_SLACK_MS < expected_ms:
+    expected_ms: float = previous.uptime_ms
+    if elapsed_ms is not None:
+        expected_ms += elapsed_ms * REBOOT_MIN_RATE - REBOOT_SLACK_MS
+    if hello.uptime_ms < previous.uptime_ms or hello.uptime_ms < expected_ms:
         return (
-            f"robot rebooted (uptime {hello.uptime_ms / 1000:.1f} s, expected "
-            f"{expected_ms / 1000:.1f} s or more; reset cause "
+            f"robot rebooted (uptime {hello.uptime_ms / 1000:.1f} s after "
+            f"{previous.uptime_ms / 1000:.1f} s; reset cause "
             f"{_enum_name(ResetCause, hello.reset_cause)})"
         )
     return None

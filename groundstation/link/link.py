@@ -482,7 +482,10 @@ class Link:
         now_ns = time.monotonic_ns()
         reason = None
         if previous is not None:
-            elapsed_ms = (now_ns - self._hello_mono_ns) * 1e-6
+            # Across a reconnect, the time that passed also counts (see reboot_reason).
+            elapsed_ms = (
+                (now_ns - self._hello_mono_ns) * 1e-6 if self._state == "handshake" else None
+            )
             reason = reboot_reason(previous, hello, elapsed_ms=elapsed_ms)
         if reason is not None:
             self._meter.on_reboot()

@@ -198,7 +198,7 @@ def test_unplug_replug_reconnects_within_a_second(robot: PtyRobot) -> None:
 def test_replug_with_a_dtr_reset_reports_the_reboot(robot: PtyRobot) -> None:
     with Link(str(robot.port_path)) as link:
         link.open()
-        time.sleep(0.3)  # some uptime to go back from
+        time.sleep(0.6)  # the reboot must hide more than REBOOT_SLACK_MS of uptime
         robot.unplug()
         wait_item(link, LinkDown, 1.0)
         robot.replug(reboot=True)
@@ -211,13 +211,13 @@ def test_replug_with_a_dtr_reset_reports_the_reboot(robot: PtyRobot) -> None:
 def test_robot_reboot_is_detected_while_connected(robot: PtyRobot) -> None:
     with Link(str(robot.port_path)) as link:
         link.open()
+        robot.send(robot.hello())  # a HELLO with some uptime to go back from
         time.sleep(0.3)
         drain(link, 0.05)
         robot.reboot(ResetCause.WATCHDOG)
         item, took_s = wait_item(link, RobotRebooted, 1.0)
         assert isinstance(item, RobotRebooted)
-        # Younger than the previous HELLO plus the 0.3 s that passed: a new boot.
-        assert item.hello.uptime_ms < item.previous.uptime_ms + 300 - 250
+        assert item.hello.uptime_ms < item.previous.uptime_ms
         assert "WATCHDOG" in item.reason
         assert took_s < 0.5
         drain(link, 0.2)

@@ -226,6 +226,8 @@ def test_reboot_asks_the_user_without_auto_reapply(
     wanted = gains(k_phi=38.0)
     assert session.set_params(wanted).ok
     time.sleep(0.3)
+    robot.send(robot.hello())  # a heartbeat with 0.3 s of uptime to go back from
+    time.sleep(0.05)
     sets_before = len(robot.param_sets())
     robot.reboot()
     recorder.wait_for("reboot", 1.0)
@@ -249,6 +251,8 @@ def test_reboot_reapplies_with_auto_reapply(robot: PtyRobot, recorder: Recorder)
         wanted = gains(k_phi=39.0)
         assert session.set_params(wanted).ok
         time.sleep(0.3)
+        robot.send(robot.hello())
+        time.sleep(0.05)
         robot.reboot()
         recorder.wait_for("params_reapply", 1.0)
         wait_until(lambda: robot.params == wanted, 1.0)
