@@ -128,6 +128,42 @@ def ports(
     print_ports(as_json=json_out)
 
 
+@app.command()
+def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
+    serial: Annotated[
+        str | None, typer.Option(help="The robot's serial port (default: the simulated robot).")
+    ] = None,
+    sim: Annotated[bool, typer.Option("--sim", help="The simulated robot (the default).")] = False,
+    host: Annotated[str, typer.Option(help="Interface to serve the UI on.")] = "127.0.0.1",
+    http_port: Annotated[int, typer.Option(help="HTTP port of the UI.")] = 8080,
+    allow_remote: Annotated[
+        bool, typer.Option("--allow-remote", help="Allow a --host other than loopback.")
+    ] = False,
+    read_only: Annotated[
+        bool, typer.Option("--read-only", help="Serve the dashboard without any control.")
+    ] = False,
+    record: Annotated[
+        Path | None, typer.Option(help="Record every session into this directory.")
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="Stop after this many seconds (default: Ctrl-C).")
+    ] = None,
+) -> None:
+    """The live web UI for a real robot (--serial PORT) or the simulated one (--sim)."""
+    from groundstation.ui.run import run_ui_command
+
+    run_ui_command(
+        serial=serial,
+        sim=sim,
+        host=host,
+        http_port=http_port,
+        allow_remote=allow_remote,
+        read_only=read_only,
+        record_dir=record,
+        duration_s=duration,
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the command line; never show a traceback for a user's mistake."""
     try:

@@ -92,7 +92,7 @@ class LiveApp:
         # Docked, so the 3D canvas lies between the plots and the controls.
         server.gui.main_panel.dock_right()
         self.scene = RobotScene(server.scene)
-        self.plots = LivePlots(server)
+        self.plots = LivePlots(server, sim=options.sim)
         self.status_md = server.gui.add_markdown("**Mode:** starting", order=0)
         if self.controller is None:
             server.gui.add_markdown("_Read-only view: this station serves no controls._", order=1)

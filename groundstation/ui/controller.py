@@ -19,45 +19,50 @@ from __future__ import annotations
 
 import logging
 import math
+import queue
+import struct
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import msgspec
 
+from groundstation.errors import DesignError
 from groundstation.ui import rules
 from groundstation.ui.rules import Refused
-from protocol.messages import CommandAck, ParamAck, Params
-from protocol.spec import PARAM_FIELDS, Command, CommandStatus, Mode, ParamStatus
+from protocol.messages import CommandAck, ParamAck, Params, Telemetry
+from protocol.spec import PARAM_FIELDS, Command, ParamStatus
+
+if TYPE_CHECKING:
+    from groundstation.session_types import CommandResult, ParamResult
 
 logger = logging.getLogger(__name__)
 
-ACK_TIMEOUT_S = 1.0
-
 
 class StationLink(Protocol):
-    """What the controller needs from the session to reach the robot."""
+    """What the controller needs from the session (``groundstation.session.Session`` has it)."""
 
-    def send_params(self, params: Params) -> int:
-        """Send PARAM_SET; return its request id (acks arrive via ``on_received``)."""
+    def submit_params(self, params: Params) -> Future[ParamResult]:
+        """Check and send PARAM_SET; the future resolves on the ack (raises DesignError)."""
 
-    def send_command(self, command: Command) -> int:
-        """Send COMMAND; return its request id."""
+    def submit_command(self, command: Command) -> Future[CommandResult]:
+        """Send COMMAND; the future resolves on the ack or a timeout."""
 
 
 class SimControls(Protocol):
     """The simulated robot's disturbances (simulation only)."""
 
-    def push(self, rate_rad_s: float) -> None:
-        """Add ``rate_rad_s`` to phi_dot at once."""
+    def push(self, impulse_rad_s: float) -> object:
+        """Add ``impulse_rad_s`` to phi_dot at once."""
 
-    def reset(self) -> None:
-        """Restart the simulated robot (firmware and plant)."""
+    def reset(self) -> object:
+        """Put the robot back at the set tilt, x = 0."""
 
-    def set_tilt(self, tilt_deg: float) -> None:
-        """Hold the body at ``tilt_deg`` (then release)."""
+    def set_tilt(self, tilt_deg: float) -> object:
+        """Place the body at ``tilt_deg``."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,27 +106,12 @@ class ParamState:
     history_depth: int
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class _Pending:
-    request_id: int
     params: Params
     what: str
-    t_sent_s: float
+    future: Future[ParamResult]
     remember: bool = True  # False for a revert: the replaced set is not a revert target
-
-
-def _f32(x: float) -> float:
-    import struct
-
-    packed: float = struct.unpack("<f", struct.pack("<f", x))[0]
-    return packed
-
-
-def _status_name(status: int) -> str:
-    try:
-        return ParamStatus(status).name
-    except ValueError:
-        return f"status {status}"
 
 
 def _field_name(index: int) -> str:
@@ -134,13 +124,23 @@ class Controller:
     Parameters
     ----------
     link : StationLink
-        Where PARAM_SET and COMMAND go.
+        Where parameter sets and commands go (the session).
     designer : Designer
         LQR design and gain checks.
     sim : SimControls, optional
         The simulated robot's disturbances; None on a real robot.
     clock : callable
         Monotonic seconds (tests pass a fake).
+    live_period_s : float
+        Shortest time between two live pushes (0.1 s: 10 Hz).
+
+    Notes
+    -----
+    Locking: the session resolves futures and calls listeners from its own
+    thread, possibly while holding its lock, and this class calls the session
+    while holding its own. To keep the lock order one-way, nothing that runs
+    on the session's thread takes this class's lock: results and acks go
+    into a queue that the next action or :meth:`tick` drains.
 
     """
 
@@ -158,40 +158,36 @@ class Controller:
         self._sim = sim
         self._clock = clock
         self._lock = threading.RLock()
+        self._inbox: queue.SimpleQueue[tuple[str, object]] = queue.SimpleQueue()
         self._mode: int | None = None
         self._applied: Params | None = None
         self._history: list[Params] = []
         self._pending: _Pending | None = None
         self._outcome: ParamOutcome = "idle"
         self._text = "no parameters from the robot yet"
-        self._commands: dict[int, tuple[Command, float]] = {}
         self._command_text = ""
         self._live = False
         self._live_period_s = live_period_s
         self._live_candidate: tuple[str, Params] | None = None
         self._last_live_send_s = -1e9
-        self._early_param_acks: dict[int, ParamAck] = {}
-        self._sending = False
-        self._early_command_acks: dict[int, CommandAck] = {}
-        self.revision = 0  # bumped on every visible change, so the page redraws only then
+        self.revision = 0  # bumped on every visible change
 
     @property
     def is_sim(self) -> bool:
         """True when the simulated robot's disturbances are available."""
         return self._sim is not None
 
-    # -- listener side (session thread) ---------------------------------------------
+    # -- session thread: never takes the lock ------------------------------------------
 
     def on_received(self, t_ns: int, received: object) -> None:
         """Acks and the mode, from the session (``received`` has ``.message``)."""
         msg = getattr(received, "message", None)
-        with self._lock:
-            if isinstance(msg, ParamAck):
-                self._on_param_ack(msg)
-            elif isinstance(msg, CommandAck):
-                self._on_command_ack(msg)
-            elif msg is not None and hasattr(msg, "mode") and hasattr(msg, "kf_angle_deg"):
-                self._mode = int(msg.mode)
+        if isinstance(msg, Telemetry):
+            self._mode = msg.mode  # one attribute store: atomic
+        elif isinstance(msg, ParamAck):
+            self._inbox.put(("param_ack", msg))
+        elif isinstance(msg, CommandAck):
+            self._mode = msg.mode
 
     def on_event(self, t_ns: int, event: object) -> None:
         """Not needed by the controller."""
@@ -202,39 +198,66 @@ class Controller:
     def on_truth(self, t_ns: int, truth: object) -> None:
         """Not needed by the controller."""
 
+    # -- draining -----------------------------------------------------------------------
+
+    def _drain(self) -> None:
+        """Process what the session's thread queued (caller holds the lock)."""
+        while True:
+            try:
+                kind, item = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "param_ack" and isinstance(item, ParamAck):
+                self._on_param_ack(item)
+            elif kind == "param_result" and isinstance(item, tuple):
+                self._on_param_result(*item)
+            elif kind == "command_result" and isinstance(item, Future):
+                self._on_command_result(item)
+
     def _on_param_ack(self, ack: ParamAck) -> None:
-        pending = self._pending
-        if pending is not None and ack.request_id == pending.request_id:
-            self._pending = None
-            if ack.status == ParamStatus.OK:
-                if pending.remember:
-                    self._set_applied(ack.params)
-                else:
-                    self._applied = ack.params
-                p = ack.params
-                self._outcome = "applied"
-                self._text = (
-                    f"{pending.what} applied: robot echoed K1 = {p.k_phi:.4f}, "
-                    f"K2 = {p.k_phidot:.4f}, Q_angle = {p.kf_q_angle:g}, Q_bias = "
-                    f"{p.kf_q_bias:g}, R_measure = {p.kf_r:g}"
-                )
+        # Any OK ack says what the robot runs now: ours (its result follows through
+        # the future), a session re-push after a reboot, or a PARAM_GET answer.
+        if ack.status == ParamStatus.OK and ack.params != self._applied:
+            if self._pending is None or self._pending.remember:
+                self._set_applied(ack.params)
             else:
                 self._applied = ack.params
-                self._outcome = "rejected"
-                self._text = (
-                    f"{pending.what} rejected by the robot: {_status_name(ack.status)} "
-                    f"(field {_field_name(ack.field)})"
-                )
-        elif self._sending:
-            # The answer overtook the return of send_params (same thread, or a
-            # fast robot): handled in _send once the request id is known.
-            self._early_param_acks[ack.request_id] = ack
-        elif ack.status == ParamStatus.OK and ack.params != self._applied:
-            # An answer to someone else's request (session re-push, PARAM_GET).
-            self._set_applied(ack.params)
             if self._pending is None:
                 self._outcome = "applied"
-                self._text = "parameters read from the robot"
+                self._text = "parameters reported by the robot"
+            self.revision += 1
+
+    def _on_param_result(self, pending: _Pending, future: Future[ParamResult]) -> None:
+        if self._pending is not pending:
+            return  # an old request (superseded, or after a timeout of ours)
+        self._pending = None
+        try:
+            result = future.result(timeout=0)
+        except Exception as exc:  # the session failed the future
+            self._outcome = "rejected"
+            self._text = f"{pending.what}: {exc}"
+            self.revision += 1
+            return
+        if result.outcome == "applied" and result.applied is not None:
+            if pending.remember:
+                self._set_applied(result.applied)
+            else:
+                self._applied = result.applied
+            p = result.applied
+            rtt = f" in {result.round_trip_s * 1e3:.0f} ms" if result.round_trip_s else ""
+            self._outcome = "applied"
+            self._text = (
+                f"{pending.what} applied{rtt}: robot echoed K1 = {p.k_phi:.4f}, "
+                f"K2 = {p.k_phidot:.4f}, Q_angle = {p.kf_q_angle:g}, Q_bias = {p.kf_q_bias:g}, "
+                f"R_measure = {p.kf_r:g}"
+            )
+        else:
+            who = "station" if result.station_side else "robot"
+            field = f", field {result.field}" if result.field else ""
+            self._outcome = "rejected"
+            self._text = f"{pending.what} {result.outcome} ({who}{field}): {result.reason}"
+            if result.applied is not None:
+                self._applied = result.applied
         self.revision += 1
 
     def _set_applied(self, params: Params) -> None:
@@ -243,22 +266,23 @@ class Controller:
             del self._history[:-20]
         self._applied = params
 
-    def _on_command_ack(self, ack: CommandAck) -> None:
-        sent = self._commands.pop(ack.request_id, None)
-        if sent is None:
-            self._early_command_acks[ack.request_id] = ack
-            while len(self._early_command_acks) > 16:
-                del self._early_command_acks[next(iter(self._early_command_acks))]
-        name = sent[0].name if sent else f"command {ack.command}"
+    def _on_command_result(self, future: Future[CommandResult]) -> None:
         try:
-            status = CommandStatus(ack.status).name
-        except ValueError:
-            status = f"status {ack.status}"
-        self._mode = ack.mode
-        mode = Mode(ack.mode).name if ack.mode in Mode._value2member_map_ else str(ack.mode)
-        ok = ack.status == CommandStatus.OK
-        self._command_text = f"{name}: {'OK' if ok else 'refused by the robot: ' + status}"
-        self._command_text += f" (mode {mode})"
+            r = future.result(timeout=0)
+        except Exception as exc:
+            self._command_text = f"command failed: {exc}"
+        else:
+            if r.mode is not None:
+                self._mode = int(r.mode)
+            mode = f" (mode {r.mode.name})" if r.mode is not None else ""
+            if r.ok:
+                self._command_text = f"{r.command.name}: OK{mode}"
+            else:
+                who = "station" if r.station_side else "robot"
+                status = f" {r.status.name}" if r.status is not None else ""
+                self._command_text = (
+                    f"{r.command.name} {r.outcome} by the {who}{status}: {r.reason}{mode}"
+                )
         self.revision += 1
 
     # -- reading ----------------------------------------------------------------------
@@ -266,6 +290,7 @@ class Controller:
     def param_state(self) -> ParamState:
         """The parameter cycle for display."""
         with self._lock:
+            self._drain()
             return ParamState(
                 self._outcome,
                 self._text,
@@ -278,6 +303,7 @@ class Controller:
     def command_text(self) -> str:
         """The last command's outcome."""
         with self._lock:
+            self._drain()
             return self._command_text
 
     @property
@@ -331,6 +357,7 @@ class Controller:
     def apply_lqr(self, q11: object, q22: object, r: object) -> str:
         """Apply the design (Q11, Q22, R) -> K; returns what happened (one line)."""
         with self._lock:
+            self._drain()
             try:
                 params = self._candidate_lqr(q11, q22, r)
             except Refused as exc:
@@ -340,6 +367,7 @@ class Controller:
     def apply_k(self, k1: object, k2: object) -> str:
         """Apply expert gains K1, K2 (checked for stability first)."""
         with self._lock:
+            self._drain()
             preview = self.preview_k(k1, k2)
             if preview.reason is not None:
                 return self._reject(f"station refused: {preview.reason}")
@@ -350,6 +378,7 @@ class Controller:
     def apply_kalman(self, q_angle: object, q_bias: object, r_measure: object) -> str:
         """Apply the Kalman tuning."""
         with self._lock:
+            self._drain()
             try:
                 a = rules.KF_Q_ANGLE.check(q_angle)
                 b = rules.KF_Q_BIAS.check(q_bias)
@@ -362,6 +391,7 @@ class Controller:
     def revert(self) -> str:
         """Send the set that was applied before the last change."""
         with self._lock:
+            self._drain()
             if not self._history:
                 return self._reject("nothing to revert to: no earlier applied set")
             previous = self._history.pop()
@@ -389,20 +419,10 @@ class Controller:
                 self._reject(f"station refused: {exc}")
 
     def tick(self) -> None:
-        """Timeouts and live pushes (called by the UI loop, ~30 Hz)."""
+        """Results, timeouts and live pushes (called by the UI loop, ~30 Hz)."""
         with self._lock:
+            self._drain()
             now = self._clock()
-            p = self._pending
-            if p is not None and now - p.t_sent_s > ACK_TIMEOUT_S:
-                self._pending = None
-                self._outcome = "rejected"
-                self._text = f"{p.what}: no PARAM_ACK within {ACK_TIMEOUT_S:.0f} s (link down?)"
-                self.revision += 1
-            for rid, (cmd, t_sent) in list(self._commands.items()):
-                if now - t_sent > ACK_TIMEOUT_S:
-                    del self._commands[rid]
-                    self._command_text = f"{cmd.name}: no COMMAND_ACK within {ACK_TIMEOUT_S:.0f} s"
-                    self.revision += 1
             cand = self._live_candidate
             if (
                 self._live
@@ -417,28 +437,22 @@ class Controller:
 
     def _send(self, params: Params, what: str, *, remember: bool = True) -> str:
         if self._pending is not None:
-            return self._reject(
-                f"{what}: the previous set (request {self._pending.request_id}) is still "
-                "waiting for its ack"
-            )
-        self._early_param_acks.clear()
-        self._sending = True
+            return self._reject(f"{what}: the previous set is still waiting for its ack")
         try:
-            rid = self._link.send_params(params)
-        except Exception as exc:  # the link's own error: a line, never a traceback
+            future = self._link.submit_params(params)
+        except DesignError as exc:  # the session's own station-side check
+            return self._reject(f"station refused: {exc}")
+        except Exception as exc:  # the link's error: a line, never a traceback
             logger.warning("sending parameters failed: %s", exc)
             return self._reject(f"{what}: not sent: {exc}")
-        finally:
-            self._sending = False
-        self._pending = _Pending(rid, params, what, self._clock(), remember)
+        pending = _Pending(params, what, future, remember)
+        self._pending = pending
         self._outcome = "pending"
-        self._text = (
-            f"{what} pending (request {rid}): K1 = {params.k_phi:.4f}, K2 = {params.k_phidot:.4f}"
-        )
+        self._text = f"{what} pending: K1 = {params.k_phi:.4f}, K2 = {params.k_phidot:.4f}"
         self.revision += 1
-        early = self._early_param_acks.pop(rid, None)
-        if early is not None:
-            self._on_param_ack(early)
+        # Runs at once if already resolved, else on the session's thread: queue only.
+        future.add_done_callback(lambda f: self._inbox.put(("param_result", (pending, f))))
+        self._drain()
         return self._text
 
     def _reject(self, reason: str) -> str:
@@ -452,6 +466,7 @@ class Controller:
     def command(self, command: Command) -> str:
         """Send a command if the robot's mode allows it; returns the outcome line."""
         with self._lock:
+            self._drain()
             try:
                 rules.check_command(command, self._mode)
                 if command == Command.SAVE_PARAMS and self._pending is not None:
@@ -462,18 +477,16 @@ class Controller:
                 self.revision += 1
                 return self._command_text
             try:
-                rid = self._link.send_command(command)
+                future = self._link.submit_command(command)
             except Exception as exc:
                 logger.warning("sending %s failed: %s", command.name, exc)
                 self._command_text = f"{command.name}: not sent: {exc}"
                 self.revision += 1
                 return self._command_text
-            self._commands[rid] = (command, self._clock())
-            self._command_text = f"{command.name} sent (request {rid}), waiting for the ack"
+            self._command_text = f"{command.name} sent, waiting for the ack"
             self.revision += 1
-            early = self._early_command_acks.pop(rid, None)
-            if early is not None:
-                self._on_command_ack(early)
+            future.add_done_callback(lambda f: self._inbox.put(("command_result", f)))
+            self._drain()
             return self._command_text
 
     # -- simulation --------------------------------------------------------------------
@@ -487,7 +500,7 @@ class Controller:
         return self._sim_action("set tilt", rules.TILT_DEG, tilt_deg)
 
     def sim_reset(self) -> str:
-        """Restart the simulated robot."""
+        """Put the simulated robot back at its start."""
         return self._sim_action("reset", None, None)
 
     def _sim_action(self, what: str, rng: rules.Range | None, value: object) -> str:
@@ -519,6 +532,11 @@ class Controller:
             self._command_text = text
             self.revision += 1
         return text
+
+
+def _f32(x: float) -> float:
+    packed: float = struct.unpack("<f", struct.pack("<f", x))[0]
+    return packed
 
 
 def replace_params(base: Params, **fields: float) -> Params:

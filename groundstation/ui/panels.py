@@ -18,10 +18,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
+import numpy as np
 import viser
 
 from groundstation.ui import rules
 from groundstation.ui.controller import Controller, GainPreview
+from groundstation.ui.kalman import KalmanPreviewResult
 from groundstation.ui.rules import Refused
 from groundstation.ui.status import RecordingState
 from protocol.messages import Params
@@ -49,8 +51,10 @@ class RecorderControl(Protocol):
 class KalmanPreviewer(Protocol):
     """Runs a candidate Kalman tuning over the last seconds of raw data."""
 
-    def __call__(self, q_angle: float, q_bias: float, r_measure: float, seconds: float) -> str:
-        """A one-paragraph markdown summary of the candidate vs the robot's filter."""
+    def __call__(
+        self, q_angle: float, q_bias: float, r_measure: float, seconds: float
+    ) -> KalmanPreviewResult:
+        """A markdown summary and the curves (t, accel, robot's filter, candidate)."""
 
 
 def format_preview(p: GainPreview) -> str:
@@ -139,6 +143,20 @@ class ClientPanel:
             self.kf_window = self._number(rules.PREVIEW_S, 5.0)
             self.kf_preview_button = gui.add_button("Preview on the last seconds")
             self.kf_preview = gui.add_markdown("_press Preview_")
+            empty = np.zeros(2)
+            self.kf_plot = gui.add_uplot(
+                data=(np.array([-5.0, 0.0]), empty, empty, empty),
+                series=(
+                    {"label": "t (s)"},
+                    {"label": "accel", "stroke": "#e69f00", "width": 1.0},
+                    {"label": "robot KF", "stroke": "#0072b2", "width": 1.25},
+                    {"label": "candidate", "stroke": "#d55e00", "width": 1.25},
+                ),
+                title="Kalman preview (deg)",
+                scales={"x": {"time": False, "auto": True}, "y": {"auto": True}},
+                legend={"show": True, "live": False},
+                height=160,
+            )
             self.apply_kf = gui.add_button("Apply Kalman", color="green")
             self.kf_text = gui.add_markdown("")
 
@@ -265,9 +283,12 @@ class ClientPanel:
             self.kf_preview.content = "_Kalman preview is not available_"
             return
         self.kf_preview.content = "_running..._"
-        self.kf_preview.content = self._kalman_preview(
+        result = self._kalman_preview(
             self.kf_q_angle.good, self.kf_q_bias.good, self.kf_r.good, self.kf_window.good
         )
+        self.kf_preview.content = result.text
+        if result.curves is not None:
+            self.kf_plot.data = result.curves
 
     def _rec_start(self) -> None:
         if self._recorder is None:

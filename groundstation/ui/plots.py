@@ -45,24 +45,26 @@ class _Chart:
     colors: tuple[str, ...]
 
 
+_TILT_SIM = _Chart("tilt", "Tilt", "deg", ("accel", "Kalman", "true"), ("acc", "kf", "truth"))
 CHARTS = (
-    _Chart("tilt", "Tilt", "deg", ("accel", "Kalman", "true"), ("acc", "kf", "truth")),
+    _Chart("tilt", "Tilt", "deg", ("accel", "Kalman"), ("acc", "kf")),
     _Chart("gyro", "Gyro rate and bias", "deg/s", ("gyro", "bias"), ("gyro", "bias")),
     _Chart("u", "Input u", "N", ("u",), ("u",)),
-    _Chart("J", "Cost J", "-", ("J", "x0'Px0"), ("J", "Jopt")),
+    _Chart("J", "Cost J", "-", ("J", "x0'Px0 at arm"), ("J", "Jopt")),
 )
 
 
 class LivePlots:
     """The shared plot panel (``server.gui``: every client sees the same charts)."""
 
-    def __init__(self, server: viser.ViserServer) -> None:
+    def __init__(self, server: viser.ViserServer, *, sim: bool = False) -> None:
+        self._sim = sim
         self._panel = server.gui.add_panel()
         self._handles: dict[str, viser.GuiUplotHandle] = {}
         self.updates = 0
         empty = np.zeros(2)
         with self._panel.add_tab("Plots", viser.Icon.CHART_LINE):
-            for chart in CHARTS:
+            for chart in (_TILT_SIM, *CHARTS[1:]) if sim else CHARTS:
                 series: list[viser.uplot.Series] = [{"label": "t (s)"}]
                 series += [
                     {"label": lab, "stroke": _COLORS[c], "width": 1.25, "spanGaps": False}
@@ -93,10 +95,14 @@ class LivePlots:
             return
         t = window.col("t_s")
         x = t - t[-1]
-        truth = _resample(window.truth_t_s, window.truth_phi_deg, t)
-        j_ref = np.full_like(t, np.nan if j_opt is None else j_opt)
+        kf = window.col("kf_angle_deg")
+        tilt: tuple[FloatArray, ...] = (window.col("acc_angle_deg"), kf)
+        if self._sim:
+            tilt = (*tilt, _resample(window.truth_t_s, window.truth_phi_deg, t, kf))
+        # uPlot's auto range turns NaN into an empty chart: 0 until the first ARM.
+        j_ref = np.full_like(t, 0.0 if j_opt is None else j_opt)
         series: dict[str, tuple[FloatArray, ...]] = {
-            "tilt": (window.col("acc_angle_deg"), window.col("kf_angle_deg"), truth),
+            "tilt": tilt,
             "gyro": (window.col("gyro_rate_dps"), window.col("kf_bias_dps")),
             "u": (window.col("u"),),
             "J": (window.col("J"), j_ref),
@@ -107,14 +113,19 @@ class LivePlots:
         self.updates += 1
 
 
-def _resample(t_src: FloatArray, y_src: FloatArray, t: FloatArray) -> FloatArray:
-    """``y_src`` at the times ``t`` (NaN outside the source's span: no truth, no line)."""
+def _resample(
+    t_src: FloatArray, y_src: FloatArray, t: FloatArray, fallback: FloatArray
+) -> FloatArray:
+    """``y_src`` at the times ``t``, held flat past its ends.
+
+    Before the first truth sample there is nothing to draw, and uPlot cannot
+    take NaN (its auto range becomes NaN and the chart goes blank), so the
+    line follows ``fallback`` (the estimate) until truth arrives.
+    """
     if t_src.size < 2:
-        return np.full_like(t, np.nan)
+        return fallback.copy()
     order = np.argsort(t_src, kind="stable")
-    ts, ys = t_src[order], y_src[order]
-    out = np.interp(t, ts, ys)
-    out[(t < ts[0]) | (t > ts[-1] + 0.05)] = np.nan
+    out: FloatArray = np.interp(t, t_src[order], y_src[order])
     return out
 
 

@@ -10,8 +10,10 @@ from __future__ import annotations
 import math
 import threading
 import time
+from concurrent.futures import Future
 
 from groundstation.listener import SimTruth
+from groundstation.session_types import CommandResult, ParamResult
 from protocol.codec import Received
 from protocol.messages import CommandAck, Hello, ParamAck, Params, Telemetry, check_params
 from protocol.spec import Command, CommandStatus, Mode, ParamStatus
@@ -36,21 +38,48 @@ class FakeRobot:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.ack_params = True
+        self.force_status: ParamStatus | None = None
+        self.param_futures: list[tuple[int, Params, Future[ParamResult]]] = []
 
-    # -- StationLink -------------------------------------------------------------
-    def send_params(self, params: Params) -> int:
+    # -- StationLink (the Session's submit_* API) ----------------------------------
+    def submit_params(self, params: Params) -> Future[ParamResult]:
         with self._lock:
             self._rid += 1
             rid = self._rid
             self.sent_params.append(params)
+        future: Future[ParamResult] = Future()
+        self.param_futures.append((rid, params, future))
         if self.ack_params:
+            self.answer_params()
+        return future
+
+    def answer_params(self) -> None:
+        """The robot answers every open PARAM_SET, as the firmware would."""
+        while self.param_futures:
+            rid, params, future = self.param_futures.pop(0)
             status, field = check_params(params)
+            if self.force_status is not None:
+                status, field = self.force_status, 0
             if status == ParamStatus.OK:
                 self.params = params
             self._emit(ParamAck(rid, int(status), field, self.params, 0))
-        return rid
+            outcome = "applied" if status == ParamStatus.OK else "rejected"
+            future.set_result(
+                ParamResult(
+                    outcome,
+                    params,
+                    self.params,
+                    ParamStatus(status),
+                    None,
+                    "ok" if outcome == "applied" else f"robot: {ParamStatus(status).name}",
+                    rid,
+                    0.004,
+                    1,
+                    False,
+                )
+            )
 
-    def send_command(self, command: Command) -> int:
+    def submit_command(self, command: Command) -> Future[CommandResult]:
         with self._lock:
             self._rid += 1
             rid = self._rid
@@ -69,7 +98,21 @@ class FakeRobot:
         elif command == Command.RESET_J:
             self.J = 0.0
         self._emit(CommandAck(rid, int(command), int(status), int(self.mode)))
-        return rid
+        future: Future[CommandResult] = Future()
+        ok = status == CommandStatus.OK
+        future.set_result(
+            CommandResult(
+                command,
+                "ok" if ok else "refused",
+                status,
+                self.mode,
+                "ok" if ok else status.name,
+                rid,
+                0.003,
+                False,
+            )
+        )
+        return future
 
     # -- SimControls ---------------------------------------------------------------
     def push(self, rate_rad_s: float) -> None:

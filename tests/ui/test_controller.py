@@ -6,7 +6,8 @@ from groundstation.ui import rules
 from groundstation.ui.controller import Controller
 from groundstation.ui.design_adapter import StationDesigner
 from groundstation.ui.rules import Refused
-from protocol.spec import Command, Mode
+from protocol.messages import Params
+from protocol.spec import Command, Mode, ParamStatus
 from tests.ui.fakes import FakeRobot
 
 
@@ -70,18 +71,29 @@ def test_unstable_expert_gains_are_refused_with_the_design_reason():
     assert robot.sent_params[-1].k_phi == pytest.approx(29.7, rel=1e-6)
 
 
-def test_pending_until_ack_then_timeout_when_the_robot_does_not_answer():
-    robot, c, clock = make(ack=False)
+def test_pending_until_the_robot_answers_and_one_set_at_a_time():
+    robot, c, _ = make(ack=False)
     c.apply_kalman(0.002, 0.003, 1.5)
     assert c.param_state().outcome == "pending"
     # A second set is refused while the first waits for its ack.
     assert "still waiting" in c.apply_kalman(0.004, 0.003, 1.5)
     assert len(robot.sent_params) == 1
-    clock.t = 1.5
-    c.tick()
+    robot.answer_params()
+    st = c.param_state()
+    assert st.outcome == "applied"
+    assert st.applied.kf_q_angle == pytest.approx(0.002)
+    assert "Q_angle = 0.002" in st.text
+
+
+def test_a_robot_rejection_shows_the_robots_reason():
+    robot, c, _ = make()
+    robot.force_status = ParamStatus.REFUSED_MODE
+    c.apply_kalman(0.002, 0.003, 1.5)
     st = c.param_state()
     assert st.outcome == "rejected"
-    assert "no PARAM_ACK" in st.text
+    assert "REFUSED_MODE" in st.text
+    assert "robot" in st.text
+    assert st.applied == robot.params == Params.defaults()  # unchanged on the robot
 
 
 def test_revert_goes_back_to_the_set_before_the_last_change():
@@ -108,11 +120,7 @@ def test_live_mode_is_rate_limited_and_waits_for_acks():
         c.tick()
     assert len(robot.sent_params) == 1
     # The ack arrives: the newest candidate goes out at the next allowed tick.
-    robot.ack_params = True
-    sent = robot.sent_params[-1]
-    from protocol.messages import ParamAck
-
-    robot._emit(ParamAck(1, 0, 0xFF, sent, 0))
+    robot.answer_params()
     clock.t += 0.2
     c.tick()
     assert len(robot.sent_params) == 2

@@ -1,0 +1,202 @@
+"""Putting the live station together: robot (real or simulated), session, recorder, UI.
+
+:class:`LiveStation` owns everything it starts and stops all of it in
+:meth:`LiveStation.close` (also on errors during start-up), in reverse
+order: UI loop, recording, session, simulated robot, web server.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from groundstation.ui.app import AppOptions, LiveApp
+from groundstation.ui.controller import Controller
+from groundstation.ui.design_adapter import StationDesigner
+from groundstation.ui.kalman import KalmanPreviewResult, run_preview
+from groundstation.ui.live_model import LiveModel
+from groundstation.ui.server import ServerAddress, start_server
+
+if TYPE_CHECKING:
+    import viser
+
+    from groundstation.session import Session
+    from groundstation.sim import SimulatedRobot
+    from groundstation.ui.recording import SessionRecording
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_RECORD_DIR = Path("recordings")
+
+
+@dataclass(frozen=True, slots=True)
+class StationOptions:
+    """What ``groundstation ui`` was asked for."""
+
+    serial: str | None = None  # None: the simulated robot
+    host: str = "127.0.0.1"
+    http_port: int = 8080
+    allow_remote: bool = False
+    read_only: bool = False
+    record_dir: Path | None = None  # record every session into it from the start
+    sim_seed: int = 1
+    truth_rate_hz: float = 100.0
+
+
+class LiveStation:
+    """The running station; use as a context manager."""
+
+    def __init__(self, options: StationOptions) -> None:
+        self.options = options
+        self.sim: SimulatedRobot | None = None
+        self.session: Session | None = None
+        self.recording: SessionRecording | None = None
+        self.server: viser.ViserServer | None = None
+        self.app: LiveApp | None = None
+        self.address: ServerAddress | None = None
+        self.model = LiveModel()
+        self.controller: Controller | None = None
+        try:
+            self._start()
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self) -> None:
+        from groundstation.session import Session
+        from groundstation.ui.recording import SessionRecording
+
+        o = self.options
+        # The port first: a busy port must fail before a simulator starts.
+        self.server, self.address = start_server(o.host, o.http_port, allow_remote=o.allow_remote)
+        if o.serial is None:
+            from groundstation.sim import SimulatedRobot
+
+            self.sim = SimulatedRobot(seed=o.sim_seed)
+            port = self.sim.port
+        else:
+            port = o.serial
+        self.session = Session(port)
+        self.session.add_listener(self.model)
+        designer = StationDesigner()
+        self.controller = Controller(self.session, designer, sim=self.sim)
+        self.session.add_listener(self.controller)
+        self.session.start()
+        if self.sim is not None:
+            session = self.session
+            self.sim.on_truth(lambda t: session.feed_truth(time.time_ns(), t), o.truth_rate_hz)
+        self.recording = SessionRecording(self.session, o.record_dir or DEFAULT_RECORD_DIR)
+        if o.record_dir is not None:
+            self.recording.start()
+        model = self.model
+
+        def kalman(
+            q_angle: float, q_bias: float, r_measure: float, seconds: float
+        ) -> KalmanPreviewResult:
+            return run_preview(model, q_angle, q_bias, r_measure, seconds)
+
+        self.app = LiveApp(
+            self.server,
+            self.model,
+            None if o.read_only else self.controller,
+            options=AppOptions(read_only=o.read_only, sim=self.sim is not None),
+            designer=designer,
+            recorder=self.recording,
+            kalman_preview=kalman,
+            last_file=self.recording.last_file,
+        )
+        self.app.start()
+
+    def close(self) -> None:
+        """Stop everything this station started (idempotent, never raises)."""
+        steps = (
+            ("UI loop", self.app.stop if self.app else None),
+            ("recording", self.recording.stop if self.recording else None),
+            ("session", self.session.close if self.session else None),
+            ("simulated robot", self.sim.close if self.sim else None),
+            ("web server", self.server.stop if self.server else None),
+        )
+        for name, step in steps:
+            if step is None:
+                continue
+            try:
+                step()
+            except Exception:
+                logger.exception("stopping the %s failed", name)
+        self.app = None
+        self.recording = None
+        self.session = None
+        self.sim = None
+        self.server = None
+
+    def __enter__(self) -> LiveStation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def wait(self, duration_s: float | None = None) -> None:
+        """Block until Ctrl-C (KeyboardInterrupt propagates) or ``duration_s``."""
+        done = threading.Event()
+        done.wait(duration_s) if duration_s is not None else _forever(done)
+
+
+def _forever(event: threading.Event) -> None:
+    while not event.wait(1.0):
+        pass
+
+
+def run_ui_command(
+    *,
+    serial: str | None,
+    sim: bool,
+    host: str,
+    http_port: int,
+    allow_remote: bool,
+    read_only: bool,
+    record_dir: Path | None,
+    duration_s: float | None = None,
+) -> None:
+    """``groundstation ui``: serve the live UI until Ctrl-C (or ``duration_s``).
+
+    Raises
+    ------
+    GroundstationError
+        One line: both ``--serial`` and ``--sim``, a busy port, a refused host, no robot.
+
+    """
+    import sys
+
+    from groundstation.ui.server import UiError
+
+    if serial is not None and sim:
+        msg = "choose one of --serial PORT and --sim"
+        raise UiError(msg)
+    options = StationOptions(
+        serial=serial,
+        host=host,
+        http_port=http_port,
+        allow_remote=allow_remote,
+        read_only=read_only,
+        record_dir=record_dir,
+    )
+    with LiveStation(options) as station:
+        assert station.address is not None
+        robot = "simulated robot" if serial is None else serial
+        mode = ", read-only" if read_only else ""
+        sys.stderr.write(f"groundstation: {robot} live on {station.address.url}{mode}\n")
+        if not station.address.host.startswith("127.") and station.address.host != "localhost":
+            sys.stderr.write(
+                "groundstation: warning: the UI is reachable from other machines and has no "
+                "authentication\n"
+            )
+        if station.recording is not None and record_dir is not None:
+            sys.stderr.write(f"groundstation: recording into {record_dir}\n")
+        try:
+            station.wait(duration_s)
+        except KeyboardInterrupt:
+            sys.stderr.write("groundstation: stopping\n")
