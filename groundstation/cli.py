@@ -111,11 +111,14 @@ def salvage(
     path: Annotated[Path, typer.Argument(help="An unfinished recording (NAME.mcap.part).")],
     output: Annotated[Path | None, typer.Option(help="Where to write (default NAME.mcap).")] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
+    force: Annotated[
+        bool, typer.Option(help="Rewrite a complete file too (damaged data section).")
+    ] = False,
 ) -> None:
     """Turn an unfinished recording (killed, truncated) into a valid MCAP file."""
     from groundstation.record.commands import run_salvage_command
 
-    run_salvage_command(path, output=output, overwrite=overwrite)
+    run_salvage_command(path, output=output, overwrite=overwrite, force=force)
 
 
 @app.command()

@@ -62,9 +62,11 @@ def run_export_command(path: Path, *, csv_dir: Path) -> None:
         raise RecordError(msg)
 
 
-def run_salvage_command(path: Path, *, output: Path | None, overwrite: bool) -> None:
-    """``groundstation salvage PATH [--output FILE] [--overwrite]``."""
-    report = salvage(path, output, overwrite=overwrite)
+def run_salvage_command(
+    path: Path, *, output: Path | None, overwrite: bool, force: bool = False
+) -> None:
+    """``groundstation salvage PATH [--output FILE] [--overwrite] [--force]``."""
+    report = salvage(path, output, overwrite=overwrite, force=force)
     sys.stdout.write(report.line() + "\n")
     if report.stop_reason:
         sys.stdout.write(f"stopped: {report.stop_reason}\n")

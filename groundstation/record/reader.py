@@ -324,17 +324,27 @@ class Recording:
             if self._reader is None:
                 self._file.seek(0)
                 self._reader = SeekingReader(self._file, validate_crcs=False)
-            for _schema, channel, message in self._reader.iter_messages(
-                topics=None if wanted is None else sorted(wanted),
-                starting_at=start_ns,
-                ending_before=end_ns,
-            ):
-                yield RecordedMessage(
-                    channel.topic,
-                    message.log_time,
-                    _decode(channel.message_encoding, message.data),
-                    message.data,
+            try:
+                for _schema, channel, message in self._reader.iter_messages(
+                    topics=None if wanted is None else sorted(wanted),
+                    starting_at=start_ns,
+                    ending_before=end_ns,
+                ):
+                    yield RecordedMessage(
+                        channel.topic,
+                        message.log_time,
+                        _decode(channel.message_encoding, message.data),
+                        message.data,
+                    )
+            except Exception as exc:  # a damaged chunk: stop there, say so
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                note = (
+                    f"reading stopped at a damaged chunk ({reason}); "
+                    f"`groundstation salvage --force {self.path}` keeps what is intact"
                 )
+                if note not in self.notes:
+                    self.notes.append(note)
+                _log.warning("%s: %s", self.path, note)
             return
         yield from self._scan_messages(wanted, start_ns, end_ns)
 

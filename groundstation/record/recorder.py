@@ -745,9 +745,13 @@ class Recorder:
     def flush(self) -> None:
         """Write the open chunk out now (the background thread does it every second)."""
         with self._lock:
-            if not self._closed and self._dirty:
+            if self._closed or not self._dirty:
+                return
+            try:
                 _flush(self._writer)
                 self._dirty = False
+            except Exception as exc:
+                self._fail(exc)
 
     def _fail(self, exc: BaseException) -> None:
         # Called with the lock held.

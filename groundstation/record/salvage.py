@@ -121,6 +121,7 @@ def salvage(
     *,
     overwrite: bool = False,
     remove_part: bool = True,
+    force: bool = False,
 ) -> SalvageReport:
     """Rewrite the readable part of an unfinished recording as a valid MCAP file.
 
@@ -134,6 +135,8 @@ def salvage(
         Replace an existing output.
     remove_part : bool
         Delete a ``.part`` source once its content is safely in the output.
+    force : bool
+        Rewrite a file even when it is complete (a damaged data section).
 
     Returns
     -------
@@ -159,7 +162,7 @@ def salvage(
     if target.exists() and not overwrite:
         msg = f"{target} already exists (pass another output or overwrite)"
         raise RecordError(msg)
-    if state.kind == "complete":
+    if state.kind == "complete" and not force:
         # Finished but not renamed (a crash between finish and rename): rename only.
         if source.name.endswith(PART_SUFFIX):
             os.replace(source, target)
