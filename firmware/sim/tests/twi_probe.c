@@ -230,6 +230,7 @@ int main(void)
 
 	uint8_t buf[14];
 	uint32_t t_ms2 = 0; /* the last tick served */
+	uint32_t reported = 0;
 again:
 	err = 0;
 	n_codes = 0;
@@ -257,7 +258,8 @@ again:
 
 	for (;;) {
 		/* Repeat the W/P/I report every 250 ms for a reader that attached late. */
-		if (t_ms2 % 125 == 124) {
+		if (t_ms2 % 125 == 124 && t_ms2 != reported) {
+			reported = t_ms2;
 			printf("W %02x err=0\n", who);
 			goto again;
 		}
