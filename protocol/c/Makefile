@@ -2,6 +2,7 @@
 #   make -C protocol/c test         golden vectors + known answers, ASan/UBSan, and the AVR check
 #   make -C protocol/c avr-check    compile for the ATmega328P with -Werror, print sizes
 #   make -C protocol/c fuzz         libFuzzer on the decoder (FUZZ_ARGS=-runs=200000 by default)
+#   make -C protocol/c bit-errors   every 1-, 2- and 3-bit error of a TELEMETRY frame (~22M)
 # Generated files (proto_gen.*, tests/vectors_gen.h) come from `python -m protocol.codegen`.
 
 HOST_CC ?= gcc
@@ -15,7 +16,7 @@ SRC := proto_frame.c proto_gen.c
 HDR := proto_frame.h proto_gen.h
 FUZZ_ARGS ?= -runs=200000 -seed=1
 
-.PHONY: test avr-check fuzz clean
+.PHONY: test avr-check fuzz bit-errors clean
 
 test: $(BUILD)/test_proto avr-check
 	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 $(BUILD)/test_proto
@@ -36,6 +37,13 @@ fuzz: $(BUILD)/fuzz_decoder $(BUILD)/test_proto
 	rm -rf $(BUILD)/corpus && mkdir -p $(BUILD)/corpus
 	$(BUILD)/test_proto --write-corpus $(BUILD)/corpus
 	$(BUILD)/fuzz_decoder $(FUZZ_ARGS) $(BUILD)/corpus
+
+# Optimised, no sanitizers: 22 million patterns (the sanitized host tests cover the code).
+$(BUILD)/bit_errors: tests/bit_errors.c tests/vectors_gen.h $(SRC) $(HDR) | $(BUILD)
+	$(HOST_CC) $(WARN) -O2 -I. -Itests -o $@ tests/bit_errors.c $(SRC)
+
+bit-errors: $(BUILD)/bit_errors
+	$(BUILD)/bit_errors
 
 $(BUILD):
 	mkdir -p $(BUILD)
