@@ -211,8 +211,8 @@ def test_replug_with_a_dtr_reset_reports_the_reboot(robot: PtyRobot) -> None:
 def test_robot_reboot_is_detected_while_connected(robot: PtyRobot) -> None:
     with Link(str(robot.port_path)) as link:
         link.open()
-        robot.send(robot.hello())  # a HELLO with some uptime to go back from
         time.sleep(0.3)
+        robot.send(robot.hello())  # a HELLO with 0.3 s of uptime to go back from
         drain(link, 0.05)
         robot.reboot(ResetCause.WATCHDOG)
         item, took_s = wait_item(link, RobotRebooted, 1.0)
