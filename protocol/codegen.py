@@ -1,7 +1,7 @@
 """Generate the firmware's C protocol files from ``protocol.spec``.
 
-``python -m protocol.codegen`` writes ``protocol/c/proto_gen.h`` and
-``protocol/c/proto_gen.c`` (and the C test vectors,
+``python -m protocol.codegen`` writes ``protocol/c/proto_gen.h``,
+``protocol/c/proto_gen.c``, ``protocol/SPEC.md`` (and the C test vectors,
 ``protocol/c/tests/vectors_gen.h``, from ``protocol/vectors/*.json``);
 ``--check`` writes nothing and exits 1 when a checked-in file differs from
 what it would write. The output is deterministic, so the check is a plain
@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from enum import IntEnum
 from pathlib import Path
 from typing import Final
 
 from protocol import spec
+from protocol.codegen_doc import spec_markdown
 from protocol.codegen_vectors import vectors_header
 from protocol.spec import MESSAGES, PARAM_FIELDS, Field, MessageSpec, WireType
 
@@ -385,19 +386,22 @@ def outputs() -> dict[Path, Callable[[], str]]:
     files: dict[Path, Callable[[], str]] = {
         C_DIR / "proto_gen.h": _header,
         C_DIR / "proto_gen.c": _source,
+        PROTOCOL_DIR / "SPEC.md": spec_markdown,
     }
     if any(VECTORS_DIR.glob("*.json")):
         files[C_DIR / "tests" / "vectors_gen.h"] = lambda: vectors_header(VECTORS_DIR, _BANNER)
     return files
 
 
-def generate(*, check: bool) -> list[Path]:
+def generate(*, check: bool, files: Mapping[Path, Callable[[], str]] | None = None) -> list[Path]:
     """Write (or, with ``check``, only compare) every generated file.
 
     Parameters
     ----------
     check : bool
         Compare instead of writing.
+    files : mapping of Path to callable, optional
+        What to generate (default: ``outputs()``).
 
     Returns
     -------
@@ -406,7 +410,7 @@ def generate(*, check: bool) -> list[Path]:
 
     """
     changed: list[Path] = []
-    for path, make in outputs().items():
+    for path, make in (outputs() if files is None else files).items():
         text = make()
         old = path.read_text(encoding="utf-8") if path.exists() else None
         if old != text:

@@ -367,7 +367,7 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
         "Telemetry",
         "robot",
         (
-            Field("t_us", "u32", "us", "MCU clock at the IMU sample (wraps after 71.6 min)"),
+            Field("t_us", "u32", "us", "MCU clock (wraps after 71.6 min)"),
             Field("ax", "i16", "counts", "raw MPU6050 accelerometer x"),
             Field("ay", "i16", "counts", "raw MPU6050 accelerometer y"),
             Field("az", "i16", "counts", "raw MPU6050 accelerometer z"),
@@ -380,7 +380,7 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
             Field("kf_bias_dps", "f32", "deg/s", "Kalman gyro bias estimate"),
             Field("enc_left", "i32", "counts", "left wheel encoder (quadrature x4)"),
             Field("enc_right", "i32", "counts", "right wheel encoder (quadrature x4)"),
-            Field("u", "f32", "N", "control input (force on the cart) before saturation"),
+            Field("u", "f32", "N", "control input: force on the cart (see u_max)"),
             Field("J", "f32", "-", "accumulated LQR cost since ARM/RESET_J"),
             Field("mode", "u8", "Mode", "controller mode"),
             Field("fault", "u8", "Fault", "latched fault"),

@@ -280,7 +280,7 @@ typedef struct {
 /* TELEMETRY 0x02 (robot): Once per control loop. */
 #define PROTO_TELEMETRY_LEN 56u
 typedef struct {
-    uint32_t t_us;                      /* us: MCU clock at the IMU sample (wraps after 71.6 min) */
+    uint32_t t_us;                      /* us: MCU clock (wraps after 71.6 min) */
     int16_t ax;                         /* counts: raw MPU6050 accelerometer x */
     int16_t ay;                         /* counts: raw MPU6050 accelerometer y */
     int16_t az;                         /* counts: raw MPU6050 accelerometer z */
@@ -293,7 +293,7 @@ typedef struct {
     float kf_bias_dps;                  /* deg/s: Kalman gyro bias estimate */
     int32_t enc_left;                   /* counts: left wheel encoder (quadrature x4) */
     int32_t enc_right;                  /* counts: right wheel encoder (quadrature x4) */
-    float u;                            /* N: control input (force on the cart) before saturation */
+    float u;                            /* N: control input: force on the cart (see u_max) */
     float J;                            /* -: accumulated LQR cost since ARM/RESET_J */
     uint8_t mode;                       /* Mode: controller mode */
     uint8_t fault;                      /* Fault: latched fault */

@@ -1,0 +1,270 @@
+"""Generate ``protocol/SPEC.md``: the prose around byte tables computed from ``protocol.spec``.
+
+Written by ``python -m protocol.codegen`` with the C files and stale-checked
+the same way, so the offsets in the document can never drift from the code.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+from protocol import spec
+from protocol.spec import MESSAGES, PARAM_FIELDS, Field, MessageSpec
+
+__all__ = ["spec_markdown"]
+
+_ENUMS: tuple[tuple[type[IntEnum], str, str], ...] = (
+    (spec.Mode, "PROTO_MODE_", "controller mode (HELLO, TELEMETRY, COMMAND_ACK)"),
+    (spec.Fault, "PROTO_FAULT_", "latched fault"),
+    (spec.Command, "PROTO_CMD_", "COMMAND.command"),
+    (spec.CommandStatus, "PROTO_CMD_STATUS_", "COMMAND_ACK.status"),
+    (spec.ParamStatus, "PROTO_PARAM_STATUS_", "PARAM_ACK.status"),
+    (spec.ParamSource, "PROTO_PARAM_SOURCE_", "HELLO.param_source"),
+    (spec.ResetCause, "PROTO_RESET_", "HELLO.reset_cause"),
+    (spec.EventCode, "PROTO_EVENT_", "EVENT.code"),
+    (spec.EventLevel, "PROTO_LEVEL_", "EVENT.level (foxglove.Log levels)"),
+)
+
+_ENUM_NOTES: dict[str, str] = {
+    "MODE_CHANGE": "arg = new mode",
+    "FAULT": "arg = fault code",
+    "PARAMS_REJECTED": "arg = field index",
+    "TX_OVERFLOW": "arg = dropped count",
+    "CALIBRATION_DONE": "value = gyro bias (deg/s)",
+    "REFUSED_MODE": "not allowed in the current mode",
+    "REFUSED_TILT": "|phi| outside the arm window",
+    "REFUSED_FAULT": "in FAULT only DISARM is accepted",
+    "PENDING": "station-side only",
+    "UNSTABLE": "station-side only (design rejected)",
+    "EEPROM_CORRUPT_DEFAULTS": "bad EEPROM CRC/version: defaults used",
+}
+
+_PROSE_FRAMING = f"""\
+## Framing
+
+On the wire every frame is `COBS(body)` followed by one `0x00` delimiter:
+
+| part | size | content |
+|---|---|---|
+| header | 4 | `version:u8` (= {spec.PROTOCOL_VERSION}), `msg_id:u8`, `seq:u16` little-endian |
+| payload | fixed per `msg_id` | the message fields below, little-endian, packed (no padding) |
+| crc | 2 | CRC-16/CCITT-FALSE over header and payload, **big-endian** |
+
+- COBS (Consistent Overhead Byte Stuffing) removes every `0x00` from the body, so the
+  delimiter marks frame ends unambiguously: after any corruption a receiver resynchronises
+  at the next `0x00`, losing at most the frame that was hit (and the next one when the
+  delimiter itself was hit). The overhead is 1 byte per frame here (bodies are < 254 bytes).
+- The body is at most {spec.BODY_MAX} bytes (COBS-encoded at most {spec.ENCODED_MAX}, plus the
+  delimiter). A receiver rejects longer input as a framing error and skips to the next `0x00`.
+- `seq` counts frames per sender and direction (all message types share the counter) and
+  wraps from 65535 to 0.
+- Back-to-back delimiters are empty frames: skipped, not errors (a sender may send a `0x00`
+  first to flush a receiver's partial frame).
+
+### CRC choice
+
+CRC-16/CCITT-FALSE: polynomial 0x1021, init 0xFFFF, no reflection, xorout 0
+(check value: `"123456789"` -> 0x29B1). Why this one:
+
+- avr-libc computes it with `_crc_xmodem_update` started from 0xFFFF (a few cycles per
+  byte, no table in RAM); the host C code has a bitwise version (`proto_crc16_update`).
+- Appended big-endian, the CRC over `header | payload | crc` of a good frame is 0, so Python
+  checks a frame with one C call: `binascii.crc_hqx(body, 0xFFFF) == 0`.
+- Its Hamming distance is 4 for messages up to 32751 bits: every 1-, 2- and 3-bit error of
+  a body is detected.
+
+Measured with the exhaustive program `make -C protocol/c bit-errors` on the golden
+TELEMETRY frame (64 wire bytes = 512 bit positions, every combination): all 1-bit (512) and
+2-bit (130,816) errors are detected, and so is every 3-bit error confined to data bytes
+(5.8 M). COBS weakens the guarantee for errors that hit a **code byte**: such a flip changes
+a block length, and when the new length still lands on a later code byte the swallowed code
+bytes turn zeros of the body into non-zero data -- a many-bit body error of unchanged length
+that a 16-bit CRC misses with probability about 2^-16. Of the 22,238,720 3-bit patterns, 24
+(1.1e-6) are accepted as a different valid frame, all of this kind (about 4.2 M patterns
+reach the CRC with a code-byte flip, and 4.2 M / 65536 = 64 would be expected of a random
+16-bit check). A stronger check (CRC-32 over the body, or a CRC over the encoded bytes) would
+close that gap; it is a contract change, so it is left to the protocol version 2 decision.
+"""
+
+_PROSE_DECODER = """\
+## Receiving
+
+Checks, in this order (the C decoder and the Python `StreamDecoder` apply the same ones and
+count the same way; a test feeds both the same random streams and compares):
+
+| check | C status | Python error (`decode`) | counter |
+|---|---|---|---|
+| over a maximal frame before `0x00` | `..._ERR_OVERFLOW` | `CobsError` | `framing_errors` |
+| invalid COBS (block cut short) | `PROTO_FEED_ERR_COBS` | `CobsError` | `framing_errors` |
+| body shorter than header + CRC | `PROTO_FEED_ERR_LENGTH` | `LengthError` | `framing_errors` |
+| CRC residue not 0 | `PROTO_FEED_ERR_CRC` | `CrcError` | `crc_errors` |
+| `version` != PROTOCOL_VERSION | `PROTO_FEED_ERR_VERSION` | `VersionError` | `version_errors` |
+| `msg_id` unknown | `PROTO_FEED_ERR_UNKNOWN_ID` | `UnknownMessageError` | `unknown_ids` |
+| payload length wrong for `msg_id` | `PROTO_FEED_ERR_LENGTH` | `LengthError` | `framing_errors` |
+
+All Python errors are `protocol.errors.ProtocolError` (a `ValueError` and a
+`GroundstationError`). The stream decoder never raises on bad input: it counts and skips.
+
+Sequence accounting (Python `StreamDecoder.stats`): every CRC-good frame of this version
+(its header is trustworthy even when its id or length is not) moves the expected sequence
+number to `seq + 1`. A frame whose `seq` is not the expected one counts one gap
+(`seq_gaps`); a forward jump of `d` adds `d` to `lost_frames`; a backward jump (32768 or
+more behind: a reboot or a duplicate) counts a gap but loses nothing. `reset_sequence()`
+forgets the expected value (call it after a reconnect or a HELLO with a smaller uptime).
+"""
+
+_PROSE_HASHES = f"""\
+## Hashes
+
+- `SPEC_HASH` = 0x{spec.SPEC_HASH:08X}: the first 4 bytes (as a little-endian u32) of the
+  SHA-256 of `protocol.spec.canonical_json()`: compact JSON with sorted keys holding the
+  protocol version, framing sizes, every enum, every message's id, name, field names and
+  wire types, and the PARAMS names, types and bounds (docs, units and defaults are left out,
+  so editing them keeps the hash). The firmware sends the value it was built with in
+  HELLO (`PROTO_SPEC_HASH` in the generated header); the station compares.
+- Parameter hash: 32-bit FNV-1a (offset basis 2166136261, prime 16777619) over the packed
+  68-byte PARAMS block, byte by byte in wire order. Python `protocol.messages.params_hash`,
+  C `proto_params_hash`. Sent in HELLO and PARAM_ACK.
+"""
+
+_PROSE_TOOLS = """\
+## Code, generated files and tests
+
+- `protocol/spec.py` is the one definition. `python -m protocol.codegen` writes
+  `protocol/c/proto_gen.h`/`.c` (enums, structs, `PROTO_*_LEN`, parameter macros and
+  `PROTO_PARAMS_TABLE(X)`, pack/unpack, `proto_params_hash`, `proto_params_check`),
+  `protocol/c/tests/vectors_gen.h` (the golden vectors as C data) and this file;
+  `--check` exits 1 when a checked-in file is stale (a test runs it).
+- `protocol/c/proto_frame.h`/`.c`: CRC, COBS, `proto_frame_encode`, the byte-wise
+  `proto_decoder_t` (109 bytes of RAM on the AVR). C99, only `<stdint.h>`, `<stddef.h>`,
+  `<string.h>`; compiles with `avr-gcc -mmcu=atmega328p -Os -Wall -Wextra -Werror`.
+- Golden vectors `protocol/vectors/*.json`: fields, payload hex and frame hex of every
+  message (edge values: type minima/maxima, `seq` 65535 and 0, empty and full EVENT text,
+  PARAMS at their bounds) and invalid frames with the expected error. Checked by pytest, by
+  an independent reference implementation in the tests, and by the C host tests.
+- `make -C protocol/c test`: C host tests with `-fsanitize=address,undefined` plus the AVR
+  compile check. `make -C protocol/c fuzz`: libFuzzer (clang) on the decoder, COBS and
+  pack/unpack with ASan/UBSan, seeded with the golden frames; the test suite runs 200,000
+  inputs. A longer run: `make -C protocol/c fuzz FUZZ_ARGS="-max_total_time=3600 -jobs=2"`
+  (crashes are written to `protocol/c/crash-*`; reproduce with
+  `protocol/c/build/fuzz_decoder crash-...`). `make -C protocol/c bit-errors`: the
+  exhaustive bit-error program above.
+"""
+
+
+def _field_rows(fields: tuple[Field, ...]) -> tuple[list[str], int]:
+    rows: list[str] = []
+    offset = 0
+    for f in fields:
+        if f.wire_type == "params":
+            rows.append(f"| {offset} | {spec.PARAMS_SIZE} | PARAMS | `{f.name}` | - | {f.doc} |")
+            offset += spec.PARAMS_SIZE
+            continue
+        size = spec.WIRE_SIZES[f.wire_type]
+        wire = "char[24]" if f.wire_type == "char24" else f.wire_type
+        rows.append(f"| {offset} | {size} | {wire} | `{f.name}` | {f.unit} | {f.doc} |")
+        offset += size
+    return rows, offset
+
+
+def _message(m: MessageSpec) -> list[str]:
+    rows, size = _field_rows(m.fields)
+    sender = "robot -> station" if m.direction == "robot" else "station -> robot"
+    return [
+        f"### {m.name} 0x{int(m.msg_id):02X} ({sender}, {size} bytes)",
+        "",
+        m.doc,
+        "",
+        "| offset | size | type | field | unit | meaning |",
+        "|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def _params() -> list[str]:
+    out = [
+        f"## PARAMS block ({spec.PARAMS_SIZE} bytes)",
+        "",
+        "Used by PARAM_SET and PARAM_ACK, and the input of the parameter hash. Bounds are",
+        "inclusive; the firmware rejects a PARAM_SET with a non-finite value (`NOT_FINITE`) or",
+        "a value outside them (`OUT_OF_BOUNDS`), and reports the 0-based index of the first",
+        "failing field in PARAM_ACK.field (0xFF when none). `loop_hz` changes are refused",
+        "while ARMED (`REFUSED_MODE`). The station's `protocol.messages.check_params` applies",
+        "the same checks (f32 values compared after rounding to f32, as the firmware does).",
+        "",
+        "| index | offset | size | type | field | unit | default | min | max | meaning |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    offset = 0
+    for i, p in enumerate(PARAM_FIELDS):
+        size = spec.WIRE_SIZES[p.wire_type]
+        out.append(
+            f"| {i} | {offset} | {size} | {p.wire_type} | `{p.name}` | {p.unit} | "
+            f"{p.default:g} | {p.min:g} | {p.max:g} | {p.doc} |"
+        )
+        offset += size
+    out += [
+        "",
+        "`u` is the generalised input of the paper's model (force on the cart, N); the",
+        "firmware maps it to PWM as `duty = clamp(u, -u_max, u_max) / u_max * 255`, the sign",
+        "selecting the direction. J accumulates",
+        "`(q_x x^2 + q_xdot xdot^2 + q_phi phi^2 + q_phidot phidot^2 + r u^2) dt` while ARMED",
+        "(phi in rad, x in m); RESET_J zeroes it, and so does every ARM.",
+        "",
+    ]
+    return out
+
+
+def _enums() -> list[str]:
+    out = ["## Enumerations", ""]
+    for enum, prefix, use in _ENUMS:
+        out += [f"### {enum.__name__} ({use}; C prefix `{prefix}`)", ""]
+        out += ["| value | name | note |", "|---|---|---|"]
+        for member in enum:
+            note = _ENUM_NOTES.get(member.name, "")
+            if enum is spec.Mode:
+                note = f'MCAP string "{spec.MODE_NAMES[spec.Mode(member)]}"'
+            out.append(f"| {int(member.value)} | {member.name} | {note} |")
+        out.append("")
+    out += ["### MsgId", "", "| id | name | sender |", "|---|---|---|"]
+    out += [f"| 0x{int(m.msg_id):02X} | {m.name} | {m.direction} |" for m in MESSAGES]
+    out.append("")
+    return out
+
+
+def spec_markdown() -> str:
+    """The text of ``protocol/SPEC.md``.
+
+    Returns
+    -------
+    str
+        Markdown.
+
+    """
+    out = [
+        "# Wire protocol, version " + str(spec.PROTOCOL_VERSION),
+        "",
+        "<!-- Generated by `python -m protocol.codegen` from protocol/spec.py and",
+        "     protocol/codegen_doc.py: edit those, not this file. -->",
+        "",
+        "The link between the robot firmware (ATmega328P) and the ground station: framed,",
+        "checksummed, versioned, fixed-layout little-endian messages. `protocol/spec.py` is",
+        "the one definition; this document, the firmware's C header and the Python codec are",
+        "derived from it.",
+        "",
+        _PROSE_FRAMING,
+        _PROSE_DECODER,
+        _PROSE_HASHES,
+        "## Messages",
+        "",
+        "Offsets are within the payload (the frame's body starts with the 4-byte header).",
+        "Enum-typed fields carry the enum's value as the given integer type.",
+        "",
+    ]
+    for m in MESSAGES:
+        out += _message(m)
+    out += _params()
+    out += _enums()
+    out.append(_PROSE_TOOLS)
+    return "\n".join(out).rstrip() + "\n"
