@@ -68,12 +68,12 @@ def test_saturated_line_loses_nothing(flood_elf: Path) -> None:
 def test_slow_reader_stalls_the_simulation_instead_of_losing(flood_elf: Path) -> None:
     with SimulatedRobot(flood_elf, fast=True) as robot:
         port = serial.Serial(robot.port, 1_000_000, timeout=0.02)
-        # 4 KiB every ~50 ms: ~80 kB/s of wall time, slower than the line
-        data = _read_for(port, 2.5, pause_s=0.05, size=4096)
+        # 2 KiB every ~100 ms: ~20 kB/s of wall time, far slower than the line
+        data = _read_for(port, 2.5, pause_s=0.1, size=2048)
         st = robot.status()
         port.close()
     frames = _check_frames(data)
-    assert frames > 1000
+    assert frames > 500
     assert st["stalls"] > 0
     assert st["stall_s"] > 0.3
     assert st["overflows"] == 0
