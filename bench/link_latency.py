@@ -1,7 +1,7 @@
 """Frame-to-session latency and PARAM_SET-to-ACK round trip, p50/p99.
 
 Against the simulated robot (the firmware ELF in simavr) when it can be
-started, else against the pure-Python pty robot; the output says which.
+started, and against the pure-Python pty robot; each figure says which.
 
 - frame -> session: from the robot sending a TELEMETRY frame to a session
   listener's ``on_received``. On the pty robot, the peer stamps ``t_us``
@@ -13,7 +13,8 @@ started, else against the pure-Python pty robot; the output says which.
 - PARAM_SET -> ACK: ``ParamResult.round_trip_s`` (first send to the
   PARAM_ACK handled by the session thread), alternating two valid sets.
 
-Usage: ``python bench/link_latency.py [--target auto|sim|pty] [--seconds 5] [--sets 200]``
+Usage: ``python bench/link_latency.py [--target auto|sim|pty] [--seconds 5] [--sets 200]``;
+the last lines are ``<target>_<figure>=<float>``.
 """
 
 from __future__ import annotations
@@ -72,7 +73,9 @@ def pct(values_ms: np.ndarray) -> tuple[float, float]:
     return float(p50), float(p99)
 
 
-def measure(session: Session, probe: Probe, *, exact: bool, seconds: float, sets: int) -> None:
+def measure(
+    session: Session, probe: Probe, *, exact: bool, seconds: float, sets: int, tag: str
+) -> None:
     time.sleep(0.5)  # past the start-up PARAM_GET
     probe.enabled = True
     time.sleep(seconds)
@@ -89,8 +92,22 @@ def measure(session: Session, probe: Probe, *, exact: bool, seconds: float, sets
     else:
         robot_s = np.unwrap(t_us.astype(np.float64), period=2.0**32) * 1e-6
         mapping = fit_envelope(robot_s, listener_s, bucket_s=0.25)
-        latency_ms = (listener_s - mapping.to_station_s(robot_s)) * 1e3
-        kind = f"above the envelope (drift {mapping.drift * 1e6:+.1f} ppm)"
+        fit_ms = (listener_s - mapping.to_station_s(robot_s)) * 1e3
+        f50, f99 = pct(fit_ms)
+        print(
+            f"frame -> session above the link's 20 s envelope fit (drift "
+            f"{mapping.drift * 1e6:+.0f} ppm): p50 {f50:.3f} ms, p99 {f99:.3f} ms"
+        )
+        # simavr's clock follows the wall clock only on average (it is paced every
+        # 1 ms of simulated time and falls behind on a busy host), so one line over
+        # 20 s does not hold; the delay above the fastest frame of each 0.25 s of
+        # robot time does.
+        delay_s = listener_s - robot_s
+        bucket = np.floor((robot_s - robot_s[0]) / 0.25).astype(np.int64)
+        floor_s = np.full(bucket.max() + 1, np.inf)
+        np.minimum.at(floor_s, bucket, delay_s)
+        latency_ms = (delay_s - floor_s[bucket]) * 1e3
+        kind = "above the fastest frame of each 0.25 s (local envelope)"
     p50, p99 = pct(latency_ms)
     h50, h99 = pct(hop_ms)
     print(f"frames measured: {t_us.size} in {seconds:.1f} s")
@@ -117,10 +134,10 @@ def measure(session: Session, probe: Probe, *, exact: bool, seconds: float, sets
         f"link: {stats.frames_per_s:.0f} frames/s, lost {stats.lost}, "
         f"crc {stats.crc_errors}, framing {stats.framing_errors}"
     )
-    print(f"frame_to_session_ms_p50={p50:.4f}")
-    print(f"frame_to_session_ms_p99={p99:.4f}")
-    print(f"param_ack_rtt_ms_p50={r50:.4f}")
-    print(f"param_ack_rtt_ms_p99={r99:.4f}")
+    print(f"{tag}_frame_to_session_ms_p50={p50:.4f}")
+    print(f"{tag}_frame_to_session_ms_p99={p99:.4f}")
+    print(f"{tag}_param_ack_rtt_ms_p50={r50:.4f}")
+    print(f"{tag}_param_ack_rtt_ms_p99={r99:.4f}")
 
 
 def run_sim(seconds: float, sets: int) -> None:
@@ -132,7 +149,7 @@ def run_sim(seconds: float, sets: int) -> None:
         with Session(sim.port, options=SessionOptions()) as session:
             session.add_listener(probe)
             session.start()
-            measure(session, probe, exact=False, seconds=seconds, sets=sets)
+            measure(session, probe, exact=False, seconds=seconds, sets=sets, tag="sim")
 
 
 def run_pty(seconds: float, sets: int) -> None:
@@ -145,24 +162,34 @@ def run_pty(seconds: float, sets: int) -> None:
             with Session(str(port)) as session:
                 session.add_listener(probe)
                 session.start()
-                measure(session, probe, exact=True, seconds=seconds, sets=sets)
+                measure(session, probe, exact=True, seconds=seconds, sets=sets, tag="pty")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--target", choices=("auto", "sim", "pty"), default="auto")
+    parser.add_argument(
+        "--target",
+        choices=("auto", "sim", "pty"),
+        default="auto",
+        help="auto: the simulated robot if it starts, then the pty robot (both figures)",
+    )
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--sets", type=int, default=200)
     args = parser.parse_args()
     if args.target in ("auto", "sim"):
         try:
             run_sim(args.seconds, args.sets)
-            return
-        except Exception as exc:  # fall back to the pty robot, saying why
+        except Exception as exc:
             if args.target == "sim":
                 raise
-            print(f"simulated robot unavailable ({type(exc).__name__}: {exc}); using the pty robot")
-    run_pty(args.seconds, args.sets)
+            print(f"simulated robot unavailable ({type(exc).__name__}: {exc})")
+        else:
+            print(
+                "note: the simulated robot's figures include simavr's clock falling behind "
+                "real time on a busy host; the pty robot's are the link's own"
+            )
+    if args.target in ("auto", "pty"):
+        run_pty(args.seconds, args.sets)
 
 
 if __name__ == "__main__":

@@ -299,3 +299,16 @@ def test_feed_truth_reaches_listeners(session: Session, recorder: Recorder) -> N
     session.feed_truth(time.time_ns(), SimTruth(0.1, 1.0, 2.0, 0.3, 0.4))
     wait_until(lambda: len(recorder.truth) == 1, 1.0)
     assert session.snapshot().truth == SimTruth(0.1, 1.0, 2.0, 0.3, 0.4)
+
+
+def test_reboot_command_round_trip(session: Session, robot: PtyRobot, recorder: Recorder) -> None:
+    time.sleep(0.3)
+    robot.send(robot.hello())
+    time.sleep(0.05)
+    result = session.reboot()
+    assert result.ok
+    event = recorder.wait_for("reboot", 1.0)
+    assert "SOFTWARE" in event.text
+    wait_until(lambda: session.snapshot().mode == Mode.DISARMED, 1.0)
+    assert session.snapshot().reboots == 1
+    assert not session.params_state().reapply_needed  # nothing was changed before
