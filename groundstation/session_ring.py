@@ -131,20 +131,25 @@ class TelemetryRing:
         with self._lock:
             n = min(self._count, self._capacity)
             end = self._count % self._capacity
-            order = (np.arange(end - n, end) % self._capacity) if n else np.zeros(0, np.int64)
-            if n:
-                t_all = self._t_ns[order]
-                newest = t_all[-1]
-                first = int(np.searchsorted(t_all, newest - int(duration_s * 1e9), side="left"))
-                order = order[first:]
-                if max_points is not None and order.size > max_points > 0:
-                    step = -(-order.size // max_points)
-                    order = order[::-1][::step][::-1]
-                t_ns = self._t_ns[order]
-                data = self._data[np.ix_(rows, order)]
-            else:
+            if n == 0:
                 t_ns = np.zeros(0, dtype=np.int64)
-                data = np.zeros((len(rows), 0), dtype=np.float64)
+                data = np.zeros((rows.size, 0), dtype=np.float64)
+            else:
+                # Oldest first: [end, capacity) then [0, end) once the ring has wrapped.
+                segments = [(end, self._capacity), (0, end)] if n == self._capacity else [(0, n)]
+                cutoff = int(self._t_ns[(end - 1) % self._capacity]) - int(duration_s * 1e9)
+                pieces = []
+                for a, b in segments:
+                    if b > a and self._t_ns[b - 1] >= cutoff:
+                        first = a + int(np.searchsorted(self._t_ns[a:b], cutoff, side="left"))
+                        pieces.append((first, b))
+                t_ns = np.concatenate([self._t_ns[a:b] for a, b in pieces])
+                data = np.concatenate([self._data[rows, a:b] for a, b in pieces], axis=1)
+        if max_points is not None and t_ns.size > max_points > 0:
+            step = -(-t_ns.size // max_points)
+            # Count back from the newest row, so that it is always kept.
+            t_ns = np.ascontiguousarray(t_ns[::-1][::step][::-1])
+            data = np.ascontiguousarray(data[:, ::-1][:, ::step][:, ::-1])
         t_s = (t_ns - t_ns[-1]).astype(np.float64) * 1e-9 if t_ns.size else np.zeros(0)
         return TelemetryWindow(
             t_ns=t_ns, t_s=t_s, columns={name: data[k] for k, name in enumerate(names)}
