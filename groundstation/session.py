@@ -43,6 +43,7 @@ from queue import Empty, SimpleQueue
 import msgspec
 
 from groundstation.errors import DesignError, LinkError
+from groundstation.link.handshake import describe_hello
 from groundstation.link.items import (
     FramesReceived,
     LinkDown,
@@ -807,7 +808,9 @@ class Session:
             self._hello = hello
         self._set_mode(item.t_ns, hello.mode, hello.fault)
         verb = "reconnected" if item.reconnect else "connected"
-        self._event(item.t_ns, "info", "link", verb, f"{verb} to {self.url}")
+        self._event(
+            item.t_ns, "info", "link", verb, f"{verb} to {self.url}: {describe_hello(hello)}"
+        )
         if item.reboot_reason is not None:
             self._on_reboot(item.t_ns, hello, item.reboot_reason)
             return

@@ -116,6 +116,8 @@ class PtyRobot:
         self.param_source = ParamSource.DEFAULTS
         self.ack_params = True
         self.ack_commands = True
+        #: Refuse every PARAM_SET with this status (and field 0), to test the rejection path.
+        self.force_param_status: ParamStatus | None = None
         #: Every frame the station sent, decoded, in order.
         self.received: list[Message] = []
         #: Every raw byte the station sent.
@@ -381,7 +383,9 @@ class PtyRobot:
 
     def _param_set(self, message: ParamSet) -> None:
         status, field = check_params(message.params)
-        if (
+        if self.force_param_status is not None:
+            status, field = self.force_param_status, 0
+        elif (
             status == ParamStatus.OK
             and self.mode == Mode.ARMED
             and message.params.loop_hz != self.params.loop_hz

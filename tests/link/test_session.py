@@ -312,3 +312,20 @@ def test_reboot_command_round_trip(session: Session, robot: PtyRobot, recorder: 
     wait_until(lambda: session.snapshot().mode == Mode.DISARMED, 1.0)
     assert session.snapshot().reboots == 1
     assert not session.params_state().reapply_needed  # nothing was changed before
+
+
+def test_robot_side_rejection_keeps_the_applied_set(
+    session: Session, robot: PtyRobot, recorder: Recorder
+) -> None:
+    robot.force_param_status = ParamStatus.BAD_LENGTH
+    result = session.set_params(gains(k_phi=41.0))
+    assert result.outcome == "rejected"
+    assert result.status == ParamStatus.BAD_LENGTH
+    assert result.field == "k_x"
+    assert not result.station_side
+    state = session.params_state()
+    assert state.applied == Params.defaults()  # the ack carries the unchanged set
+    assert state.rejected is not None
+    assert state.rejected.params.k_phi == 41.0
+    assert not state.rejected.station_side
+    recorder.wait_for("params_rejected")
