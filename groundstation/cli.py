@@ -55,10 +55,10 @@ def design(  # noqa: PLR0917 (typer maps each option to a parameter)
         ),
     ] = 2,
     qx: Annotated[
-        float | None, typer.Option(help="LQR weight on x (m^2), 4 states; default 1000.")
+        float | None, typer.Option(help="LQR weight on x (m^2), 4 states; default 0.1.")
     ] = None,
     qxdot: Annotated[
-        float | None, typer.Option(help="LQR weight on x_dot ((m/s)^2), 4 states; default 100.")
+        float | None, typer.Option(help="LQR weight on x_dot ((m/s)^2), 4 states; default 0.")
     ] = None,
     b: Annotated[
         float | None, typer.Option(help="Cart friction b (N s/m), 4 states; default 0.1.")

@@ -29,6 +29,7 @@ from groundstation.errors import DesignError
 
 __all__ = [
     "DEFAULT_INITIAL_TILT_DEG",
+    "POSITION_HOLD_STIFF_WEIGHTS",
     "POSITION_HOLD_WEIGHTS",
     "SETTLING_FRACTION",
     "STABILITY_MARGIN_RAD_S",
@@ -57,14 +58,26 @@ A pole at exactly 0, as the uncontrolled position of the paper's 2-state law
 leaves in the 4-state model, is not stable: the robot drifts.
 """
 
-POSITION_HOLD_WEIGHTS = (1000.0, 100.0, 1650.0, 25.0)
-"""Default ``(q_x, q_xdot, q_phi, q_phidot)`` for the 4-state design (with ``r = 3``).
+POSITION_HOLD_WEIGHTS = (0.1, 0.0, 1650.0, 25.0)
+"""Default ``(q_x, q_xdot, q_phi, q_phidot)`` of the 4-state design (with ``r = 3``).
 
-The paper's phi weights plus position weights chosen on the linear model
-with the default friction: K = [-18.2574, -15.2666, 58.3722, 9.4244], a
-5 deg release overshoots 5 cm and is back inside 5 cm after 0.44 s, a
-1 rad/s push moves the robot 10 cm and it is back inside 5 cm after 1.0 s;
-the initial u of that push (9.4 N) stays under the default u_max of 10 N.
+The paper's phi weights plus a gentle position weight, chosen for issue 9's
+acceptance on the linear model with the default friction: a push of 1 rad/s
+recovers (``|phi| < 1 deg`` for good) in 0.12 s, as fast as the paper's
+2-state design (0.18 s), because returning to the start never needs more
+than 0.7 deg of tilt. The price is a slow return: the push carries the robot
+0.60 m away and it is back within 5 cm after 14 s (a 5 deg release: 0.26 m,
+12 s); nothing drifts (``|x| < 1e-4`` m after 60 s). K = [-0.1826, -1.0849,
+31.3530, 4.4504], poles -20.14, -8.26, -0.19 +- 0.19j.
+"""
+
+POSITION_HOLD_STIFF_WEIGHTS = (1000.0, 100.0, 1650.0, 25.0)
+"""A stiff alternative: back within 5 cm in 1 s, but tilt recovery is 4x slower.
+
+K = [-18.2574, -15.2666, 58.3722, 9.4244]: a 1 rad/s push moves the robot
+only 0.10 m and it is back inside 5 cm after 1.0 s, but it has to lean up to
+5 deg to get there, so ``|phi| < 1 deg`` holds only from 0.72 s (2-state:
+0.18 s); the push's initial u (9.4 N) nearly saturates the default u_max.
 """
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from groundstation.design.friction import identify_friction
-from groundstation.design.lqr import POSITION_HOLD_WEIGHTS, design_lqr
+from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, design_lqr
 from groundstation.design.model import PAPER_PLANT, PlantParams, full_model
 from groundstation.errors import DesignError
 
@@ -32,7 +32,7 @@ def simulate(
     RK4 at 500 Hz, a sample per step with encoder quantisation and tilt noise. The recorded u
     is the commanded one; the plant gets it clamped to u_max_n, as from the firmware.
     """
-    gains = design_lqr(POSITION_HOLD_WEIGHTS, 3.0, model=full_model(plant)).K
+    gains = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0, model=full_model(plant)).K
     p = plant
     rng = np.random.default_rng(11)
 

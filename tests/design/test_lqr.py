@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from groundstation.design.lqr import (
+    POSITION_HOLD_STIFF_WEIGHTS,
     POSITION_HOLD_WEIGHTS,
     design_lqr,
     validate_gains,
@@ -213,13 +214,32 @@ def test_gain_bounds_come_from_param_fields() -> None:
 # --- 4 states (issue 9) -------------------------------------------------------------------
 
 
-def test_four_state_design_stabilises_the_full_model() -> None:
-    design = design_lqr(POSITION_HOLD_WEIGHTS, 3.0)
+def closed_loop_response(gains, x0, seconds: float):
+    """The full model under u = -K x from x0, sampled every ms: (t, states x 4)."""
+    model = full_model()
+    closed = control.ss(model.A - model.B @ np.array([gains]), model.B, np.eye(4), 0.0)
+    t = np.linspace(0.0, seconds, round(seconds * 1000) + 1)
+    return t, np.asarray(control.initial_response(closed, T=t, X0=x0).outputs)
+
+
+def settled_from_s(t: np.ndarray, signal: np.ndarray, band: float) -> float:
+    """First time after which |signal| stays inside the band for good."""
+    outside = np.flatnonzero(np.abs(signal) > band)
+    return float(t[outside[-1] + 1]) if outside.size else 0.0
+
+
+RELEASE = [0.0, 0.0, math.radians(5.0), 0.0]
+PUSH = [0.0, 0.0, 0.0, 1.0]  # an instant 1 rad/s, as the simulated robot's push
+
+
+@pytest.mark.parametrize("weights", [POSITION_HOLD_WEIGHTS, POSITION_HOLD_STIFF_WEIGHTS])
+def test_four_state_design_stabilises_the_full_model(weights: tuple[float, ...]) -> None:
+    design = design_lqr(weights, 3.0)
     assert len(design.K) == 4
     assert design.states == ("x_m", "x_dot_m_s", "phi_rad", "phi_dot_rad_s")
     model = full_model()
     poles = np.linalg.eigvals(model.A - model.B @ np.array([design.K]))
-    assert np.all(poles.real < -1.0)
+    assert np.all(poles.real < -0.1)
     np.testing.assert_allclose(sorted(poles.real), sorted(p.real for p in design.poles), rtol=1e-9)
     # With u = -K x, a robot ahead of its start (x > 0) must be driven back: k_x < 0
     # (drive forward first so the body tilts back toward -x, then follow it).
@@ -227,25 +247,45 @@ def test_four_state_design_stabilises_the_full_model() -> None:
     for name, value in design.gains.items():
         lo, hi = BOUNDS[name]
         assert lo <= value <= hi
+    for x0 in (RELEASE, PUSH):
+        t, x = closed_loop_response(design.K, x0, 60.0)
+        assert settled_from_s(t, x[0], 0.05) < 30.0  # back within 5 cm of the start
+        assert np.all(np.abs(x[:, -1]) < 1e-3)  # and it stays: no drift over 60 s
+        u = -(np.array([design.K]) @ x)[0]
+        assert np.max(np.abs(u)) < 10.0  # inside the default u_max: the linear model holds
 
-    # Released at 5 deg and pushed (phi_dot = 1 rad/s): back within 5 cm, and everything decays.
-    closed = control.ss(model.A - model.B @ np.array([design.K]), model.B, np.eye(4), 0.0)
-    t = np.linspace(0.0, 10.0, 10001)
-    for x0 in ([0.0, 0.0, math.radians(5.0), 0.0], [0.0, 0.0, 0.0, 1.0]):
-        x = control.initial_response(closed, T=t, X0=x0).outputs
-        assert np.max(np.abs(x[0])) < 0.15
-        assert np.all(np.abs(x[0][t > 2.0]) < 0.05)
-        assert np.all(np.abs(x[:, -1]) < 1e-6)
+
+def test_default_position_hold_recovers_as_fast_as_the_paper() -> None:
+    # Issue 9: push recovery (|phi| < 1 deg for good) no slower than the 2-state design
+    # by more than 50 %. The stiff preset brings x back 14x sooner but recovers 4x slower.
+    paper = design_lqr((1650.0, 25.0), 3.0)
+    t, x = closed_loop_response((0.0, 0.0, *paper.K), PUSH, 14.0)
+    paper_recovery_s = settled_from_s(t, x[2], math.radians(1.0))
+    assert paper_recovery_s == pytest.approx(0.18, abs=0.01)
+    assert abs(x[0, -1]) > 5.0  # and the paper's robot has drifted metres away
+
+    gentle = design_lqr(POSITION_HOLD_WEIGHTS, 3.0)
+    t, x = closed_loop_response(gentle.K, PUSH, 60.0)
+    assert settled_from_s(t, x[2], math.radians(1.0)) <= 1.5 * paper_recovery_s
+    assert np.max(np.abs(x[2][t > 0.3])) < math.radians(0.75)
+    assert settled_from_s(t, x[0], 0.05) == pytest.approx(14.2, abs=0.2)
+
+    stiff = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0)
+    t, x = closed_loop_response(stiff.K, PUSH, 10.0)
+    assert settled_from_s(t, x[2], math.radians(1.0)) > 3.0 * paper_recovery_s
+    assert settled_from_s(t, x[0], 0.05) < 1.1
+    assert np.max(np.abs(x[0])) < 0.11
 
 
 def test_four_state_friction_changes_the_design() -> None:
-    smooth = design_lqr(POSITION_HOLD_WEIGHTS, 3.0, model=full_model(replace(PAPER_PLANT, b=0.0)))
-    rough = design_lqr(POSITION_HOLD_WEIGHTS, 3.0, model=full_model(replace(PAPER_PLANT, b=2.0)))
+    weights = POSITION_HOLD_STIFF_WEIGHTS
+    smooth = design_lqr(weights, 3.0, model=full_model(replace(PAPER_PLANT, b=0.0)))
+    rough = design_lqr(weights, 3.0, model=full_model(replace(PAPER_PLANT, b=2.0)))
     assert rough.K[1] != pytest.approx(smooth.K[1], rel=1e-3)
     # Position weight only: k_x = -sqrt(q_x / r) whatever the friction (x is a pure integrator
     # of x_dot, and u drives x through the same channel).
-    assert smooth.K[0] == pytest.approx(-math.sqrt(POSITION_HOLD_WEIGHTS[0] / 3.0), rel=1e-9)
-    assert rough.K[0] == pytest.approx(-math.sqrt(POSITION_HOLD_WEIGHTS[0] / 3.0), rel=1e-9)
+    assert smooth.K[0] == pytest.approx(-math.sqrt(weights[0] / 3.0), rel=1e-9)
+    assert rough.K[0] == pytest.approx(-math.sqrt(weights[0] / 3.0), rel=1e-9)
 
 
 def test_four_state_without_position_weights_is_refused() -> None:

@@ -43,21 +43,55 @@ def parse_one_json_line(stdout: str) -> dict[str, object]:
     return data
 
 
-def design_json(*args: str) -> dict[str, object]:
-    result = run_design(*args, "--json")
-    assert result.returncode == 0, result.stderr
-    return parse_one_json_line(result.stdout)
-
-
 def design_json_in_process(capsys: pytest.CaptureFixture[str], *args: str) -> dict[str, object]:
     code, out, err = run_in_process(capsys, *args, "--json")
     assert code == 0, err
     return parse_one_json_line(out)
 
 
-@pytest.mark.parametrize(("q11", "q22", "r", "k1", "k2"), PAPER_ROWS)
-def test_json_reproduces_the_paper(q11: float, q22: float, r: float, k1: float, k2: float) -> None:
-    data = design_json("--q11", str(q11), "--q22", str(q22), "--r", str(r))
+@pytest.fixture(scope="module")
+def paper_row_outputs() -> dict[tuple[float, float, float], subprocess.CompletedProcess[str]]:
+    """All five of the paper's rows, each its own ``python -m groundstation design --json``.
+
+    Started together: the cost is the interpreter start-up and imports, which run in parallel.
+    """
+    procs = {
+        (q11, q22, r): subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "groundstation",
+                "design",
+                "--q11",
+                str(q11),
+                "--q22",
+                str(q22),
+                "--r",
+                str(r),
+                "--json",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for q11, q22, r, _, _ in PAPER_ROWS
+    }
+    results = {}
+    for key, proc in procs.items():
+        out, err = proc.communicate(timeout=120)
+        results[key] = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    return results
+
+
+@pytest.mark.parametrize("row", PAPER_ROWS, ids=lambda row: "-".join(f"{v:g}" for v in row[:3]))
+def test_json_reproduces_the_paper(
+    paper_row_outputs: dict[tuple[float, float, float], subprocess.CompletedProcess[str]],
+    row: tuple[float, float, float, float, float],
+) -> None:
+    q11, q22, r, k1, k2 = row
+    result = paper_row_outputs[(q11, q22, r)]
+    assert result.returncode == 0, result.stderr
+    data = parse_one_json_line(result.stdout)
     gains = data["K"]
     assert isinstance(gains, list)
     assert [round(k, 4) for k in gains] == [k1, k2]
@@ -111,6 +145,22 @@ def test_four_state_json(capsys: pytest.CaptureFixture[str]) -> None:
     poles = data["poles"]
     assert isinstance(poles, list)
     assert all(p[0] < 0.0 for p in poles)
+
+
+def test_four_state_defaults_are_the_gentle_position_hold(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    data = design_json_in_process(capsys, "--states", "4")
+    assert data["weights"] == {
+        "q_x": 0.1,
+        "q_xdot": 0.0,
+        "q_phi": 1650.0,
+        "q_phidot": 25.0,
+        "r": 3.0,
+    }
+    gains = data["K"]
+    assert isinstance(gains, list)
+    assert [round(k, 4) for k in gains] == [-0.1826, -1.0849, 31.3530, 4.4504]
 
 
 def test_table_output(capsys: pytest.CaptureFixture[str]) -> None:
