@@ -32,13 +32,13 @@ HOST_OBJ  := $(patsubst core/%.c,$(HOST)/core/%.o,$(CORE_SRC)) \
              $(patsubst $(PROTO)/%.c,$(HOST)/proto/%.o,$(PROTO_SRC))
 TEST_SRC  := $(wildcard tests/test_*.c)
 TEST_BIN  := $(patsubst tests/%.c,$(HOST)/%,$(TEST_SRC))
-TOOL_SRC  := $(wildcard tools/*.c)
+TOOL_SRC  := $(filter-out tools/avr_%,$(wildcard tools/*.c))
 TOOL_BIN  := $(patsubst tools/%.c,$(HOST)/%,$(TOOL_SRC))
 
 # ---- AVR --------------------------------------------------------------------
 AVR_CC     := avr-gcc
 SIMAVR_INC := $(shell pkg-config --cflags-only-I simavr-avr 2>/dev/null || echo -I/usr/include/simavr/avr)
-AVR_EXTRA ?= -flto
+AVR_EXTRA ?= -flto -mcall-prologues
 AVR_CFLAGS := $(AVR_EXTRA) $(WARN) -Os -mmcu=$(MCU) -DF_CPU=$(F_CPU) -ffunction-sections -fdata-sections \
               -fshort-enums -Icore -Ihal -I$(PROTO) $(SIMAVR_INC)
 # The .mmcu section tells simavr the MCU and clock; keep it although nothing references it.
@@ -46,7 +46,7 @@ AVR_LDFLAGS := $(AVR_EXTRA) -mmcu=$(MCU) -Wl,--gc-sections -Wl,--undefined=_mmcu
 AVR_OBJ := $(patsubst %.c,$(AVROBJ)/%.o,$(CORE_SRC) $(HAL_SRC) $(APP_SRC)) \
            $(patsubst $(PROTO)/%.c,$(AVROBJ)/proto/%.o,$(PROTO_SRC))
 
-.PHONY: all test tools size clean
+.PHONY: all test tools size bench clean
 # Keep the objects between runs (make would delete them as intermediates).
 .SECONDARY:
 all: $(BUILD)/robot.elf $(BUILD)/robot.hex
@@ -68,6 +68,15 @@ $(AVROBJ)/app/mmcu.o: app/mmcu.c
 $(AVROBJ)/%.o: %.c $(CORE_HDR) hal/hal.h
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -c -o $@ $<
+
+# Cycle counts of the hot paths, pure CPU (tools/avr_bench.c), in Debian's simavr.
+BENCH_OBJ := $(filter-out $(AVROBJ)/app/% $(AVROBJ)/hal/%,$(AVR_OBJ))
+$(BUILD)/bench.elf: tools/avr_bench.c $(filter-out $(AVROBJ)/core/robot.o,$(BENCH_OBJ)) core/robot.c
+	$(AVR_CC) $(AVR_CFLAGS) '-DROBOT_PROBE(i)=(probe_t[i] = TCNT1)' -include avr/io.h \
+	    -include stdint.h -Dprobe_decl $(AVR_LDFLAGS) -o $@ $^ -lm
+
+bench: $(BUILD)/bench.elf
+	simavr -m $(MCU) -f 16000000 $< 2>&1 | grep -v '^Loaded\|^SIMAVR\|sleeping'
 
 size: $(BUILD)/robot.elf
 	avr-size -C --mcu=$(MCU) $<

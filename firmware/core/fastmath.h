@@ -2,19 +2,24 @@
  * fastmath.h - cheap float math for the control loop.
  *
  * avr-libc's atan2f costs a few thousand cycles; the loop needs one per
- * iteration. fm_atan2_deg uses an octant reduction and the degree-9 minimax
- * polynomial of Abramowitz & Stegun 4.4.49 (|error| <= 1e-5 rad = 6e-4 deg),
- * far below the MPU6050 accelerometer angle noise (~0.1 deg rms at DLPF 3).
- * The host test measures the actual worst case in float32.
+ * iteration. fm_atan2_deg works on the raw integer accelerometer counts: the
+ * octant reduction is integer work (free on an 8-bit CPU, where a float
+ * compare costs ~60 cycles), then one division t = min/max and a degree-7
+ * odd minimax polynomial for atan(t) on [0, 1] (|error| <= 8.2e-5 rad =
+ * 0.0047 deg), far below the MPU6050 accelerometer angle noise (~0.15 deg
+ * rms at DLPF 3). The host test measures the actual worst case in float32
+ * over the sensor's whole int16 range.
  */
 #ifndef FASTMATH_H
 #define FASTMATH_H
+
+#include <stdint.h>
 
 #define FM_PI_F 3.14159265358979f
 #define FM_DEG_PER_RAD 57.2957795130823f
 #define FM_RAD_PER_DEG 0.0174532925199433f
 
-/* atan2(y, x) in degrees, in [-180, 180]; returns 0 for (0, 0). One division. */
-float fm_atan2_deg(float y, float x);
+/* atan2(y, x) in degrees, in [-180, 180], for raw sensor counts; 0 for (0, 0). */
+float fm_atan2_deg(int16_t y, int16_t x);
 
 #endif

@@ -8,6 +8,7 @@ void kf_tune(kf_t *kf, float q_angle, float q_bias, float r)
     kf->q_angle = q_angle;
     kf->q_bias = q_bias;
     kf->r = r;
+    kf->dt_s = 0.0f; /* recompute the Q dt products at the next step */
 }
 
 void kf_reset(kf_t *kf, float angle_deg, float bias_dps)
@@ -22,18 +23,27 @@ void kf_reset(kf_t *kf, float angle_deg, float bias_dps)
 
 float kf_step(kf_t *kf, float acc_angle_deg, float gyro_rate_dps, float dt_s)
 {
+    /* Q dt changes only with dt or the tuning: keep the products (saves two multiplications). */
+    if (dt_s != kf->dt_s) {
+        kf->dt_s = dt_s;
+        kf->q_angle_dt = kf->q_angle * dt_s;
+        kf->q_bias_dt = kf->q_bias * dt_s;
+    }
+
     /* Predict: x = F x + B u, the gyro rate less the estimated bias drives the angle. */
     kf->angle_deg += dt_s * (gyro_rate_dps - kf->bias_dps);
 
     /*
      * P = F P F' + Q dt, written out for F = [[1, -dt], [0, 1]]:
-     *   P00 += dt (dt P11 - P01 - P10 + q_angle)
+     *   P00 += dt (dt P11 - P01 - P10) + q_angle dt
      *   P01 -= dt P11,  P10 -= dt P11,  P11 += q_bias dt
+     * P starts symmetric (kf_reset) and every step keeps it so (the P01 and
+     * P10 updates below are equal term by term), so P10 is carried as P01.
      */
-    kf->p00 += dt_s * (dt_s * kf->p11 - kf->p01 - kf->p10 + kf->q_angle);
-    kf->p01 -= dt_s * kf->p11;
-    kf->p10 -= dt_s * kf->p11;
-    kf->p11 += kf->q_bias * dt_s;
+    const float dt_p11 = dt_s * kf->p11;
+    kf->p00 += dt_s * (dt_p11 - kf->p01 - kf->p01) + kf->q_angle_dt;
+    kf->p01 -= dt_p11;
+    kf->p11 += kf->q_bias_dt;
 
     /*
      * Correct with H = [1, 0]: innovation y = z - angle, S = P00 + R,
@@ -41,18 +51,18 @@ float kf_step(kf_t *kf, float acc_angle_deg, float gyro_rate_dps, float dt_s)
      */
     const float s_inv = 1.0f / (kf->p00 + kf->r);
     const float k0 = kf->p00 * s_inv;
-    const float k1 = kf->p10 * s_inv;
+    const float k1 = kf->p01 * s_inv;
     const float y = acc_angle_deg - kf->angle_deg;
     kf->angle_deg += k0 * y;
     kf->bias_dps += k1 * y;
 
-    /* P = (I - K H) P, using the a priori P00 and P01 on the right-hand side. */
+    /* P = (I - K H) P, with the a priori P00 and P01 on the right-hand side. */
     const float p00 = kf->p00;
     const float p01 = kf->p01;
-    kf->p00 -= k0 * p00;
-    kf->p01 -= k0 * p01;
-    kf->p10 -= k1 * p00;
+    kf->p00 = p00 - k0 * p00;
+    kf->p01 = p01 - k0 * p01;
     kf->p11 -= k1 * p01;
+    kf->p10 = kf->p01; /* = P10 - K1 P00, the same value */
 
     return kf->angle_deg;
 }

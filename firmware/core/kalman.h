@@ -21,6 +21,7 @@ typedef struct {
     float q_angle;   /* process noise of the angle, deg^2/s */
     float q_bias;    /* process noise of the bias, (deg/s)^2/s */
     float r;         /* measurement noise of the accelerometer angle, deg^2 */
+    float dt_s, q_angle_dt, q_bias_dt; /* cached Q dt for the last dt */
 } kf_t;
 
 /* Set the tuning (q_angle deg^2/s, q_bias (deg/s)^2/s, r deg^2); keeps the state. */

@@ -17,12 +17,79 @@ void link_init(link_t *l, link_write_fn write, void *ctx)
     l->ctx = ctx;
 }
 
+/*
+ * CRC-16/CCITT-FALSE (poly 0x1021, MSB first) one byte at a time without a
+ * table, the XMODEM shift/xor form (the algebra of avr-libc's
+ * _crc_xmodem_update):
+ *   x = (crc >> 8) ^ byte;  x ^= x >> 4;
+ *   crc = (crc << 8) ^ (x << 12) ^ (x << 5) ^ x
+ * split into the two result bytes so an 8-bit CPU never shifts 16 bits
+ * (avr-gcc -Os would loop for those): ~27 AVR cycles instead of ~117.
+ */
+#define LINK_CRC_STEP(hi, lo, byte)                                                           \
+    do {                                                                                      \
+        uint8_t x_ = (uint8_t)((hi) ^ (byte));                                                \
+        x_ ^= (uint8_t)(x_ >> 4);                                                             \
+        (hi) = (uint8_t)((lo) ^ (uint8_t)(x_ << 4) ^ (uint8_t)(x_ >> 3));                     \
+        (lo) = (uint8_t)((uint8_t)(x_ << 5) ^ x_);                                            \
+    } while (0)
+
+uint16_t link_crc16_update(uint16_t crc, uint8_t byte)
+{
+    uint8_t hi = (uint8_t)(crc >> 8), lo = (uint8_t)crc;
+    LINK_CRC_STEP(hi, lo, byte);
+    return (uint16_t)((uint16_t)hi << 8 | lo);
+}
+
+/* One byte into the single-pass COBS encoder (see link_send). */
+#define LINK_COBS_PUT(byte)                                                                   \
+    do {                                                                                      \
+        const uint8_t b_ = (byte);                                                            \
+        if (b_ == 0u) {                                                                       \
+            *code_at = code;                                                                  \
+            code_at = w++;                                                                    \
+            code = 1;                                                                         \
+        } else {                                                                              \
+            *w++ = b_;                                                                        \
+            code++;                                                                           \
+        }                                                                                     \
+    } while (0)
+
 uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len)
 {
+    /*
+     * The same bytes as proto_frame_encode (the host tests compare them), in
+     * one pass with the state in registers: the CRC runs alongside a
+     * single-pass COBS encoder that patches each block's code byte when the
+     * block ends. A TELEMETRY frame costs ~1/4 of the generic encoder's cycles.
+     * A full COBS block (254 data bytes) cannot occur: bodies are <= 96 bytes.
+     */
     uint8_t wire[LINK_TX_MAX];
-    const size_t n = proto_frame_encode(msg_id, l->tx_seq, payload, len, wire, sizeof wire);
-    l->tx_seq++;
-    if (n != 0u && l->write(l->ctx, wire, (uint8_t)n)) {
+    const uint16_t seq = l->tx_seq++;
+    if ((size_t)len + PROTO_HEADER_SIZE + PROTO_CRC_SIZE > PROTO_FRAME_MAX) {
+        l->tx_dropped++;
+        return 0;
+    }
+    uint8_t *w = wire + 1;   /* next data byte */
+    uint8_t *code_at = wire; /* the current block's code byte */
+    uint8_t code = 1;        /* 1 + data bytes in the current block */
+    uint8_t hi = (uint8_t)(PROTO_CRC_INIT >> 8), lo = (uint8_t)PROTO_CRC_INIT;
+    const uint8_t header[PROTO_HEADER_SIZE] = {PROTO_VERSION, msg_id, (uint8_t)(seq & 0xFFu),
+                                               (uint8_t)(seq >> 8)};
+    for (uint8_t i = 0; i < PROTO_HEADER_SIZE; i++) {
+        LINK_CRC_STEP(hi, lo, header[i]);
+        LINK_COBS_PUT(header[i]);
+    }
+    for (uint8_t i = 0; i < len; i++) {
+        const uint8_t b = payload[i];
+        LINK_CRC_STEP(hi, lo, b);
+        LINK_COBS_PUT(b);
+    }
+    LINK_COBS_PUT(hi); /* the CRC, big-endian, outside itself */
+    LINK_COBS_PUT(lo);
+    *code_at = code;
+    *w++ = 0x00u; /* frame delimiter */
+    if (l->write(l->ctx, wire, (uint8_t)(w - wire))) {
         return 1;
     }
     l->tx_dropped++;

@@ -29,7 +29,13 @@ typedef struct {
 
 void link_init(link_t *l, link_write_fn write, void *ctx);
 
-/* Frame and queue one payload; returns 1 when queued, 0 when dropped. */
+/* One CRC-16/CCITT-FALSE step, equal to proto_crc16_update (fast shift/xor form). */
+uint16_t link_crc16_update(uint16_t crc, uint8_t byte);
+
+/*
+ * Frame and queue one payload; returns 1 when queued, 0 when dropped. The
+ * bytes are exactly proto_frame_encode's (one pass: CRC alongside COBS).
+ */
 uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len);
 
 /* Feed one received byte; returns 1 and fills *f when it completed a good frame. */

@@ -3,10 +3,13 @@
  */
 #include "lqr.h"
 
-float lqr_u(const lqr_gains_t *k, const lqr_state_t *s)
+float lqr_u(const lqr_gains_t *k, const lqr_state_t *s, uint8_t with_x)
 {
-    return -(k->k_x * s->x_m + k->k_xdot * s->xdot_mps + k->k_phi * s->phi_rad +
-             k->k_phidot * s->phidot_radps);
+    float kx = k->k_phi * s->phi_rad + k->k_phidot * s->phidot_radps;
+    if (with_x) {
+        kx += k->k_x * s->x_m + k->k_xdot * s->xdot_mps;
+    }
+    return -kx;
 }
 
 float lqr_saturate(float u, float u_max)
@@ -23,11 +26,14 @@ float lqr_saturate(float u, float u_max)
     return u;
 }
 
-float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u)
+float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8_t with_x)
 {
-    return w->q_x * s->x_m * s->x_m + w->q_xdot * s->xdot_mps * s->xdot_mps +
-           w->q_phi * s->phi_rad * s->phi_rad + w->q_phidot * s->phidot_radps * s->phidot_radps +
-           w->r * u * u;
+    float c = w->q_phi * s->phi_rad * s->phi_rad + w->q_phidot * s->phidot_radps * s->phidot_radps +
+              w->r * u * u;
+    if (with_x) {
+        c += w->q_x * s->x_m * s->x_m + w->q_xdot * s->xdot_mps * s->xdot_mps;
+    }
+    return c;
 }
 
 uint8_t lqr_duty(float u_sat, float duty_per_n, uint8_t *forward)

@@ -7,6 +7,10 @@
  * with the direction from the sign of u (positive = forward, +x).
  * J accumulates (q_x x^2 + q_xdot xdot^2 + q_phi phi^2 + q_phidot phidot^2
  * + r u^2) dt with the applied (saturated) u.
+ * The functions are plain linear algebra: any consistent units work. The
+ * robot calls them with gains and weights pre-scaled to its loop units
+ * (encoder counts, degrees, weights times dt; robot.c derive_lqr), so the
+ * loop itself converts nothing.
  */
 #ifndef LQR_H
 #define LQR_H
@@ -28,14 +32,18 @@ typedef struct {
     float q_x, q_xdot, q_phi, q_phidot, r;
 } lqr_weights_t;
 
-/* Unsaturated control u = -K x in N. */
-float lqr_u(const lqr_gains_t *k, const lqr_state_t *s);
+/*
+ * Unsaturated control u = -K x in N. With with_x = 0 the x and xdot terms
+ * are skipped (the paper's reduced design has k_x = k_xdot = 0): the same
+ * value for zero gains, in half the float operations.
+ */
+float lqr_u(const lqr_gains_t *k, const lqr_state_t *s, uint8_t with_x);
 
 /* u clamped to [-u_max, u_max]; NaN maps to 0 (motors off rather than full). */
 float lqr_saturate(float u, float u_max);
 
-/* Instantaneous cost x'Qx + r u^2 (J's integrand). */
-float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u);
+/* Instantaneous cost x'Qx + r u^2 (J's integrand); with_x as for lqr_u. */
+float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8_t with_x);
 
 /*
  * PWM duty 0..255 for a saturated u; duty_per_n = 255 / u_max (precomputed

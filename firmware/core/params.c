@@ -58,6 +58,17 @@ uint8_t params_validate(const proto_params_t *req, const proto_params_t *cur, ui
     return PROTO_PARAM_STATUS_OK;
 }
 
+uint32_t params_hash(const proto_params_t *p)
+{
+    uint8_t b[PROTO_PARAMS_LEN];
+    proto_pack_params(p, b);
+    uint32_t h = 2166136261UL;
+    for (uint8_t i = 0; i < PROTO_PARAMS_LEN; i++) {
+        h = (h ^ b[i]) * 16777619UL;
+    }
+    return h;
+}
+
 void params_image_build(const proto_params_t *p, uint8_t *img)
 {
     img[0] = PARAMS_IMAGE_VERSION;

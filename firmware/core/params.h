@@ -36,6 +36,13 @@ uint8_t params_check(const proto_params_t *p, uint8_t *field);
 uint8_t params_validate(const proto_params_t *req, const proto_params_t *cur, uint8_t mode,
                         uint8_t *field);
 
+/*
+ * FNV-1a (offset 2166136261, prime 16777619) over the packed PARAMS block:
+ * the contract's parameter hash, equal to proto_params_hash (host-tested),
+ * as one loop over the packed bytes (a third of the generated one's flash).
+ */
+uint32_t params_hash(const proto_params_t *p);
+
 /* Serialise p into img[PARAMS_IMAGE_LEN]. */
 void params_image_build(const proto_params_t *p, uint8_t *img);
 

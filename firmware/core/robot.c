@@ -8,6 +8,13 @@
 #include "fastmath.h"
 #include "lqr.h"
 
+/* Cycle probes for the AVR bench build (tools/avr_bench.c); nothing otherwise. */
+#ifdef ROBOT_PROBE
+extern uint16_t probe_t[8];
+#else
+#define ROBOT_PROBE(i) ((void)0)
+#endif
+
 /*
  * EVENT frames carry no text: string literals would live in the AVR's RAM
  * (.data), and code + arg say it all; the station renders the words.
@@ -29,20 +36,49 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
     }
 }
 
+/*
+ * The LQR gains and J weights in loop units (see robot_t.k_loop): the
+ * conversions happen here, once per parameter or rate change, instead of
+ * four multiplications per iteration.
+ *   x_m = sum * m,  xdot = dsum * m / dt,  phi_rad = deg * c,  c = pi / 180
+ *   u = -(k_x m sum + k_xdot m/dt dsum + k_phi c deg + k_phidot c dps)
+ *   J += (q_x m^2 dt sum^2 + q_xdot m^2/dt dsum^2 + q_phi c^2 dt deg^2 + ...)
+ */
+static void derive_lqr(robot_t *r)
+{
+    const proto_params_t *p = &r->params;
+    /* x = mean(left, right) / cpr * 2 pi R = (left + right) * pi R / cpr */
+    const float m = FM_PI_F * p->wheel_radius_m / (float)p->enc_cpr;
+    const float c = FM_RAD_PER_DEG;
+    const float dt = r->dt_s;
+    const float inv_dt = 1e6f / (float)r->period_us;
+    const float mm = m * m, cc_dt = c * c * dt;
+    r->k_loop.k_x = p->k_x * m;
+    r->k_loop.k_xdot = p->k_xdot * m * inv_dt;
+    r->k_loop.k_phi = p->k_phi * c;
+    r->k_loop.k_phidot = p->k_phidot * c;
+    r->w_loop.q_x = p->q_x * mm * dt;
+    r->w_loop.q_xdot = p->q_xdot * mm * inv_dt;
+    r->w_loop.q_phi = p->q_phi * cc_dt;
+    r->w_loop.q_phidot = p->q_phidot * cc_dt;
+    r->w_loop.r = p->r * dt;
+    r->use_x = p->k_x != 0.0f || p->k_xdot != 0.0f || p->q_x != 0.0f || p->q_xdot != 0.0f;
+}
+
 /* Constants derived from the parameters, so the loop multiplies instead of dividing. */
 static void derive(robot_t *r)
 {
     kf_tune(&r->kf, r->params.kf_q_angle, r->params.kf_q_bias, r->params.kf_r);
     r->duty_per_n = 255.0f / r->params.u_max;
-    /* x = mean(left, right) / cpr * 2 pi R = (left + right) * pi R / cpr */
-    r->m_per_count = FM_PI_F * r->params.wheel_radius_m / (float)r->params.enc_cpr;
+    r->param_hash = params_hash(&r->params);
+    derive_lqr(r);
 }
 
 void robot_set_period(robot_t *r, uint16_t period_us)
 {
     r->period_us = period_us ? period_us : 1u;
     r->dt_s = (float)r->period_us * 1e-6f;
-    r->inv_dt = 1e6f / (float)r->period_us;
+    derive_lqr(r);
 }
 
 static void send_hello(robot_t *r)
@@ -53,7 +89,7 @@ static void send_hello(robot_t *r)
     h.fw_minor = FW_MINOR;
     h.fw_patch = FW_PATCH;
     h.spec_hash = PROTO_SPEC_HASH;
-    h.param_hash = proto_params_hash(&r->params);
+    h.param_hash = r->param_hash;
     h.loop_hz = r->params.loop_hz;
     h.uptime_ms = r->uptime_ms;
     h.param_source = r->param_source;
@@ -70,31 +106,32 @@ static void send_param_ack(robot_t *r, uint16_t request_id, uint8_t status, uint
     a.status = status;
     a.field = field;
     a.params = r->params;
-    a.param_hash = proto_params_hash(&r->params);
+    a.param_hash = r->param_hash;
     link_send_param_ack(&r->link, &a);
 }
 
 void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
                 uint8_t reset_cause, uint8_t imu_status, uint16_t period_us)
 {
-    r->io = *io;
+    r->rx = io->rx;
     link_init(&r->link, io->tx, io->ctx);
     ctrl_init(&r->ctrl, on_mode, r);
     r->param_source = params_image_load(eeprom_image, &r->params);
     r->reset_cause = reset_cause;
-    r->pending_valid = 0;
+    r->pending_payload = NULL;
     r->saving = 0;
     r->imu_fault_latched = 0;
     r->u = 0.0f;
     r->J = 0.0f;
-    r->x_prev_m = 0.0f;
+    r->enc_sum_prev = 0;
     r->overruns = 0;
     r->tx_dropped_reported = 0;
     r->uptime_us_frac = 0;
     r->uptime_ms = 0;
     kf_reset(&r->kf, 0.0f, 0.0f);
+    r->period_us = period_us ? period_us : 1u;
+    r->dt_s = (float)r->period_us * 1e-6f;
     derive(r);
-    robot_set_period(r, period_us);
     r->hello_ticks = r->params.loop_hz;
 
     send_hello(r);
@@ -220,10 +257,8 @@ static uint8_t handle_frame(robot_t *r, const proto_frame_t *f, robot_out_t *out
             event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f);
             return 0;
         }
-        r->pending = s.params;
-        r->pending_request = s.request_id;
-        r->pending_valid = 1;
-        return 1; /* one set per iteration: its ack comes when it is applied */
+        r->pending_payload = f->payload;
+        return 1; /* one set per iteration, and no feed until it is applied (see robot_t) */
     }
     default:
         return 0; /* robot -> station ids echoed back: ignore */
@@ -232,26 +267,27 @@ static uint8_t handle_frame(robot_t *r, const proto_frame_t *f, robot_out_t *out
 
 static void apply_pending(robot_t *r, robot_out_t *out)
 {
-    if (!r->pending_valid) {
+    if (r->pending_payload == NULL) {
         return;
     }
-    r->pending_valid = 0;
+    proto_param_set_t set;
+    proto_unpack_param_set(r->pending_payload, PROTO_PARAM_SET_LEN, &set);
+    r->pending_payload = NULL;
     /* Re-checked against the mode now in force: ARMED may have begun since it was received. */
     uint8_t field;
-    const uint8_t st = params_validate(&r->pending, &r->params, r->ctrl.mode, &field);
+    const uint8_t st = params_validate(&set.params, &r->params, r->ctrl.mode, &field);
     if (st != PROTO_PARAM_STATUS_OK) {
-        send_param_ack(r, r->pending_request, st, field);
+        send_param_ack(r, set.request_id, st, field);
         event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f);
         return;
     }
-    if (r->pending.loop_hz != r->params.loop_hz) {
-        out->new_loop_hz = r->pending.loop_hz;
+    if (set.params.loop_hz != r->params.loop_hz) {
+        out->new_loop_hz = set.params.loop_hz;
     }
-    r->params = r->pending;
+    r->params = set.params;
     derive(r);
-    send_param_ack(r, r->pending_request, PROTO_PARAM_STATUS_OK, PROTO_FIELD_NONE);
-    event(r, PROTO_EVENT_PARAMS_APPLIED, PROTO_LEVEL_INFO, (int32_t)proto_params_hash(&r->params),
-          0.0f);
+    send_param_ack(r, set.request_id, PROTO_PARAM_STATUS_OK, PROTO_FIELD_NONE);
+    event(r, PROTO_EVENT_PARAMS_APPLIED, PROTO_LEVEL_INFO, (int32_t)r->param_hash, 0.0f);
 }
 
 void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
@@ -264,6 +300,7 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     out->reboot = 0;
     out->imu_reinit = 0;
 
+    ROBOT_PROBE(0);
     /* 1. parameters received last iteration take effect now, all at once */
     apply_pending(r, out);
 
@@ -280,12 +317,13 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     }
     ctrl_loop_timing(&r->ctrl, late);
 
+    ROBOT_PROBE(1);
     /* 2. the sample: tilt from gravity, rate from the gyro, fused by the Kalman filter */
     float acc_angle_deg = 0.0f;
     float gyro_rate_dps = 0.0f;
     if (in->imu_status == ROBOT_IMU_OK) {
         /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract). */
-        acc_angle_deg = fm_atan2_deg((float)in->ax, (float)in->az);
+        acc_angle_deg = fm_atan2_deg(in->ax, in->az);
         /* phi positive backward is a negative rotation about the chip's +Y axis. */
         gyro_rate_dps = (float)in->gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
         kf_step(&r->kf, acc_angle_deg, gyro_rate_dps, r->dt_s);
@@ -300,11 +338,12 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
                                                                : PROTO_FAULT_IMU_TIMEOUT);
     }
 
+    ROBOT_PROBE(2);
     /* 4. what the station sent: at most ROBOT_RX_BUDGET bytes, one PARAM_SET */
     for (uint8_t n = 0; n < ROBOT_RX_BUDGET; n++) {
         uint8_t b;
         proto_frame_t f;
-        if (!r->io.rx(r->io.ctx, &b)) {
+        if (!r->rx(r->link.ctx, &b)) {
             break;
         }
         if (link_feed(&r->link, b, &f) && handle_frame(r, &f, out)) {
@@ -312,25 +351,28 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
         }
     }
 
+    ROBOT_PROBE(3);
     /* 5. the balance law, computed in every mode so the station sees what it would do */
-    const float x_m = (float)(in->enc_left + in->enc_right) * r->m_per_count;
-    lqr_state_t s;
-    s.x_m = x_m;
-    s.xdot_mps = (x_m - r->x_prev_m) * r->inv_dt;
-    s.phi_rad = r->kf.angle_deg * FM_RAD_PER_DEG;
-    s.phidot_radps = (gyro_rate_dps - r->kf.bias_dps) * FM_RAD_PER_DEG;
-    r->x_prev_m = x_m;
-    const lqr_gains_t k = {r->params.k_x, r->params.k_xdot, r->params.k_phi, r->params.k_phidot};
-    r->u = lqr_u(&k, &s);
+    lqr_state_t st; /* loop units, see derive_lqr */
+    const int32_t enc_sum = in->enc_left + in->enc_right;
+    st.x_m = 0.0f; /* without x gains and weights: the paper's reduced (phi, phi_dot) design */
+    st.xdot_mps = 0.0f;
+    if (r->use_x) {
+        st.x_m = (float)enc_sum;
+        st.xdot_mps = (float)(enc_sum - r->enc_sum_prev);
+    }
+    r->enc_sum_prev = enc_sum;
+    st.phi_rad = r->kf.angle_deg;
+    st.phidot_radps = gyro_rate_dps - r->kf.bias_dps;
+    r->u = lqr_u(&r->k_loop, &st, r->use_x);
     const float u_sat = lqr_saturate(r->u, r->params.u_max);
     if (ctrl_motors_on(&r->ctrl) && in->imu_status == ROBOT_IMU_OK) {
-        const lqr_weights_t w = {r->params.q_x, r->params.q_xdot, r->params.q_phi,
-                                 r->params.q_phidot, r->params.r};
-        r->J += lqr_cost_rate(&w, &s, u_sat) * r->dt_s;
+        r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, r->use_x); /* weights carry dt */
         out->duty = lqr_duty(u_sat, r->duty_per_n, &out->forward);
         out->motors_on = 1;
     }
 
+    ROBOT_PROBE(4);
     /* 6. one TELEMETRY frame per iteration */
     proto_telemetry_t t;
     t.t_us = in->t_us;
@@ -353,7 +395,9 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     t.loop_us = in->loop_us_prev;
     t.overruns = r->overruns;
     t.tx_dropped = r->link.tx_dropped;
+    ROBOT_PROBE(5);
     link_send_telemetry(&r->link, &t);
+    ROBOT_PROBE(6);
 
     /* heartbeat once per second of ticks, and the drops since the last one */
     if (r->hello_ticks <= ticks) {

@@ -23,6 +23,7 @@
 #include "ctrl.h"
 #include "kalman.h"
 #include "link.h"
+#include "lqr.h"
 #include "params.h"
 #include "proto_gen.h"
 
@@ -72,19 +73,31 @@ typedef struct {
 } robot_io_t;
 
 typedef struct {
-    proto_params_t params;  /* applied */
-    proto_params_t pending; /* validated PARAM_SET waiting for the next iteration */
-    uint16_t pending_request;
-    uint8_t pending_valid;
+    proto_params_t params; /* applied */
+    uint32_t param_hash;   /* FNV-1a of params (kept: ~7000 cycles to compute) */
+    /*
+     * A validated PARAM_SET waiting for the next iteration: its payload in
+     * the frame decoder's buffer, which stays put because no byte is fed
+     * until it has been applied (the RX loop stops at it). NULL: none.
+     */
+    const uint8_t *pending_payload;
     uint8_t saving;
     uint8_t param_source, reset_cause;
     uint8_t imu_fault_latched;
     kf_t kf;
     ctrl_t ctrl;
-    link_t link;
-    robot_io_t io;
-    float dt_s, inv_dt, duty_per_n, m_per_count;
-    float x_prev_m;
+    link_t link;                         /* also holds the io context */
+    uint8_t (*rx)(void *ctx, uint8_t *b); /* from robot_io_t */
+    float dt_s, duty_per_n;
+    /*
+     * The LQR in loop units, so the loop does no unit conversion: state =
+     * (x: left + right counts, xdot: their change per tick, phi: deg,
+     * phidot: deg/s); gains and weights scaled to match, weights times dt.
+     */
+    lqr_gains_t k_loop;
+    lqr_weights_t w_loop;
+    uint8_t use_x; /* any of k_x, k_xdot, q_x, q_xdot non-zero */
+    int32_t enc_sum_prev;
     float u, J;
     uint16_t period_us;
     uint16_t hello_ticks;       /* ticks until the next heartbeat */

@@ -12,10 +12,11 @@ static void test_feedback_sign(void)
 {
     /* Leaning backward (phi > 0): the law pushes backward (u < 0) ... per u = -K x. */
     const lqr_state_t s = {0.0f, 0.0f, 0.1f, 0.0f};
-    CHECK_NEAR(lqr_u(&paper, &s), -2.96942, 1e-5);
+    CHECK_NEAR(lqr_u(&paper, &s, 0), -2.96942, 1e-5);
+    CHECK_NEAR(lqr_u(&paper, &s, 1), -2.96942, 1e-5);
     const lqr_state_t s2 = {0.5f, -0.25f, -0.05f, 0.2f};
     const lqr_gains_t k = {2.0f, 3.0f, 29.6942f, 4.1158f};
-    CHECK_NEAR(lqr_u(&k, &s2), -(2.0 * 0.5 + 3.0 * -0.25 + 29.6942 * -0.05 + 4.1158 * 0.2), 1e-5);
+    CHECK_NEAR(lqr_u(&k, &s2, 1), -(2.0 * 0.5 + 3.0 * -0.25 + 29.6942 * -0.05 + 4.1158 * 0.2), 1e-5);
 }
 
 static void test_saturation_and_duty(void)
@@ -40,7 +41,12 @@ static void test_cost_rate(void)
     const lqr_weights_t w = {1.0f, 2.0f, 1650.0f, 25.0f, 3.0f};
     const lqr_state_t s = {0.1f, 0.2f, 0.05f, -0.3f};
     const double expect = 0.01 + 2.0 * 0.04 + 1650.0 * 0.0025 + 25.0 * 0.09 + 3.0 * 4.0;
-    CHECK_NEAR(lqr_cost_rate(&w, &s, -2.0f), expect, 1e-4);
+    CHECK_NEAR(lqr_cost_rate(&w, &s, -2.0f, 1), expect, 1e-4);
+    /* Without the x terms: only phi, phi_dot and u count. */
+    CHECK_NEAR(lqr_cost_rate(&w, &s, -2.0f, 0), expect - 0.01 - 2.0 * 0.04, 1e-4);
+    /* The reduced u ignores x even when the state has it (gains must be 0 to use it). */
+    const lqr_gains_t k = {2.0f, 3.0f, 1.0f, 1.0f};
+    CHECK_NEAR(lqr_u(&k, &s, 0), -(0.05 - 0.3), 1e-6);
 }
 
 int main(void)

@@ -199,6 +199,7 @@ static void test_check_agrees_with_generated(void)
         uint8_t f1 = 0, f2 = 0;
         const uint8_t s1 = params_check(&p, &f1);
         const uint8_t s2 = proto_params_check(&p, &f2);
+        CHECK_EQ_INT(params_hash(&p), proto_params_hash(&p));
         CHECK_EQ_INT(s1, s2);
         CHECK_EQ_INT(f1, f2);
         if (s1 != s2 || f1 != f2) {

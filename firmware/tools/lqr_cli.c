@@ -33,11 +33,12 @@ int main(int argc, char **argv)
                    &dt) != 5) {
             continue;
         }
-        const float u = lqr_u(&k, &s);
+        const uint8_t with_x = k.k_x != 0.0f || k.k_xdot != 0.0f || w.q_x != 0.0f || w.q_xdot != 0.0f;
+        const float u = lqr_u(&k, &s, with_x);
         const float u_sat = lqr_saturate(u, u_max);
         uint8_t fwd;
         const uint8_t duty = lqr_duty(u_sat, duty_per_n, &fwd);
-        j += lqr_cost_rate(&w, &s, u_sat) * dt;
+        j += lqr_cost_rate(&w, &s, u_sat, with_x) * dt;
         printf("%.9g,%.9g,%u,%u,%.9g\n", u, u_sat, (unsigned)duty, (unsigned)fwd, j);
     }
     return 0;

@@ -1,0 +1,171 @@
+/*
+ * avr_bench.c - cycle counts of the hot paths on the ATmega328P (make bench).
+ *
+ * Runs each piece with interrupts off, timed with Timer1 at /1 (one count per
+ * CPU cycle), and prints "name cycles" lines on the UART (polled), then
+ * sleeps with interrupts off so simavr exits. Run it with
+ *   simavr -m atmega328p -f 16000000 build/bench.elf
+ * The numbers are pure CPU: no ISR (UART, TWI) is counted here.
+ */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/sleep.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "avr_mcu_section.h"
+#include "fastmath.h"
+#include "kalman.h"
+#include "lqr.h"
+#include "proto_frame.h"
+#include "robot.h"
+
+AVR_MCU(F_CPU, "atmega328p");
+
+static void putc_(char c)
+{
+    while (!(UCSR0A & _BV(UDRE0))) {
+    }
+    UDR0 = (uint8_t)c;
+}
+
+static void puts_(const char *s)
+{
+    while (*s) {
+        putc_(*s++);
+    }
+}
+
+static void report(const char *name, uint16_t cycles)
+{
+    char buf[8];
+    puts_(name);
+    putc_(' ');
+    utoa(cycles, buf, 10);
+    puts_(buf);
+    putc_('\n');
+}
+
+#define TIME(name, stmt)                                                                     \
+    do {                                                                                     \
+        TCNT1 = 0;                                                                           \
+        stmt;                                                                                \
+        const uint16_t t_ = TCNT1;                                                           \
+        report(name, t_ - overhead);                                                         \
+    } while (0)
+
+static volatile float sink;
+static volatile int16_t raw_ax = 1400, raw_az = 16300, raw_gy = -200;
+static uint8_t sink_tx(void *ctx, const uint8_t *b, uint8_t n)
+{
+    (void)ctx;
+    (void)b;
+    (void)n;
+    return 1;
+}
+static uint8_t no_rx(void *ctx, uint8_t *b)
+{
+    (void)ctx;
+    (void)b;
+    return 0;
+}
+
+static robot_t robot;
+uint16_t probe_t[8];
+
+int main(void)
+{
+    UCSR0A = _BV(U2X0);
+    UBRR0 = 1;
+    UCSR0B = _BV(TXEN0);
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+    TCCR1A = 0;
+    TCCR1B = _BV(CS10);
+    cli();
+    uint16_t overhead;
+    TCNT1 = 0;
+    overhead = TCNT1;
+
+    volatile float fa = 1.2345f, fb = 0.987f;
+    volatile int16_t iv = 1234;
+    float fr;
+    TIME("float add", fr = fa + fb);
+    sink = fr;
+    TIME("float mul", fr = fa * fb);
+    sink = fr;
+    TIME("float div", fr = fa / fb);
+    sink = fr;
+    TIME("int16->float", fr = (float)iv);
+    sink = fr;
+    uint8_t cmp;
+    TIME("float compare", cmp = fa < fb);
+    sink = cmp;
+    TIME("volatile load+store float", fr = fa);
+    sink = fr;
+    kf_t kf;
+    kf_tune(&kf, 0.001f, 0.003f, 1.0f);
+    kf_reset(&kf, 0.0f, 0.0f);
+    float a = 0.0f;
+    TIME("fm_atan2_deg", a = fm_atan2_deg(raw_ax, raw_az));
+    sink = a;
+    TIME("kf_step", sink = kf_step(&kf, a, (float)raw_gy * (-1.0f / 131.0f), 0.002f));
+    const lqr_gains_t k = {0.0f, 0.0f, 29.6942f, 4.1158f};
+    const lqr_weights_t w = {0.0f, 0.0f, 1650.0f, 25.0f, 3.0f};
+    lqr_state_t s = {0.01f, 0.02f, 0.05f, 0.1f};
+    float u = 0.0f;
+    TIME("lqr_u", u = lqr_u(&k, &s, 1));
+    uint8_t fwd;
+    TIME("lqr_saturate+duty", sink = lqr_duty(lqr_saturate(u, 10.0f), 25.5f, &fwd));
+    TIME("lqr_cost_rate", sink = lqr_cost_rate(&w, &s, u, 1));
+
+    proto_telemetry_t t;
+    memset(&t, 0x11, sizeof t);
+    uint8_t payload[PROTO_TELEMETRY_LEN];
+    uint8_t wire[PROTO_WIRE_MAX(PROTO_TELEMETRY_LEN)];
+    TIME("proto_pack_telemetry", proto_pack_telemetry(&t, payload));
+    TIME("proto_frame_encode(telemetry)",
+         proto_frame_encode(PROTO_MSG_TELEMETRY, 1, payload, sizeof payload, wire, sizeof wire));
+    uint16_t crc = PROTO_CRC_INIT;
+    TIME("proto_crc16(62 B)", crc = proto_crc16(wire, 62));
+    sink = crc;
+
+    link_t l;
+    link_init(&l, sink_tx, NULL);
+    TIME("link_send_telemetry", link_send_telemetry(&l, &t));
+    TIME("link_send(telemetry payload)", link_send(&l, PROTO_MSG_TELEMETRY, payload, sizeof payload));
+    const robot_io_t io = {no_rx, sink_tx, NULL};
+    uint8_t img[PARAMS_IMAGE_LEN];
+    memset(img, 0xFF, sizeof img);
+    robot_init(&robot, &io, img, PROTO_RESET_POWER_ON, ROBOT_IMU_OK, 2000);
+    robot_in_t in;
+    memset(&in, 0, sizeof in);
+    in.imu_status = ROBOT_IMU_OK;
+    in.ax = raw_ax;
+    in.az = raw_az;
+    in.gy = raw_gy;
+    in.ticks = 1;
+    robot_out_t out;
+    TIME("robot_step(calibrating)", robot_step(&robot, &in, &out));
+    /* READY then ARMED: the most expensive mode (J, duty). */
+    for (int i = 0; i < 600; i++) {
+        robot_step(&robot, &in, &out);
+    }
+    robot.ctrl.mode = PROTO_MODE_ARMED;
+    TIME("robot_step(armed)", robot_step(&robot, &in, &out));
+    uint16_t parts[6];
+    for (uint8_t i = 0; i < 6; i++) {
+        parts[i] = probe_t[i + 1] - probe_t[i];
+    }
+    robot.use_x = 1; /* a 4-state design: x and xdot terms too */
+    TIME("robot_step(armed, 4 states)", robot_step(&robot, &in, &out));
+    static const char *const part[] = {"  apply+timing", "  sample+kalman+interlocks", "  rx",
+                                       "  lqr+J+duty", "  telemetry fill", "  telemetry send"};
+    for (uint8_t i = 0; i < 6; i++) {
+        report(part[i], parts[i]);
+    }
+    puts_("done\n");
+    sleep_enable();
+    sleep_cpu();
+    for (;;) {
+    }
+}
