@@ -203,33 +203,15 @@ def decode_overview(data: bytes) -> Overview:
     return overview
 
 
-class _Window:
-    """An analysis window: a release or a push, until the next push, disarm, fault or end."""
-
-    __slots__ = ("candidate_ns", "max_tilt_deg", "start_ns")
-
-    def __init__(self, start_ns: int) -> None:
-        self.start_ns = start_ns
-        self.candidate_ns: int | None = None
-        """Start of the current in-band stretch (None while out of band)."""
-        self.max_tilt_deg = 0.0
-
-    def close(self, end_ns: int, ended: str) -> tuple[bool, float | None]:
-        hold_ok = (
-            self.candidate_ns is not None
-            and ended != "fault"
-            and (end_ns - self.candidate_ns) >= SETTLE_HOLD_S * _NS
-        )
-        if not hold_ok or self.candidate_ns is None:
-            return False, None
-        return True, (self.candidate_ns - self.start_ns) / _NS
-
-
 class OverviewBuilder:
     """Accumulates the overview while recording (or while re-reading a file).
 
     Every method takes the station receive time ``t_ns`` (ns since the Unix
-    epoch). ``telemetry`` is on the per-frame path and kept lean.
+    epoch). ``telemetry`` is on the per-frame path: it appends to the open
+    bin's lists (reduced with the builtin ``min``/``max`` once per bin) and
+    tracks one analysis window: the release window and push windows never
+    overlap (a push closes the release window), so one suffices.
+    Call ``build`` once, at the end.
 
     Parameters
     ----------
@@ -251,19 +233,23 @@ class OverviewBuilder:
         self._summary = OverviewSummary()
         # The open telemetry bin.
         self._bin_end_ns = -1
-        self._n = 0
-        self._a_min = self._a_max = self._u_min = self._u_max = 0.0
-        self._j_min = self._j_max = self._j_last = 0.0
+        self._bin_start_ns = 0
+        self._angles: list[float] = []
+        self._us: list[float] = []
+        self._js: list[float] = []
         self._mode = ""
         # Analysis.
         self._armed = False
         self._armed_since_ns = 0
         self._armed_ns = 0
         self._last_t_ns = 0
-        self._max_tilt: float | None = None
         self._j_end: float | None = None
-        self._release: _Window | None = None
-        self._push: _Window | None = None
+        self._window: str | None = None
+        """``release`` or ``push`` while a window is open."""
+        self._window_start_ns = 0
+        self._window_max_deg = 0.0
+        self._stretch_ns: int | None = None
+        """Start of the current in-band stretch while armed (None: out of band)."""
 
     def _t(self, t_ns: int) -> float:
         if self._t0_ns is None:
@@ -272,125 +258,109 @@ class OverviewBuilder:
         return round((t_ns - self._t0_ns) / _NS, 6)
 
     def _close_bin(self) -> None:
-        if self._n == 0:
+        angles = self._angles
+        if not angles:
             return
         tel = self._tel
         assert self._t0_ns is not None
-        start_ns = self._bin_end_ns - self._bin_ns
-        tel.t_s.append(round((start_ns - self._t0_ns) / _NS, 6))
-        tel.frames.append(self._n)
-        tel.angle_deg_min.append(self._a_min)
-        tel.angle_deg_max.append(self._a_max)
-        tel.u_min.append(self._u_min)
-        tel.u_max.append(self._u_max)
-        tel.J_min.append(self._j_min)
-        tel.J_max.append(self._j_max)
-        tel.J_last.append(self._j_last)
+        tel.t_s.append(round((self._bin_start_ns - self._t0_ns) / _NS, 6))
+        tel.frames.append(len(angles))
+        tel.angle_deg_min.append(min(angles))
+        tel.angle_deg_max.append(max(angles))
+        tel.u_min.append(min(self._us))
+        tel.u_max.append(max(self._us))
+        tel.J_min.append(min(self._js))
+        tel.J_max.append(max(self._js))
+        tel.J_last.append(self._js[-1])
         tel.mode.append(self._mode)
-        self._n = 0
+        self._summary.telemetry_frames += len(angles)
+        self._angles, self._us, self._js = [], [], []
 
-    def telemetry(  # noqa: PLR0912  (inlined min/max: this runs for every frame)
-        self, t_ns: int, angle_deg: float, u: float, j: float, mode: str
-    ) -> None:
-        """One control-loop frame."""
+    def _next_bin(self, t_ns: int) -> None:
+        self._close_bin()
         if self._t0_ns is None:
             self._t0_ns = t_ns
-        self._t_end_ns = max(self._t_end_ns, t_ns)
+        k = (t_ns - self._t0_ns) // self._bin_ns
+        self._bin_start_ns = self._t0_ns + k * self._bin_ns
+        self._bin_end_ns = self._bin_start_ns + self._bin_ns
+
+    def telemetry(self, t_ns: int, angle_deg: float, u: float, j: float, mode: str) -> None:
+        """One control-loop frame."""
         if t_ns >= self._bin_end_ns:
-            self._close_bin()
-            k = (t_ns - self._t0_ns) // self._bin_ns
-            self._bin_end_ns = self._t0_ns + (k + 1) * self._bin_ns
-        if self._n == 0:
-            self._a_min = self._a_max = angle_deg
-            self._u_min = self._u_max = u
-            self._j_min = self._j_max = j
-        else:
-            if angle_deg < self._a_min:
-                self._a_min = angle_deg
-            elif angle_deg > self._a_max:
-                self._a_max = angle_deg
-            if u < self._u_min:
-                self._u_min = u
-            elif u > self._u_max:
-                self._u_max = u
-            if j < self._j_min:
-                self._j_min = j
-            elif j > self._j_max:
-                self._j_max = j
-        self._n += 1
-        self._j_last = j
-        self._mode = mode
-        self._summary.telemetry_frames += 1
-        armed = mode == "armed"
-        if armed != self._armed:
-            self._mode_change(t_ns, armed, mode)
+            self._next_bin(t_ns)
+        self._angles.append(angle_deg)
+        self._us.append(u)
+        self._js.append(j)
+        if mode != self._mode:
+            self._mode_change(t_ns, mode)
         self._last_t_ns = t_ns
-        if not armed:
+        if not self._armed:
             return
         self._j_end = j
-        tilt = -angle_deg if angle_deg < 0 else angle_deg
-        if self._max_tilt is None or tilt > self._max_tilt:
-            self._max_tilt = tilt
-        in_band = tilt < SETTLE_BAND_DEG
-        for window in (self._release, self._push):
-            if window is None:
-                continue
-            window.max_tilt_deg = max(window.max_tilt_deg, tilt)
-            if not in_band:
-                window.candidate_ns = None
-            elif window.candidate_ns is None:
-                window.candidate_ns = t_ns
+        tilt = abs(angle_deg)
+        self._window_max_deg = max(self._window_max_deg, tilt)
+        if tilt >= SETTLE_BAND_DEG:
+            self._stretch_ns = None
+        elif self._stretch_ns is None:
+            self._stretch_ns = t_ns
 
-    def _mode_change(self, t_ns: int, armed: bool, mode: str) -> None:
+    def _mode_change(self, t_ns: int, mode: str) -> None:
+        self._mode = mode
+        armed = mode == "armed"
+        if armed == self._armed:
+            return
         if armed:
             self._armed = True
             self._armed_since_ns = t_ns
-            self._release = _Window(t_ns)
+            self._stretch_ns = None
+            self._open_window("release", t_ns)
             return
         self._armed = False
         self._armed_ns += self._last_t_ns - self._armed_since_ns
-        ended = "fault" if mode == "fault" else "disarm"
-        self._close_windows(self._last_t_ns, ended)
+        self._close_window(self._last_t_ns, "fault" if mode == "fault" else "disarm")
 
-    def _close_windows(self, end_ns: int, ended: str) -> None:
-        self._close_release(end_ns, ended)
-        self._close_push(end_ns, ended)
-
-    def _close_release(self, end_ns: int, ended: str) -> None:
-        window = self._release
-        if window is None:
+    def _close_window(self, end_ns: int, ended: str) -> None:
+        kind = self._window
+        if kind is None:
             return
-        self._release = None
-        settled, settling = window.close(end_ns, ended)
-        self._summary.releases.append(
-            Release(
-                t_s=self._t(window.start_ns),
-                settled=settled,
-                settling_time_s=None if settling is None else round(settling, 6),
-                max_tilt_deg=window.max_tilt_deg,
-                ended=ended,
-            )
+        self._window = None
+        start_ns = self._window_start_ns
+        stretch = self._stretch_ns
+        candidate = None if stretch is None else max(stretch, start_ns)
+        ok = (
+            candidate is not None
+            and ended != "fault"
+            and (end_ns - candidate) >= SETTLE_HOLD_S * _NS
         )
+        seconds = round((candidate - start_ns) / _NS, 6) if ok and candidate is not None else None
+        if kind == "release":
+            self._summary.releases.append(
+                Release(
+                    t_s=self._t(start_ns),
+                    settled=ok,
+                    settling_time_s=seconds,
+                    max_tilt_deg=self._window_max_deg,
+                    ended=ended,
+                )
+            )
+        else:
+            self._summary.pushes.append(
+                PushRecovery(
+                    t_s=self._t(start_ns),
+                    recovered=ok,
+                    recovery_time_s=seconds,
+                    max_tilt_deg=self._window_max_deg,
+                    ended=ended,
+                )
+            )
 
-    def _close_push(self, end_ns: int, ended: str) -> None:
-        window = self._push
-        if window is None:
-            return
-        self._push = None
-        recovered, recovery = window.close(end_ns, ended)
-        self._summary.pushes.append(
-            PushRecovery(
-                t_s=self._t(window.start_ns),
-                recovered=recovered,
-                recovery_time_s=None if recovery is None else round(recovery, 6),
-                max_tilt_deg=window.max_tilt_deg,
-                ended=ended,
-            )
-        )
+    def _open_window(self, kind: str, t_ns: int) -> None:
+        self._window = kind
+        self._window_start_ns = t_ns
+        self._window_max_deg = 0.0
 
     def push(self, t_ns: int) -> None:
-        """A push (disturbance) at ``t_ns``: closes the release window, opens a push window."""
-        self._t(t_ns)
+        """A push (disturbance) at ``t_ns``: closes the open window, opens a push window."""
         if not self._armed:
             self._summary.pushes.append(
                 PushRecovery(
@@ -402,9 +372,9 @@ class OverviewBuilder:
                 )
             )
             return
-        self._close_release(t_ns, "push")
-        self._close_push(t_ns, "push")
-        self._push = _Window(t_ns)
+        self._t(t_ns)
+        self._close_window(t_ns, "push")
+        self._open_window("push", t_ns)
 
     def link(
         self,
@@ -512,7 +482,7 @@ class OverviewBuilder:
             self.event(t_ns, int(data["level"]), str(data["name"]), str(data["message"]))
 
     def build(self, *, rebuilt: bool = False) -> Overview:
-        """The overview so far (closes the open bin and analysis windows in a copy-safe way).
+        """The overview: closes the open bin and analysis window (call once, at the end).
 
         Parameters
         ----------
@@ -531,10 +501,13 @@ class OverviewBuilder:
         if self._armed:
             self._armed_ns += end_ns - self._armed_since_ns
             self._armed_since_ns = end_ns
-        self._close_windows(end_ns, "end")
+        self._close_window(end_ns, "end")
+        self._t_end_ns = max(self._t_end_ns, end_ns)
         summary = self._summary
         summary.armed_s = round(self._armed_ns / _NS, 6)
-        summary.max_tilt_deg = self._max_tilt
+        windows = [r.max_tilt_deg for r in summary.releases]
+        windows += [p.max_tilt_deg for p in summary.pushes if p.ended != "not_armed"]
+        summary.max_tilt_deg = max(windows) if windows else None
         summary.J_end = self._j_end
         first = summary.releases[0] if summary.releases else None
         summary.settling_time_s = first.settling_time_s if first is not None else None

@@ -268,6 +268,7 @@ class Recorder:
         self._dirty = False
         self._error: BaseException | None = None
         self._enc = msgspec.json.Encoder()
+        self._encode = self._enc.encode
         self._overview = OverviewBuilder()
         self._flush_interval_s = flush_interval_s
         self._fsync_interval_s = fsync_interval_s
@@ -290,7 +291,6 @@ class Recorder:
         self._last_uptime_ms = 0
         self._firmware: str | None = None
         self._param_hash: int | None = None
-        self._last_t_ns = 0
         self._session_info = self._session_metadata(session_info or {})
         try:
             self._writer = self._start()
@@ -351,6 +351,8 @@ class Recorder:
         self._ch_log = channels["/log"]
         self._ch_truth = channels["/sim/truth"]
         self._writer = writer
+        self._add_message = writer.add_message
+        self._overview_telemetry = self._overview.telemetry
         # Header and metadata reach the disk now; the channels go with the first chunk.
         _flush(writer)
         return writer
@@ -372,8 +374,12 @@ class Recorder:
                 if self._last_scene_ns is None:
                     self._write_scene(t_ns)
                 kind = type(message)
+                seq = received.seq
                 if kind is Telemetry:
-                    self._telemetry(t_ns, received.seq, message)  # type: ignore[arg-type]
+                    self._telemetry(t_ns, seq, message)  # type: ignore[arg-type]
+                    if seq == ((self._prev_seq or 0) + 1) & 0xFFFF:
+                        self._prev_seq = seq  # the common case, without a call
+                        return
                 elif kind is Hello:
                     self._hello(t_ns, message)  # type: ignore[arg-type]
                 elif kind is ParamAck:
@@ -382,7 +388,7 @@ class Recorder:
                     self._robot_event(t_ns, message)  # type: ignore[arg-type]
                 elif kind is CommandAck:
                     self._command_ack(t_ns, message)  # type: ignore[arg-type]
-                self._sequence(received.seq)
+                self._sequence(seq)
             except Exception as exc:
                 self._fail(exc)
 
@@ -451,7 +457,10 @@ class Recorder:
                 record = TruthRecord(
                     truth.t_sim_s, truth.phi_deg, truth.phi_dot_dps, truth.x_m, truth.x_dot_mps
                 )
-                self._add(self._ch_truth, t_ns, self._enc.encode(record))
+                # Per frame in simulation: skip _add.
+                self._add_message(self._ch_truth, t_ns, self._encode(record), t_ns, 0)
+                self.message_count += 1
+                self._dirty = True
             except Exception as exc:
                 self._fail(exc)
 
@@ -461,7 +470,6 @@ class Recorder:
         self._writer.add_message(channel, t_ns, data, t_ns, sequence)
         self.message_count += 1
         self._dirty = True
-        self._last_t_ns = t_ns
 
     def _sequence(self, seq: int) -> None:
         prev = self._prev_seq
@@ -478,46 +486,57 @@ class Recorder:
             self._seq_resyncs += 1
 
     def _telemetry(self, t_ns: int, seq: int, m: Telemetry) -> None:
+        # Runs 500 times a second: locals instead of repeated attribute loads, and the
+        # two messages go straight to the writer (no _add call).
         mode = _MODE.get(m.mode) or f"unknown_{m.mode}"
         t_us = m.t_us
-        x_m = (m.enc_left + m.enc_right) * 0.5 * self._m_per_count
+        angle_deg = m.kf_angle_deg
+        u = m.u
+        j = m.J
+        enc_left = m.enc_left
+        enc_right = m.enc_right
+        x_m = (enc_left + enc_right) * 0.5 * self._m_per_count
+        x_dot = self._x_dot_mps
         prev_t_us = self._prev_t_us
         if prev_t_us is not None:
             dt_s = ((t_us - prev_t_us) & _U32) * 1e-6
             if 0.0 < dt_s < 1.0:
                 raw = (x_m - self._prev_x_m) / dt_s
-                self._x_dot_mps += (raw - self._x_dot_mps) * (dt_s / (_XDOT_TAU_S + dt_s))
+                x_dot += (raw - x_dot) * (dt_s / (_XDOT_TAU_S + dt_s))
+                self._x_dot_mps = x_dot
         self._prev_t_us = t_us
         self._prev_x_m = x_m
-        enc = self._enc.encode
+        encode = self._encode
+        add = self._add_message
         record = TelemetryRecord(
             seq,
             t_us,
             m.acc_angle_deg,
             m.gyro_rate_dps,
-            m.kf_angle_deg,
+            angle_deg,
             m.kf_bias_dps,
-            m.u,
-            m.J,
+            u,
+            j,
             mode,
             _FAULT.get(m.fault) or f"unknown_{m.fault}",
-            m.enc_left,
-            m.enc_right,
+            enc_left,
+            enc_right,
             x_m,
-            self._x_dot_mps,
+            x_dot,
             m.loop_us,
             m.overruns,
             m.tx_dropped,
         )
-        self._add(self._ch_tel, t_ns, enc(record), seq)
-        self._add(
-            self._ch_imu, t_ns, enc(ImuRecord(seq, t_us, m.ax, m.ay, m.az, m.gx, m.gy, m.gz)), seq
-        )
-        self._overview.telemetry(t_ns, m.kf_angle_deg, m.u, m.J, mode)
+        add(self._ch_tel, t_ns, encode(record), t_ns, seq)
+        imu = ImuRecord(seq, t_us, m.ax, m.ay, m.az, m.gx, m.gy, m.gz)
+        add(self._ch_imu, t_ns, encode(imu), t_ns, seq)
+        self.message_count += 2
+        self._dirty = True
+        self._overview_telemetry(t_ns, angle_deg, u, j, mode)
         last_tf = self._last_tf_us
         if last_tf is None or ((t_us - last_tf) & _U32) >= self._tf_period_us:
             self._last_tf_us = t_us
-            self._write_tf(t_ns, x_m, m.kf_angle_deg)
+            self._write_tf(t_ns, x_m, angle_deg)
         if mode != self._mode:
             self._mode = mode
             self._write_scene(t_ns)
