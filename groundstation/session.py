@@ -525,25 +525,37 @@ class Session:
 
     # -- commands ------------------------------------------------------------------------------
     def _station_refusal(self, command: Command) -> tuple[CommandStatus, str] | None:
-        """The firmware's command rules, applied before anything is sent."""
-        if self._mode == Mode.FAULT and command != Command.DISARM:
+        """The firmware's command rules (``firmware/core/robot.c``, ``ctrl.c``), before sending.
+
+        PING is answered in every mode; in FAULT only DISARM acts; ARM needs READY and
+        the tilt inside the arm window (a NaN tilt is outside); CALIBRATE, SAVE_PARAMS
+        and REBOOT are refused while ARMED.
+        """
+        mode = self._mode
+        if command == Command.PING:
+            return None
+        if mode == Mode.FAULT and command != Command.DISARM:
             fault = self._fault.name if self._fault is not None else "?"
             return CommandStatus.REFUSED_FAULT, f"robot in FAULT ({fault}): only DISARM"
+        if mode == Mode.ARMED and command in (
+            Command.CALIBRATE,
+            Command.SAVE_PARAMS,
+            Command.REBOOT,
+        ):
+            return CommandStatus.REFUSED_MODE, f"{command.name} is refused while ARMED"
         if command == Command.ARM:
-            if self._mode != Mode.READY:
-                mode = (
-                    MODE_NAMES.get(self._mode, "unknown") if self._mode is not None else "unknown"
-                )
-                return CommandStatus.REFUSED_MODE, f"ARM needs mode ready (robot is {mode})"
+            if mode != Mode.READY:
+                name = MODE_NAMES.get(mode, "unknown") if mode is not None else "unknown"
+                return CommandStatus.REFUSED_MODE, f"ARM needs mode ready (robot is {name})"
             applied = self._book.applied
-            tilt = self._telemetry
-            if applied is not None and tilt is not None:
-                angle = tilt.kf_angle_deg
-                if abs(angle) > applied.arm_window_deg:
+            latest = self._telemetry
+            if applied is not None and latest is not None:
+                angle = latest.kf_angle_deg
+                window = applied.arm_window_deg
+                if not -window <= angle <= window:  # written so that NaN is refused too
                     return (
                         CommandStatus.REFUSED_TILT,
-                        f"tilt {angle:.1f} deg outside the arm window "
-                        f"(+-{applied.arm_window_deg:g} deg)",
+                        f"tilt {angle:.1f} deg outside the arm window (+-{window:g} deg)",
                     )
         return None
 

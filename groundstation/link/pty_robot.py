@@ -4,9 +4,11 @@ It is a test peer, not a mock of pyserial: the station opens the pty slave
 through pyserial like any port, and this peer answers on the master with
 frames built by the real codec. It streams TELEMETRY and HELLO heartbeats,
 validates and acknowledges PARAM_SET/PARAM_GET the way the firmware does
-(``protocol.messages.check_params``), runs the command rules of the contract
-(ARM only in READY, only DISARM in FAULT), and can misbehave on purpose:
-drop or corrupt frames, reboot, be unplugged and plugged back in.
+(``protocol.messages.check_params``), runs the firmware's command rules
+(``firmware/core/robot.c``: PING always, only DISARM in FAULT, ARM only in
+READY inside the arm window, no CALIBRATE/SAVE/REBOOT while ARMED), and can
+misbehave on purpose: drop or corrupt frames, reboot, be unplugged and
+plugged back in.
 
 The port is a symlink to the current pty slave, so that an unplug (remove
 the link, close the master) and a replug (new pty, atomic ``os.replace`` of
@@ -401,27 +403,41 @@ class PtyRobot:
         code = EventCode.PARAMS_APPLIED if status == ParamStatus.OK else EventCode.PARAMS_REJECTED
         self._send(Event(int(code), int(EventLevel.INFO), field, 0.0, code.name.lower()))
 
-    def _command(self, message: CommandMsg) -> None:
-        status = CommandStatus.OK
-        command = message.command
+    def _command_status(self, command: int) -> CommandStatus:
+        """The firmware's answer to ``command`` in the current state."""
+        if command == Command.PING:
+            return CommandStatus.OK  # answered in every mode, as the firmware does
+        if command not in tuple(Command):
+            return CommandStatus.UNKNOWN_COMMAND
         if self.mode == Mode.FAULT and command != Command.DISARM:
-            status = CommandStatus.REFUSED_FAULT
-        elif command == Command.ARM:
-            if self.mode != Mode.READY:
-                status = CommandStatus.REFUSED_MODE
-            elif abs(self.tilt_deg) > self.params.arm_window_deg:
-                status = CommandStatus.REFUSED_TILT
-            else:
+            return CommandStatus.REFUSED_FAULT
+        armed_refused = (Command.CALIBRATE, Command.SAVE_PARAMS, Command.REBOOT)
+        if self.mode == Mode.ARMED and command in armed_refused:
+            return CommandStatus.REFUSED_MODE
+        if command == Command.ARM:
+            return self._arm_status()
+        return CommandStatus.OK
+
+    def _arm_status(self) -> CommandStatus:
+        if self.mode != Mode.READY:
+            return CommandStatus.REFUSED_MODE
+        window = self.params.arm_window_deg
+        if not -window <= self.tilt_deg <= window:
+            return CommandStatus.REFUSED_TILT
+        return CommandStatus.OK
+
+    def _command(self, message: CommandMsg) -> None:
+        command = message.command
+        status = self._command_status(command)
+        if status == CommandStatus.OK:
+            if command == Command.ARM:
                 self.mode = Mode.ARMED
-        elif command == Command.DISARM:
-            self.mode = Mode.DISARMED
-            self.fault = Fault.NONE
-        elif command == Command.CALIBRATE:
-            self.mode = Mode.READY
-        elif command == Command.SAVE_PARAMS:
-            self.param_source = ParamSource.EEPROM
-        elif command not in (Command.RESET_J, Command.REBOOT, Command.PING):
-            status = CommandStatus.UNKNOWN_COMMAND
+            elif command == Command.DISARM:
+                self.mode, self.fault = Mode.DISARMED, Fault.NONE
+            elif command == Command.CALIBRATE:
+                self.mode = Mode.READY  # calibration is instant here
+            elif command == Command.SAVE_PARAMS:
+                self.param_source = ParamSource.EEPROM
         if self.ack_commands:
             self._send(CommandAck(message.request_id, command, int(status), int(self.mode)))
         if command == Command.PING and self.answer_ping_with_hello:

@@ -167,6 +167,7 @@ def test_station_refuses_arm_outside_ready_and_everything_but_disarm_in_fault(
         assert result.status == CommandStatus.REFUSED_FAULT
         assert result.station_side
     assert len(robot.commands()) == before  # nothing was sent
+    assert session.ping().ok  # the firmware answers PING in every mode
     assert session.disarm().ok
     wait_until(lambda: session.snapshot().mode == Mode.DISARMED)
 
@@ -329,3 +330,18 @@ def test_robot_side_rejection_keeps_the_applied_set(
     assert state.rejected.params.k_phi == 41.0
     assert not state.rejected.station_side
     recorder.wait_for("params_rejected")
+
+
+def test_station_refuses_calibrate_save_reboot_while_armed(
+    session: Session, robot: PtyRobot
+) -> None:
+    assert session.arm().ok
+    wait_until(lambda: session.snapshot().mode == Mode.ARMED)
+    before = len(robot.commands())
+    for command in (Command.CALIBRATE, Command.SAVE_PARAMS, Command.REBOOT):
+        result = session.command(command)
+        assert result.outcome == "refused"
+        assert result.status == CommandStatus.REFUSED_MODE
+        assert result.station_side
+    assert len(robot.commands()) == before
+    assert session.disarm().ok
