@@ -290,7 +290,7 @@ def preview_kalman(
     --------
     >>> import numpy as np
     >>> preview = preview_kalman(np.zeros(500), np.full(500, 1.5), dt_s=0.002)
-    >>> preview.bias_dps[-1] > 0.0
+    >>> bool(preview.bias_dps[-1] > 0.0)
     True
 
     """

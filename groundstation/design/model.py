@@ -259,7 +259,7 @@ def full_model(plant: PlantParams = PAPER_PLANT) -> LinearModel:
     --------
     >>> model = full_model()
     >>> [round(float(v), 4) for v in model.A[3]]
-    [0.0, -0.069, 38.5447, 0.0]
+    [0.0, -0.69, 38.5447, 0.0]
 
     """
     p = plant
