@@ -10,9 +10,11 @@ to exercise every topic and the overview's settling and push analysis.
 from __future__ import annotations
 
 import math
+import os
 import random
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import msgspec
@@ -23,7 +25,7 @@ from protocol.codec import Received, decode, encode
 from protocol.messages import CommandAck, Event, Hello, Message, ParamAck, Params, Telemetry
 from protocol.spec import Command, CommandStatus, EventCode, EventLevel, Mode, ParamStatus
 
-__all__ = ["SessionItem", "SyntheticSession", "play"]
+__all__ = ["SessionItem", "SyntheticSession", "play", "record_synthetic"]
 
 Kind = Literal["received", "event", "link", "truth"]
 
@@ -223,3 +225,32 @@ def play(listener: SessionListener, items: Iterator[SessionItem]) -> int:
             assert isinstance(payload, SimTruth)
             listener.on_truth(item.t_ns, payload)
     return n
+
+
+def record_synthetic(
+    path: str | os.PathLike[str],
+    session: SyntheticSession | None = None,
+    session_info: Mapping[str, object] | None = None,
+) -> Path:
+    """Record a synthetic session to ``path`` with the real ``Recorder`` (benchmarks, tests).
+
+    Parameters
+    ----------
+    path : path
+        The ``.mcap`` to write (must not exist).
+    session : SyntheticSession, optional
+        Default: ``SyntheticSession()`` (10 s).
+    session_info : mapping, optional
+        The ``session`` metadata.
+
+    Returns
+    -------
+    Path
+        The finished file.
+
+    """
+    from groundstation.record.recorder import Recorder
+
+    with Recorder(path, session_info or {"firmware_version": "synthetic"}) as recorder:
+        play(recorder, (session or SyntheticSession()).items())
+    return recorder.path
