@@ -7,6 +7,7 @@
 
 #include "hal.h"
 #include "proto_gen.h"
+#include "uart.h"
 
 #define REBOOT_MAGIC 0xB007u
 
@@ -68,7 +69,9 @@ void hal_reboot(void)
     hal_motors_set(0, 0, 0);
     /* Let the COMMAND_ACK leave: 256 bytes take 2.6 ms at 1 Mbaud. */
     const uint32_t t0 = hal_time_us();
+    uart_idle_begin();
     while (!hal_uart_tx_empty() && hal_time_us() - t0 < 5000u) {
+        uart_idle_send();
     }
     reboot_marker = REBOOT_MAGIC;
     wdt_enable(WDTO_15MS);

@@ -6,6 +6,7 @@
 
 #include "hal.h"
 #include "twi.h"
+#include "uart.h"
 
 static volatile uint32_t t1_overflows;
 static volatile uint8_t tick_count;
@@ -97,9 +98,12 @@ uint16_t hal_tick_wait(uint8_t *late)
 {
     uint8_t now = tick_count;
     *late = now != tick_seen; /* already due: the previous iteration overran */
+    uart_idle_begin();
     while (now == tick_seen) { /* bounded by the tick itself; the watchdog covers a dead timer */
+        uart_idle_send();
         now = tick_count;
     }
+    uart_idle_end();
     const uint8_t ticks = (uint8_t)(now - tick_seen);
     tick_seen = now;
     if (ticks > 1u) {

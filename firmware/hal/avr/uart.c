@@ -6,11 +6,19 @@
  * RX: the RX interrupt stores bytes; a full ring drops (and counts) them,
  * the frame decoder then sees a CRC or COBS error and resynchronises.
  * Indices are uint8_t: one writer each side, so no locking is needed.
+ *
+ * While the main loop waits for its tick it has nothing else to do, so it
+ * feeds the transmitter itself (uart_idle_*, with the UDRE interrupt off):
+ * the frames of an iteration then leave without ~50 cycles of interrupt
+ * entry and exit per byte. Whatever is still queued when the tick comes is
+ * sent by the interrupt. So frames queued during an iteration's work leave
+ * when the work is done (within ~1 ms) and cost the work nothing.
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 
 #include "hal.h"
+#include "uart.h"
 
 #define TX_SIZE 256u /* uint8_t indices wrap by themselves */
 #define RX_SIZE 128u
@@ -76,8 +84,29 @@ uint8_t hal_uart_tx(const uint8_t *buf, uint8_t len)
         tx_buf[h++] = buf[i];
     }
     tx_head = h; /* publish only whole frames */
-    UCSR0B |= _BV(UDRIE0);
+    /* No interrupt yet: the tick wait sends it (uart_idle_*), or the interrupt after it. */
     return 1;
+}
+
+void uart_idle_begin(void)
+{
+    UCSR0B &= (uint8_t)~_BV(UDRIE0);
+}
+
+void uart_idle_send(void)
+{
+    const uint8_t t = tx_tail;
+    if (t != tx_head && (UCSR0A & _BV(UDRE0))) {
+        UDR0 = tx_buf[t];
+        tx_tail = (uint8_t)(t + 1u);
+    }
+}
+
+void uart_idle_end(void)
+{
+    if (tx_tail != tx_head) {
+        UCSR0B |= _BV(UDRIE0);
+    }
 }
 
 uint8_t hal_uart_tx_empty(void)
