@@ -815,6 +815,7 @@ class Session:
         self._event(t_ns, level, "robot", code, f"{text}: {detail}" if detail else text)
 
     def _on_link_up(self, item: LinkUp) -> None:
+        self._next_stats_ns = 0  # the snapshot's link stats follow at once
         hello = item.hello
         with self._lock:
             self._hello = hello
@@ -863,6 +864,7 @@ class Session:
             )
 
     def _on_link_down(self, item: LinkDown) -> None:
+        self._next_stats_ns = 0
         with self._lock:
             for pending in list(self._commands.values()):
                 self._finish_command(pending, "not_connected", None, self._mode, item.reason)

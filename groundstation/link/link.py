@@ -178,6 +178,11 @@ class Link:
         """
         if self._thread is not None:
             raise LinkError(f"link to {self.url} is already open")
+        # A closed link may be opened again: it starts over (a first connect).
+        self._first_done.clear()
+        self._first_error = None
+        self._connected_once = False
+        self._hello = None
         self._set_state("connecting")
         try:
             port = open_port(

@@ -232,3 +232,17 @@ def test_no_reconnect_ends_the_link(robot: PtyRobot) -> None:
         robot.unplug()
         wait_item(link, LinkDown, 1.0)
         wait_until(lambda: link.state == "closed", 1.0)
+
+
+def test_a_closed_link_opens_again(robot: PtyRobot) -> None:
+    link = Link(str(robot.port_path))
+    first = link.open()
+    link.close()
+    assert link.state == "closed"
+    time.sleep(0.1)
+    second = link.open()
+    try:
+        assert second.uptime_ms > first.uptime_ms
+        assert link.connected
+    finally:
+        link.close()

@@ -274,6 +274,7 @@ def test_snapshot_window_and_listeners(
     assert snap.telemetry is not None
     assert snap.params.applied == Params.defaults()
     assert snap.link.frames > 0
+    assert snap.link.connected
     assert not snap.recording.active
     assert snap.frames > 400
     window = session.window(1.0, ["seq", "kf_angle_deg", "t_us"])
