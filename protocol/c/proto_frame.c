@@ -9,12 +9,13 @@
 #define PROTO_DEC_DISCARD 0x04u      /* error reported: skip to the next 0x00 */
 
 uint16_t proto_crc16_update(uint16_t crc, uint8_t byte) {
-    uint8_t bit;
-    crc = (uint16_t)(crc ^ ((uint16_t)byte << 8));
-    for (bit = 0; bit < 8u; ++bit) {
-        crc = (crc & 0x8000u) ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
-    }
-    return crc;
+    /* The bit loop `crc ^= byte << 8; 8 x (crc = crc & 0x8000 ? crc << 1 ^ 0x1021 : crc << 1)`
+     * unrolled algebraically: 0x1021 = x^12 + x^5 + 1, so the feedback of the top byte t
+     * is t ^ t>>4 (the x^12 term folding back into the same byte) spread by << 12, << 5
+     * and << 0. Same result, no loop, no table. */
+    uint16_t x = (uint16_t)((crc >> 8) ^ byte);
+    x = (uint16_t)(x ^ (x >> 4));
+    return (uint16_t)((crc << 8) ^ (x << 12) ^ (x << 5) ^ x);
 }
 
 uint16_t proto_crc16(const uint8_t *data, size_t len) {

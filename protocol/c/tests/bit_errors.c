@@ -69,6 +69,10 @@ static int feed(proto_decoder_t *dec, const uint8_t *data, size_t len, uint16_t 
     return frames;
 }
 
+/* snap[q]: the decoder after the intact frame A and the first q bytes of the frame under
+ * test. A pattern whose first flip is in byte q starts there: the bytes before are intact. */
+static proto_decoder_t snap[PROTO_WIRE_MAX(PROTO_BODY_MAX)];
+
 static void run_pattern(const proto_decoder_t *start, const uint8_t *bad, size_t len,
                         const uint8_t *b, size_t b_len, const uint8_t *c, size_t c_len,
                         uint16_t b_seq, uint16_t c_seq, int data_only, result_t *r) {
@@ -77,10 +81,11 @@ static void run_pattern(const proto_decoder_t *start, const uint8_t *bad, size_t
     int got;
     unsigned long crc_before;
     int frames;
+    size_t first = (size_t)(start - snap);
     r->patterns++;
     r->data_only += (unsigned long)data_only;
     crc_before = r->reached_crc;
-    frames = feed(&dec, bad, len, &seq, &r->reached_crc);
+    frames = feed(&dec, bad + first, len - first, &seq, &r->reached_crc);
     if (!data_only) {
         r->reached_crc_code += r->reached_crc - crc_before;
     }
@@ -142,25 +147,30 @@ int main(int argc, char **argv) {
         fprintf(stderr, "the intact frame does not decode\n");
         return 1;
     }
+    snap[0] = start;
+    for (i = 1; i < n; ++i) {
+        snap[i] = snap[i - 1u];
+        (void)feed(&snap[i], frame + i - 1u, 1, &seq, NULL);
+    }
     for (k_bits = 1; k_bits <= 3; ++k_bits) {
         result_t r = {0, 0, 0, 0, 0, 0, 0, 0};
         for (i = 0; i < bits; ++i) {
             frame[i / 8u] ^= (uint8_t)(1u << (i % 8u));
             if (k_bits == 1) {
-                run_pattern(&start, frame, n, (const uint8_t *)b->frame, b->frame_len,
+                run_pattern(&snap[i / 8u], frame, n, (const uint8_t *)b->frame, b->frame_len,
                             (const uint8_t *)c->frame, c->frame_len, b->seq, c->seq,
                             !is_code[i / 8u], &r);
             }
             for (j = i + 1u; k_bits >= 2 && j < bits; ++j) {
                 frame[j / 8u] ^= (uint8_t)(1u << (j % 8u));
                 if (k_bits == 2) {
-                    run_pattern(&start, frame, n, (const uint8_t *)b->frame, b->frame_len,
+                    run_pattern(&snap[i / 8u], frame, n, (const uint8_t *)b->frame, b->frame_len,
                                 (const uint8_t *)c->frame, c->frame_len, b->seq, c->seq,
                                 !is_code[i / 8u] && !is_code[j / 8u], &r);
                 }
                 for (k = j + 1u; k_bits == 3 && k < bits; ++k) {
                     frame[k / 8u] ^= (uint8_t)(1u << (k % 8u));
-                    run_pattern(&start, frame, n, (const uint8_t *)b->frame, b->frame_len,
+                    run_pattern(&snap[i / 8u], frame, n, (const uint8_t *)b->frame, b->frame_len,
                                 (const uint8_t *)c->frame, c->frame_len, b->seq, c->seq,
                                 !is_code[i / 8u] && !is_code[j / 8u] && !is_code[k / 8u], &r);
                     frame[k / 8u] ^= (uint8_t)(1u << (k % 8u));
