@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import queue
 import threading
 import time
@@ -54,6 +55,11 @@ log = logging.getLogger(__name__)
 _SYNC_MAX_BYTES = 4096  # bytes kept while looking for the first delimiter after an open
 #: Request id of the link's own PING (sessions number their requests from 1).
 _SOLICIT_REQUEST_ID = 0
+
+
+def _is_pty(url: str) -> bool:
+    """``url`` is (a symlink to) a pseudo-terminal slave."""
+    return os.path.realpath(url).startswith("/dev/pts/")
 
 
 @dataclass(frozen=True, slots=True)
@@ -282,15 +288,17 @@ class Link:
         with self._write_lock:
             self._port = port
         self._set_state("handshake")
-        self._solicit_hello(port)
+        if _is_pty(self.url):
+            self._solicit_hello(port)
 
     def _solicit_hello(self, port: SerialPort) -> None:
         """Ask for a HELLO now instead of waiting up to a heartbeat period (1 s).
 
-        A PING is harmless to every state of the robot; a firmware that answers it
-        with a HELLO makes a reconnect take milliseconds. An Arduino's bootloader
-        (running for ~2 s after the DTR reset of the open) just ignores it, and the
-        boot HELLO follows.
+        Only on a pty (the simulated robot, the pty robot): the firmware answers PING
+        in every mode, and a peer that also sends a HELLO then makes a reconnect take
+        milliseconds. Never on a real port: opening an Arduino resets it through DTR,
+        its boot HELLO comes by itself, and bytes sent into its bootloader make it
+        leave through a watchdog reset (the firmware would then report that cause).
         """
         frame = codec.encode(CommandMsg(_SOLICIT_REQUEST_ID, int(Command.PING), 0.0), self._tx_seq)
         with self._write_lock:
