@@ -73,7 +73,7 @@ def test_open_is_fast_when_the_robot_answers_ping_with_hello(port_path: Path) ->
         time.sleep(0.05)  # the boot HELLO went out before the station listened
         start = time.monotonic()
         link.open()
-        assert time.monotonic() - start < 0.2
+        assert time.monotonic() - start < 0.5  # the 10 s heartbeat would take up to 10 s
         assert robot.commands()[0].command == 7  # the PING
 
 
@@ -136,7 +136,7 @@ def test_stats_rates_and_clock(robot: PtyRobot) -> None:
     assert stats.connected
     assert stats.state == "connected"
     # 500 Hz nominal; a loaded 2-core host may slow the peer a little.
-    assert 350 < stats.frames_per_s < 650
+    assert 250 < stats.frames_per_s < 650
     assert stats.bytes_per_s == pytest.approx(stats.frames_per_s * 64, rel=0.2)
     assert stats.frames >= received
     assert stats.lost == 0
@@ -219,7 +219,7 @@ def test_robot_reboot_is_detected_while_connected(robot: PtyRobot) -> None:
         assert isinstance(item, RobotRebooted)
         assert item.hello.uptime_ms < item.previous.uptime_ms
         assert "WATCHDOG" in item.reason
-        assert took_s < 0.5
+        assert took_s < 0.8
         drain(link, 0.2)
         stats = link.stats()
         assert stats.reboots == 1

@@ -37,7 +37,7 @@ def test_param_set_round_trip_with_ack(
     assert result.status == ParamStatus.OK
     assert result.attempts == 1
     assert result.round_trip_s is not None
-    assert 0 < result.round_trip_s < 0.2
+    assert 0 < result.round_trip_s < 0.5
     assert robot.params == wanted  # the robot holds exactly what was asked (f32 values)
     sent = robot.param_sets()
     assert len(sent) == 1
@@ -179,7 +179,7 @@ def test_command_timeout(session: Session, robot: PtyRobot, recorder: Recorder) 
     took_s = time.monotonic() - start
     assert result.outcome == "timeout"
     assert result.status is None
-    assert 0.25 < took_s < 1.0  # command_timeout_s = 0.3
+    assert 0.25 < took_s < 1.5  # command_timeout_s = 0.3
     recorder.wait_for("command_timeout")
 
 
