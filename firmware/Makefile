@@ -25,7 +25,7 @@ WARN := -std=c99 -Wall -Wextra -Werror
 # ---- host (tests, tools) ----------------------------------------------------
 HOST_CC     ?= cc
 SAN         := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
-HOST_CFLAGS := $(WARN) -O1 -g $(SAN) -D_DEFAULT_SOURCE -Icore -I$(PROTO) -Itests
+HOST_CFLAGS := $(WARN) -O1 -g $(SAN) -D_DEFAULT_SOURCE -Icore -I$(PROTO) -Itests -I$(PROTO)/tests
 HOST_LIBS   := -lm
 
 HOST_OBJ  := $(patsubst core/%.c,$(HOST)/core/%.o,$(CORE_SRC)) \
@@ -46,7 +46,7 @@ AVR_LDFLAGS := $(AVR_EXTRA) -mmcu=$(MCU) -Wl,--gc-sections -Wl,--undefined=_mmcu
 AVR_OBJ := $(patsubst %.c,$(AVROBJ)/%.o,$(CORE_SRC) $(HAL_SRC) $(APP_SRC)) \
            $(patsubst $(PROTO)/%.c,$(AVROBJ)/proto/%.o,$(PROTO_SRC))
 
-.PHONY: all test tools size bench clean
+.PHONY: all test tools size bench fuzz clean
 # Keep the objects between runs (make would delete them as intermediates).
 .SECONDARY:
 all: $(BUILD)/robot.elf $(BUILD)/robot.hex
@@ -89,7 +89,7 @@ $(HOST)/proto/%.o: $(PROTO)/%.c $(CORE_HDR)
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(HOST_CFLAGS) -c -o $@ $<
 
-$(HOST)/test_%: tests/test_%.c $(HOST_OBJ) tests/check.h
+$(HOST)/test_%: tests/test_%.c $(HOST_OBJ) tests/check.h $(wildcard $(PROTO)/tests/vectors_gen.h)
 	$(HOST_CC) $(HOST_CFLAGS) -o $@ $< $(HOST_OBJ) $(HOST_LIBS)
 
 $(HOST)/%: tools/%.c $(HOST_OBJ)
@@ -99,6 +99,17 @@ tools: $(TOOL_BIN)
 
 test: $(TEST_BIN) $(TOOL_BIN)
 	@set -e; for t in $(TEST_BIN); do ./$$t; done
+
+# libFuzzer (clang) on whole iterations fed with arbitrary station bytes; FUZZ_ARGS to tune.
+FUZZ_CC   ?= clang
+FUZZ_ARGS ?= -runs=30000 -max_len=2048
+$(HOST)/fuzz_robot: tests/fuzz_robot.c $(CORE_SRC) $(PROTO_SRC) $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(FUZZ_CC) $(WARN) -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+	    -Icore -I$(PROTO) -o $@ tests/fuzz_robot.c $(CORE_SRC) $(PROTO_SRC) -lm
+
+fuzz: $(HOST)/fuzz_robot
+	$(HOST)/fuzz_robot $(FUZZ_ARGS)
 
 clean:
 	rm -rf $(BUILD)

@@ -7,6 +7,7 @@
 #include "check.h"
 #include "link.h"
 #include "proto_frame.h"
+#include "vectors_gen.h" /* protocol/c/tests: the golden frames, generated from spec.py */
 
 static uint8_t out[256];
 static uint8_t out_len;
@@ -101,8 +102,61 @@ static void test_full_buffer_drops_and_counts(void)
     CHECK_EQ_INT(l.tx_dropped, 3);
 }
 
+/* Every golden frame: the robot-side encoder reproduces it, the link decodes it. */
+static void test_golden_vectors(void)
+{
+    link_t l;
+    link_init(&l, capture, NULL);
+    int encoded = 0;
+    for (unsigned i = 0; i < PROTO_VECTOR_COUNT; i++) {
+        const proto_vector_t *v = &proto_vectors[i];
+        /* The generated fields <-> payload check, with the firmware's build flags. */
+        CHECK_EQ_INT(proto_vector_check(i), 0);
+        if (v->msg_id < PROTO_MSG_PARAM_SET) { /* robot -> station: what link_send must emit */
+            l.tx_seq = v->seq;
+            CHECK_EQ_INT(link_send(&l, v->msg_id, (const uint8_t *)v->payload,
+                                   (uint8_t)v->payload_len),
+                         1);
+            CHECK_EQ_INT(out_len, v->frame_len);
+            if (memcmp(out, v->frame, v->frame_len) != 0) {
+                fprintf(stderr, "golden vector %s: link_send differs\n", v->name);
+                CHECK(0);
+            }
+            encoded++;
+        }
+        proto_frame_t f;
+        int frames = 0;
+        for (size_t k = 0; k < v->frame_len; k++) {
+            if (link_feed(&l, (uint8_t)v->frame[k], &f)) {
+                frames++;
+                CHECK_EQ_INT(k, v->frame_len - 1u);
+                CHECK_EQ_INT(f.msg_id, v->msg_id);
+                CHECK_EQ_INT(f.seq, v->seq);
+                CHECK(f.len == v->payload_len && memcmp(f.payload, v->payload, f.len) == 0);
+            }
+        }
+        CHECK_EQ_INT(frames, 1);
+    }
+    CHECK(encoded >= 10);
+    /* The invalid ones never come out as frames, and the link resynchronises after each. */
+    for (unsigned i = 0; i < sizeof proto_invalid_vectors / sizeof proto_invalid_vectors[0]; i++) {
+        const proto_invalid_vector_t *v = &proto_invalid_vectors[i];
+        proto_frame_t f;
+        for (size_t k = 0; k < v->frame_len; k++) {
+            CHECK_EQ_INT(link_feed(&l, (uint8_t)v->frame[k], &f), 0);
+        }
+        const proto_vector_t *good = &proto_vectors[0];
+        int frames = 0;
+        for (size_t k = 0; k < good->frame_len; k++) {
+            frames += link_feed(&l, (uint8_t)good->frame[k], &f);
+        }
+        CHECK_EQ_INT(frames, 1);
+    }
+}
+
 int main(void)
 {
+    test_golden_vectors();
     test_crc_step_equals_library_everywhere();
     test_frames_equal_proto_frame_encode();
     test_full_buffer_drops_and_counts();

@@ -12,6 +12,7 @@
 #include "params.h"
 #include "proto_frame.h"
 #include "robot.h"
+#include "vectors_gen.h"
 
 #define MAX_MSGS 64
 
@@ -752,8 +753,79 @@ static void test_garbage_in_never_breaks_the_loop(void)
           h.r.ctrl.mode == PROTO_MODE_DISARMED);
 }
 
+static const proto_vector_t *vector(const char *name)
+{
+    for (unsigned i = 0; i < PROTO_VECTOR_COUNT; i++) {
+        if (strcmp(proto_vectors[i].name, name) == 0) {
+            return &proto_vectors[i];
+        }
+    }
+    CHECK(0);
+    return &proto_vectors[0];
+}
+
+static void push_raw(harness_t *h, const proto_vector_t *v)
+{
+    memcpy(h->rx + h->rx_head, v->frame, v->frame_len);
+    h->rx_head += v->frame_len;
+}
+
+/* The station's golden frames, byte for byte, into the robot. */
+static void test_golden_station_frames(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    push_raw(&h, vector("command_arm")); /* request 4, ARM */
+    step(&h, &in);
+    proto_command_ack_t a = command_ack(&h);
+    CHECK_EQ_INT(a.request_id, 4);
+    CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    push_raw(&h, vector("param_get")); /* request 3 */
+    step(&h, &in);
+    proto_param_ack_t p = param_ack(&h);
+    CHECK_EQ_INT(p.request_id, 3);
+    CHECK_EQ_INT(p.status, PROTO_PARAM_STATUS_OK);
+    /* The golden ack of the defaults carries the same hash the robot computes. */
+    proto_param_ack_t golden;
+    const proto_vector_t *g = vector("param_ack_ok_defaults");
+    CHECK_EQ_INT(proto_unpack_param_ack((const uint8_t *)g->payload, g->payload_len, &golden), 0);
+    CHECK_EQ_INT(p.param_hash, golden.param_hash);
+    push_raw(&h, vector("param_set_max")); /* in bounds, but loop_hz 1000 while ARMED */
+    step(&h, &in); /* a rejection is answered at once */
+    p = param_ack(&h);
+    CHECK_EQ_INT(p.request_id, 65535);
+    CHECK_EQ_INT(p.status, PROTO_PARAM_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(p.field, PROTO_PARAM_LOOP_HZ_INDEX);
+    push_raw(&h, vector("command_ping_arg")); /* request 0xFFFF, PING with arg -1.5 */
+    step(&h, &in);
+    a = command_ack(&h);
+    CHECK_EQ_INT(a.request_id, 65535);
+    CHECK_EQ_INT(a.command, PROTO_CMD_PING);
+    CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_OK);
+    push_raw(&h, vector("param_set_min")); /* in bounds, loop_hz 100: refused while ARMED */
+    step(&h, &in);
+    p = param_ack(&h);
+    CHECK_EQ_INT(p.request_id, 2);
+    CHECK_EQ_INT(p.status, PROTO_PARAM_STATUS_REFUSED_MODE);
+    /* DISARMED, the same set is applied at the next iteration, with the timer reprogrammed. */
+    send_command(&h, 9, PROTO_CMD_DISARM);
+    step(&h, &in);
+    push_raw(&h, vector("param_set_min"));
+    step(&h, &in);
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
+    step(&h, &in);
+    p = param_ack(&h);
+    CHECK_EQ_INT(p.status, PROTO_PARAM_STATUS_OK);
+    CHECK_EQ_INT(h.out.new_loop_hz, 100);
+    CHECK_NEAR(h.r.params.k_phi, 0.0, 0.0);
+    CHECK_EQ_INT(proto_vector_check(0), 0); /* (and the header's own check stays used) */
+}
+
 int main(void)
 {
+    test_golden_station_frames();
     test_boot_and_calibration();
     test_calibration_restarts_when_moved();
     test_arm_interlocks();
