@@ -12,6 +12,7 @@ from groundstation.design.friction import identify_friction
 from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, design_lqr
 from groundstation.design.model import PAPER_PLANT, PlantParams, full_model
 from groundstation.errors import DesignError
+from tests.design.nonlinear_plant import rk4_step
 
 ENCODER_STEP_M = 2 * math.pi * 0.0325 / 1496  # one encoder count of the default robot
 
@@ -25,31 +26,13 @@ def simulate(
     phi0_deg: float = 3.0,
     frequency_hz: float = 0.4,
 ):
-    """The nonlinear equations (3) and (6) (with I, friction b), position hold tracking a sine.
+    """The nonlinear robot (``nonlinear_plant``) in position hold, tracking a sine.
 
-    (M + m) x'' + b x' - m l phi'' cos phi + m l phi'^2 sin phi = u
-    (I + m l^2) phi'' - m g l sin phi = m l x'' cos phi
     RK4 at 500 Hz, a sample per step with encoder quantisation and tilt noise. The recorded u
     is the commanded one; the plant gets it clamped to u_max_n, as from the firmware.
     """
     gains = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0, model=full_model(plant)).K
-    p = plant
     rng = np.random.default_rng(11)
-
-    def accel(state: tuple[float, float, float, float], u: float) -> tuple[float, float]:
-        _, xd, ph, phd = state
-        c, s = math.cos(ph), math.sin(ph)
-        # [[M + m, -m l c], [-m l c, I + m l^2]] [x'', phi''] = [rhs1, rhs2]
-        a11, a12 = p.M + p.m, -p.m * p.l * c
-        a22 = p.I + p.m * p.l**2
-        rhs1 = u - p.b * xd - p.m * p.l * phd**2 * s
-        rhs2 = p.m * p.g * p.l * s
-        det = a11 * a22 - a12 * a12
-        return (rhs1 * a22 - a12 * rhs2) / det, (a11 * rhs2 - a12 * rhs1) / det
-
-    def deriv(state, u):
-        xdd, phdd = accel(state, u)
-        return (state[1], xdd, state[3], phdd)
 
     h = 2e-3
     state = (0.0, 0.0, math.radians(phi0_deg), 0.0)
@@ -63,14 +46,7 @@ def simulate(
         x_meas = round(state[0] / ENCODER_STEP_M) * ENCODER_STEP_M
         phi_meas = state[2] + rng.normal(0.0, math.radians(0.05))
         rows.append((t, x_meas, phi_meas, commanded))
-        k1 = deriv(state, u)
-        k2 = deriv(tuple(s + 0.5 * h * d for s, d in zip(state, k1, strict=True)), u)
-        k3 = deriv(tuple(s + 0.5 * h * d for s, d in zip(state, k2, strict=True)), u)
-        k4 = deriv(tuple(s + h * d for s, d in zip(state, k3, strict=True)), u)
-        state = tuple(
-            s + h / 6.0 * (a + 2 * b + 2 * c + d)
-            for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=True)
-        )
+        state = rk4_step(plant, state, u, h)
     return np.array(rows).T
 
 
