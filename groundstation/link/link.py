@@ -69,7 +69,9 @@ class LinkConfig:
     Attributes
     ----------
     url
-        Device path (``/dev/ttyACM0``), pty path or pyserial URL.
+        Device path, pty path or pyserial URL. Prefer ``/dev/serial/by-id/...``
+        for a USB adapter: that symlink names the same adapter after a replug,
+        whereas ``/dev/ttyACM0`` may come back as ``/dev/ttyACM1``.
     baudrate
         Line rate (bit/s).
     read_timeout_s
