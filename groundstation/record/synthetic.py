@@ -61,6 +61,8 @@ class SyntheticSession:
         Noise seed.
     truth : bool
         Also emit ``SimTruth`` at every frame.
+    wire : bool
+        Encode and decode every robot message (f32 rounding as on the wire).
 
     """
 
@@ -73,6 +75,8 @@ class SyntheticSession:
     push_tilt_deg: float = 4.0
     seed: int = 1
     truth: bool = True
+    wire: bool = True
+    """Round-trip every robot message through the codec (False: ~3x faster generation)."""
 
     def tilt_deg(self, t_s: float) -> float:
         """The scripted true tilt at ``t_s`` (deg): damped responses to release and pushes."""
@@ -97,7 +101,10 @@ class SyntheticSession:
 
         def wire(t_ns: int, message: Message) -> SessionItem:
             nonlocal seq
-            received = decode(encode(message, seq & 0xFFFF))
+            if self.wire:
+                received = decode(encode(message, seq & 0xFFFF))
+            else:
+                received = Received(seq & 0xFFFF, message)
             seq += 1
             return SessionItem("received", t_ns, received)
 

@@ -108,3 +108,28 @@ def test_sigterm_and_ctrl_c_finish_the_file_and_lose_nothing(
         assert recording.overview is not None
         assert not recording.overview.rebuilt
         assert recording.session_end["ended_by"] == "close"
+
+
+def test_a_recorder_left_open_is_finished_at_interpreter_exit(tmp_path: Path) -> None:
+    out = tmp_path / "left.mcap"
+    code = (
+        "import sys\n"
+        "from groundstation.record import Recorder\n"
+        "from groundstation.record.synthetic import SyntheticSession, play\n"
+        f"rec = Recorder({str(out)!r})\n"
+        "play(rec, SyntheticSession(duration_s=1.0).items())\n"
+        "sys.exit(3)  # never closed: atexit finishes it\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 3, result.stderr
+    assert file_state(out).kind == "complete"
+    with open_recording(out) as recording:
+        assert recording.topics["/telemetry"].count == 500
+        assert recording.notes == []
