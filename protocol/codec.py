@@ -221,6 +221,7 @@ _TELEMETRY_LENGTHS: Final = {_TELEMETRY_BODY}
 _TELEMETRY_BODY_STRUCT: Final = struct.Struct(
     "<xxH" + _STRUCTS[MsgId.TELEMETRY].format.lstrip("<") + "xx"
 )
+_BULK_MIN: Final = 4
 _VERSION_BYTE: Final = bytes([PROTOCOL_VERSION])
 _TELEMETRY_ID_BYTE: Final = bytes([MsgId.TELEMETRY])
 
@@ -400,7 +401,9 @@ class StreamDecoder:
             bodies = list(map(_cobs.decode, parts))
         except _cobs.DecodeError:
             bodies = self._decode_each(parts)
-        out = self._all_telemetry(bodies)
+        # The bulk checks pay off from a few frames on; a live link's small reads
+        # (one frame or less) go frame by frame.
+        out = self._all_telemetry(bodies) if len(bodies) >= _BULK_MIN else None
         if out is None:
             out = self._each(bodies)
         self._frames += len(out)
