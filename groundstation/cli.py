@@ -39,6 +39,12 @@ def _default(ctx: typer.Context) -> None:
         ctx.invoke(design)
 
 
+def _two_or_four(value: int) -> int:
+    if value not in (2, 4):
+        raise typer.BadParameter(f"--states must be 2 or 4, not {value}")
+    return value
+
+
 @app.command()
 def design(  # noqa: PLR0917 (typer maps each option to a parameter)
     q11: Annotated[float, typer.Option(help="LQR weight on phi (rad^2).")] = 1650.0,
@@ -51,7 +57,8 @@ def design(  # noqa: PLR0917 (typer maps each option to a parameter)
     states: Annotated[
         int,
         typer.Option(
-            min=2, max=4, help="2: the paper's [phi, phi_dot] model; 4: eq. (15) with x, x_dot."
+            callback=_two_or_four,
+            help="2: the paper's model of (phi, phi_dot); 4: eq. (15), with x and x_dot.",
         ),
     ] = 2,
     qx: Annotated[
