@@ -61,6 +61,9 @@ class SimConfig:
         Force at full duty, encoder counts per wheel revolution, wheel radius.
     plant_hz
         RK4 step rate of the plant (>= 1000).
+    motor_vnl_mps
+        DC motor model (back-EMF): no-load wheel speed, ~1.0 m/s for the 25GA370 at
+        34:1; 0 (default) applies u as the force exactly, as the paper's model does.
 
     """
 
@@ -80,6 +83,7 @@ class SimConfig:
     enc_cpr: int = 1496
     wheel_radius_m: float = 0.0325
     plant_hz: float = 1000.0
+    motor_vnl_mps: float = 0.0
 
     def args(self) -> list[str]:
         """The robot-sim options for this configuration."""
@@ -98,6 +102,7 @@ class SimConfig:
             f"--enc-cpr={self.enc_cpr}",
             f"--wheel-radius={self.wheel_radius_m}",
             f"--plant-hz={self.plant_hz}",
+            f"--motor-vnl={self.motor_vnl_mps}",
         ]
         if not self.hold:
             out.append("--no-hold")

@@ -54,6 +54,7 @@ typedef struct options_t {
 	double plant_hz;
 	double truth_hz;
 	double u_max_n, enc_cpr, wheel_radius_m;
+	double motor_vnl_mps;
 	int selftest;
 	plant_params_t plant;
 	imu_params_t imu;
@@ -228,7 +229,8 @@ static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *pa
 	(void)avr;
 	sim_t *s = (sim_t *)param;
 	double dt = 1.0 / s->o.plant_hz;
-	s->force_n = motors_force_n(&s->motors);
+	s->force_n = motors_force_n(&s->motors,
+			s->plant.s.x_dot_mps + s->o.wheel_radius_m * s->plant.s.phi_dot_rps);
 	if (s->held && s->force_n != 0.0) {
 		s->held = 0; /* the firmware drives the motors: it armed */
 		event(s, "released");
@@ -398,6 +400,8 @@ static void usage(FILE *f)
 	      "  --u-max N           force at full duty (default 10)\n"
 	      "  --enc-cpr N         encoder counts per wheel revolution (default 1496)\n"
 	      "  --wheel-radius M    (default 0.0325)\n"
+	      "  --motor-vnl MPS     DC motor model: no-load wheel speed (25GA370: ~1.0);\n"
+	      "                      default 0: the force is u exactly (ideal source)\n"
 	      "  --selftest          run until the first 14-byte TWI burst, check it, exit\n",
 	      f);
 }
@@ -411,7 +415,7 @@ static int parse(int argc, char **argv, options_t *o)
 	};
 	enum { O_PTY = 256, O_CTL, O_SEED, O_TILT, O_NOHOLD, O_SPEED, O_FAST, O_DUR, O_PHZ,
 		O_THZ, O_AD, O_GD, O_GB, O_RW, O_VIB, O_LIMU, O_B, O_UMAX, O_CPR, O_WR, O_SELF,
-		O_HELP };
+		O_VNL, O_HELP };
 	static const struct option opts[] = {
 		{"pty-link", 1, 0, O_PTY}, {"control", 1, 0, O_CTL}, {"seed", 1, 0, O_SEED},
 		{"tilt", 1, 0, O_TILT}, {"no-hold", 0, 0, O_NOHOLD}, {"speed", 1, 0, O_SPEED},
@@ -420,7 +424,7 @@ static int parse(int argc, char **argv, options_t *o)
 		{"gyro-density", 1, 0, O_GD}, {"gyro-bias", 1, 0, O_GB}, {"bias-rw", 1, 0, O_RW},
 		{"vib", 1, 0, O_VIB}, {"l-imu", 1, 0, O_LIMU}, {"friction", 1, 0, O_B},
 		{"u-max", 1, 0, O_UMAX}, {"enc-cpr", 1, 0, O_CPR}, {"wheel-radius", 1, 0, O_WR},
-		{"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
+		{"motor-vnl", 1, 0, O_VNL}, {"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
 	};
 	int c;
 	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
@@ -446,6 +450,7 @@ static int parse(int argc, char **argv, options_t *o)
 		case O_UMAX: o->u_max_n = v; break;
 		case O_CPR: o->enc_cpr = v; break;
 		case O_WR: o->wheel_radius_m = v; break;
+		case O_VNL: o->motor_vnl_mps = v; break;
 		case O_SELF: o->selftest = 1; o->speed = 0; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: usage(stderr); return -1;
@@ -503,6 +508,7 @@ int main(int argc, char **argv)
 	mpu6050_attach(s->avr, &s->mpu, AVR_IOCTL_TWI_GETIRQ(0));
 	twi_monitor_init(s->avr, &s->twi, AVR_IOCTL_TWI_GETIRQ(0));
 	motors_init(s->avr, &s->motors, s->o.u_max_n, s->o.enc_cpr, s->o.wheel_radius_m);
+	s->motors.vnl_mps = s->o.motor_vnl_mps;
 	motors_encoders_jump(&s->motors, 0.0, st0.phi_rad);
 	if (pty_bridge_init(s->avr, &s->pty, '0') != 0) {
 		fprintf(stderr, "robot-sim: cannot open a pty: %s\n", strerror(errno));

@@ -33,21 +33,39 @@ static double enable_duty(struct avr_t *avr, int com1_bit, int ocr, int pin)
 	return out_bit(avr, R_PORTD, R_DDRD, pin) ? 1.0 : 0.0;
 }
 
-static double direction(int fwd, int back)
+/* +1 forward, -1 backward, 0 coast, 2 brake (both inputs high). */
+static int direction(int fwd, int back)
 {
-	return fwd && !back ? 1.0 : (!fwd && back ? -1.0 : 0.0);
+	return fwd && !back ? 1 : (!fwd && back ? -1 : (fwd && back ? 2 : 0));
 }
 
-double motors_force_n(motors_t *m)
+static double wheel_force(const motors_t *m, int dir, double duty, double v_rel_mps, double *signed_duty)
+{
+	if (dir == 2 || duty == 0.0) {
+		*signed_duty = 0.0;
+		if (dir == 2 && duty > 0.0 && m->vnl_mps > 0.0)
+			return -m->u_max_n * duty * v_rel_mps / m->vnl_mps; /* short-circuit brake */
+		return 0.0;
+	}
+	*signed_duty = dir * duty;
+	if (dir == 0)
+		return 0.0;
+	if (m->vnl_mps <= 0.0)
+		return *signed_duty * m->u_max_n;
+	/* PWM at duty d averages the supply to d V: torque ~ (d V - k_e w). */
+	return m->u_max_n * (*signed_duty - v_rel_mps / m->vnl_mps);
+}
+
+double motors_force_n(motors_t *m, double v_rel_mps)
 {
 	struct avr_t *avr = m->avr;
 	double dl = enable_duty(avr, 7, R_OCR0A, 6); /* COM0A1, OCR0A, PD6 */
 	double dr = enable_duty(avr, 5, R_OCR0B, 5); /* COM0B1, OCR0B, PD5 */
-	double sl = direction(out_bit(avr, R_PORTD, R_DDRD, 7), out_bit(avr, R_PORTB, R_DDRB, 0));
-	double sr = direction(out_bit(avr, R_PORTB, R_DDRB, 1), out_bit(avr, R_PORTB, R_DDRB, 2));
-	m->duty_left = sl * dl;
-	m->duty_right = sr * dr;
-	return 0.5 * (m->duty_left + m->duty_right) * m->u_max_n;
+	int sl = direction(out_bit(avr, R_PORTD, R_DDRD, 7), out_bit(avr, R_PORTB, R_DDRB, 0));
+	int sr = direction(out_bit(avr, R_PORTB, R_DDRB, 1), out_bit(avr, R_PORTB, R_DDRB, 2));
+	double fl = wheel_force(m, sl, dl, v_rel_mps, &m->duty_left);
+	double fr = wheel_force(m, sr, dr, v_rel_mps, &m->duty_right);
+	return 0.5 * (fl + fr);
 }
 
 #define ENC_MASK_C 0x01u                       /* PC0 */
@@ -112,6 +130,7 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 	m->wheel_radius_m = wheel_radius_m;
 	m->duty_left = m->duty_right = 0.0;
 	m->offset = 0.0;
+	m->vnl_mps = 0.0;
 	m->ext_c = m->ext_d = 0;
 	/* PD2/PD3 are also INT0/INT1. simavr 1.6 polls a low INT pin every
 	 * cycle for the (default) low-level trigger, even with the interrupt

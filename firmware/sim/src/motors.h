@@ -7,7 +7,8 @@
  * read from the registers each plant step (the PWM IRQ fires only when OCR
  * changes): OCR0x/255 while COM0x1 connects the pin and Timer0 runs, else
  * the PORT bit as a plain GPIO (0 or 1). The force on the cart is the mean
- * of both wheels, u = sign * duty/255 * u_max_n (one cart: no yaw).
+ * of both wheels, u = sign * duty/255 * u_max_n (one cart: no yaw), unless
+ * the optional DC motor model is on (see motors_force_n).
  *
  * Encoders: quadrature x4, enc_cpr counts per wheel revolution, positive
  * rolling forward, A leading B when counting up (A,B: 00 10 11 01 00 ...).
@@ -49,13 +50,19 @@ typedef struct motors_t {
 	encoder_t enc[2];        /* left, right */
 	uint8_t ext_c, ext_d;    /* encoder levels driven on ports C and D */
 	double duty_left, duty_right;   /* signed, -1..1 */
+	double vnl_mps;          /* DC motor no-load wheel speed; 0 = ideal force source */
 } motors_t;
 
 void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 		double wheel_radius_m);
 
-/* Read the L298 inputs now; returns the force on the cart in N. */
-double motors_force_n(motors_t *m);
+/* Read the L298 inputs now; returns the force on the cart in N for a wheel
+ * rim speed v_rel_mps relative to the body (x_dot + r phi_dot). With
+ * vnl_mps > 0, each driven wheel is a DC motor with back-EMF:
+ * F = u_max (d - v_rel / vnl) (stall force u_max at full duty, zero force at
+ * the no-load speed), an undriven wheel (IN1 = IN2 = 0, enable off) coasts
+ * (F = 0), IN1 = IN2 = 1 brakes (F = -u_max v_rel / vnl). */
+double motors_force_n(motors_t *m, double v_rel_mps);
 
 /* Move both encoders to the wheel angle of (x, phi) within step_cycles. */
 void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_count_t step_cycles);
