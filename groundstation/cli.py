@@ -174,6 +174,21 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
     )
 
 
+@app.command()
+def flash(
+    serial: Annotated[str, typer.Option(help="The robot's serial port, e.g. /dev/ttyACM0.")],
+    hex_file: Annotated[
+        Path | None,
+        typer.Option("--hex", help="Image to write (default: firmware/build/robot.hex, built)."),
+    ] = None,
+) -> None:
+    """Build the firmware if needed and flash it through the Arduino bootloader (avrdude)."""
+    from groundstation.flash import flash as flash_robot
+
+    result = flash_robot(serial, hex_path=hex_file)
+    typer.echo(f"flashed {result.image_bytes} bytes from {result.hex_path} to {result.port}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the command line; never show a traceback for a user's mistake."""
     try:
