@@ -1,0 +1,147 @@
+"""CPU time of the firmware's control iteration, measured in the simulated robot.
+
+Runs the real ``firmware/build/robot.elf`` in robot-sim (free running, then
+real time), reads TELEMETRY through pyserial and prints ``loop_us`` (the
+iteration's CPU time, measured by the firmware with Timer1 from the tick to
+the end of its work, ISRs included) as a share of the loop period, in READY
+and while ARMED and balancing; plus the harness's speed and CPU use.
+
+    .venv/bin/python bench/firmware_cycles.py [--seconds S]
+
+The last line is ``loop_share_of_period=<float>`` (mean ARMED loop_us / period).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import time
+
+import serial
+
+from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware, ensure_harness
+from protocol import messages as msg
+from protocol.codec import StreamDecoder, encode
+from protocol.spec import Command, Mode
+
+
+class Reader:
+    def __init__(self, robot: SimulatedRobot) -> None:
+        self.port = serial.Serial(robot.port, 1_000_000, timeout=0.02)
+        self.decoder = StreamDecoder()
+        self.telemetry: list[msg.Telemetry] = []
+        self.hello: list[msg.Hello] = []
+
+    def pump(self, until: float) -> None:
+        deadline = time.monotonic() + until
+        while time.monotonic() < deadline:
+            for r in self.decoder.feed(self.port.read(65536)):
+                if isinstance(r.message, msg.Telemetry):
+                    self.telemetry.append(r.message)
+                elif isinstance(r.message, msg.Hello):
+                    self.hello.append(r.message)
+            if self.telemetry and self.telemetry[-1].t_us * 1e-6 >= self.stop_t_s:
+                return
+
+    def run_until(self, t_s: float, wall_s: float = 120.0) -> None:
+        self.stop_t_s = t_s
+        self.pump(wall_s)
+
+    def t_s(self) -> float:
+        return self.telemetry[-1].t_us * 1e-6 if self.telemetry else 0.0
+
+
+def summary(name: str, loops: list[int], period_us: float) -> float:
+    if not loops:
+        print(f"{name:7s} no samples")
+        return float("nan")
+    ordered = sorted(loops)
+    p99 = ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]
+    mean = statistics.fmean(loops)
+    med = statistics.median(loops)
+    print(
+        f"{name:7s} n={len(loops):5d}  loop_us mean={mean:7.1f} median={med:6.0f}"
+        f" p99={p99:5d} max={max(loops):5d}"
+        f"  share of {period_us:.0f} us: mean={mean / period_us:.3f} p99={p99 / period_us:.3f}"
+    )
+    return mean / period_us
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per phase")
+    args = ap.parse_args()
+    elf = ensure_firmware()
+
+    with SimulatedRobot(elf, config=SimConfig(seed=1), fast=True) as robot:
+        rd = Reader(robot)
+        rd.stop_t_s = float("inf")
+        deadline = time.monotonic() + 60
+        while not any(t.mode == Mode.READY for t in rd.telemetry) and time.monotonic() < deadline:
+            rd.pump(0.05)
+        t_ready = rd.t_s()
+        rd.run_until(t_ready + args.seconds)
+        loop_hz = rd.hello[-1].loop_hz if rd.hello else 500
+        period_us = 1e6 / loop_hz
+        rd.port.write(encode(msg.CommandMsg(request_id=1, command=int(Command.ARM), arg=0.0), 0))
+        t_released = robot.wait_event("released", timeout_s=30)["t"]
+        # balancing, before the slow accelerating-lean mode grows (see tests/sim/test_firmware.py)
+        rd.run_until(t_released + args.seconds)
+        status = robot.status()
+        tel = rd.telemetry
+        ready = [t.loop_us for t in tel if t.mode == Mode.READY and t.t_us * 1e-6 > t_ready + 0.1]
+        armed = [
+            t.loop_us
+            for t in tel
+            if t.mode == Mode.ARMED
+            and t_released + 0.1 < t.t_us * 1e-6 <= t_released + args.seconds
+        ]
+        median = statistics.median(armed) if armed else 0.0
+        slow = [t for t in tel if t.mode == Mode.ARMED and t.loop_us > 1.4 * median]
+        print(
+            f"firmware {elf} at {loop_hz} Hz (period {period_us:.0f} us), loop_us from TELEMETRY:"
+        )
+        summary("READY", ready, period_us)
+        share = summary("ARMED", armed, period_us)
+        print(f"ARMED iterations > 1.4x median (HELLO heartbeat, EVENT frames): {len(slow)}")
+        last = tel[-1]
+        print(
+            f"overruns (total): {last.overruns}, tx_dropped: {last.tx_dropped},"
+            f" frames lost: {rd.decoder.stats.lost_frames},"
+            f" simulation stalls for the reader: {status['stalls']}"
+        )
+
+    # Free running without a reader (bytes dropped, no pty cost): the simulator alone.
+    done = subprocess.run(
+        [str(ensure_harness()), "--fast", f"--duration={2 * args.seconds}", str(elf)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=300,
+    )
+    end = json.loads(done.stdout.strip().splitlines()[-1])
+    print(
+        f"harness free running (READY, no reader): {end['sim_mhz']:.1f} simulated MHz"
+        f" = {end['realtime_factor']:.2f}x real time, {end['cpu_share'] * 100:.0f} % of one core"
+    )
+
+    with SimulatedRobot(elf, config=SimConfig(seed=1)) as robot:
+        rd = Reader(robot)
+        rd.stop_t_s = float("inf")
+        rd.pump(args.seconds)
+        a = robot.status()
+        rd.pump(args.seconds)
+        b = robot.status()
+        cpu = b["cpu_share"]
+        rtf = (b["t"] - a["t"]) / (b["wall_s"] - a["wall_s"])
+        print(
+            f"harness in real time (with a pyserial reader): {cpu * 100:.0f} % of one core,"
+            f" real-time factor {rtf:.3f}, max lag {b['max_lag_s'] * 1000:.1f} ms"
+        )
+    print(f"loop_share_of_period={share:.4f}")
+
+
+if __name__ == "__main__":
+    main()
