@@ -10,6 +10,8 @@ import sys
 import pytest
 
 from groundstation.cli import main
+from groundstation.design.report import run_design_command
+from groundstation.errors import DesignError
 from tests.design.test_lqr import PAPER_ROWS
 
 
@@ -181,7 +183,6 @@ def test_table_output(capsys: pytest.CaptureFixture[str]) -> None:
         (("--states", "4", "--b", "-1"), "b = -1"),
         (("--rate", "20"), "loop_hz bounds"),
         (("--q11", "1e6", "--q22", "0", "--r", "0.0001"), "outside the firmware's bounds"),
-        (("--states", "3"), "2 or 4"),
     ],
 )
 def test_bad_designs_are_one_line_errors(
@@ -204,3 +205,17 @@ def test_a_bad_design_in_a_subprocess_is_one_line_without_traceback() -> None:
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1
     assert lines[0].startswith("groundstation: closed loop is not asymptotically stable")
+
+
+def test_states_other_than_2_or_4_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run_in_process(capsys, "--states", "3")
+    assert code == 2
+    assert out == ""
+    assert err.strip().splitlines() == [
+        "groundstation: Invalid value for '--states': --states must be 2 or 4, not 3 (see --help)"
+    ]
+
+
+def test_run_design_command_refuses_other_state_counts() -> None:
+    with pytest.raises(DesignError, match="--states must be 2 or 4, not 3"):
+        run_design_command(q11=1650.0, q22=25.0, r=3.0, rate_hz=None, as_json=True, states=3)
