@@ -20,7 +20,7 @@ src_dir="$build/simavr"
 stamp="$build/simavr.stamp"
 version="1.6+dfsg"
 
-want=$(sha256sum "$patch_file" "$0" | sha256sum | cut -d' ' -f1)
+want=$(cat "$patch_file" "$0" | sha256sum | cut -d' ' -f1)
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] \
     && [ -n "$(find "$src_dir/simavr" -name libsimavr.a -path '*obj-*' 2>/dev/null)" ]; then
     exit 0
