@@ -200,18 +200,87 @@ def test_a_fall_trips_the_tilt_cutoff() -> None:
     assert all(s.u_n == 0.0 for s in after)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="unstable accelerating-lean mode of the paper's design (+0.70/s, see module doc)",
-)
-def test_acceptance_stays_within_1_deg_from_3_s_after_release() -> None:
+@pytest.fixture(scope="module")
+def long_run() -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
     run = _start(SimConfig(seed=3, tilt_deg=5.0))
     try:
         run.station.wait_t(run.released_t_s + 6.0)
         tt, phi = run.truth_arrays()
     finally:
         _stop(run)
-    late = tt > run.released_t_s + 3.0
+    yield run.released_t_s, tt, phi
+
+
+def _linear_loop_growth_rate(kf_r: float) -> float:
+    """Fastest closed-loop eigenvalue (1/s) of the linearised plant + Kalman + LQR at 500 Hz.
+
+    Plant: eq. (15) with b = 0.1; accelerometer angle phi + (x'' - h phi'')/g
+    (h = 0.08 m), gyro phi_dot; the angle+bias filter (Q_angle 0.001, Q_bias
+    0.003, R) at its steady-state gain; u = -(K1 angle + K2 (rate - bias)).
+    """
+    from scipy.linalg import expm
+
+    big_m = small_m = 0.285
+    lc, g, ic, b, h, dt = 0.0565, 9.8, 0.003639165, 0.1, 0.08, 0.002
+    k1, k2, deg = 29.6942, 4.1158, 180.0 / math.pi
+    q = ic * (big_m + small_m) + big_m * small_m * lc**2
+    j = ic + small_m * lc**2
+    a = np.array(
+        [
+            [0, 1, 0, 0],
+            [0, -j * b / q, small_m**2 * g * lc**2 / q, 0],
+            [0, 0, 0, 1],
+            [0, -small_m * lc * b / q, small_m * g * lc * (big_m + small_m) / q, 0],
+        ]
+    )
+    bu = np.array([0, j / q, 0, small_m * lc / q])
+    ad = expm(a * dt)
+    bd = sum(expm(a * dt * (i + 0.5) / 200) @ bu * dt / 200 for i in range(200))
+    p = np.zeros((2, 2))
+    for _ in range(100_000):  # the filter's covariance recursion to steady state
+        p00 = p[0, 0] + dt * (dt * p[1, 1] - p[0, 1] - p[1, 0] + 0.001)
+        p01, p10, p11 = p[0, 1] - dt * p[1, 1], p[1, 0] - dt * p[1, 1], p[1, 1] + 0.003 * dt
+        s = p00 + kf_r
+        g0, g1 = p00 / s, p10 / s
+        p = np.array([[p00 - g0 * p00, p01 - g0 * p01], [p10 - g1 * p00, p11 - g1 * p01]])
+    # z = [x, x_dot, phi, phi_dot, angle_deg, bias_dps]
+    cu = np.zeros(6)
+    cu[4], cu[3], cu[5] = -k1 / deg, -k2, k2 / deg
+    z = np.zeros((6, 6))
+    z[:4, :4] = ad
+    z[:4, :] += np.outer(bd, cu)
+    xdd = np.r_[a[1], 0, 0] + bu[1] * cu
+    pdd = np.r_[a[3], 0, 0] + bu[3] * cu
+    acc = np.r_[0, 0, deg, 0, 0, 0] + (xdd - h * pdd) / g * deg
+    pred = np.r_[0, 0, 0, dt * deg, 1, -dt]
+    z[4] = pred + g0 * (acc - pred)
+    z[5] = np.r_[0, 0, 0, 0, 0, 1] + g1 * (acc - pred)
+    return float(max((np.log(np.linalg.eigvals(z).astype(complex)) / dt).real))
+
+
+def test_lean_grows_at_the_rate_the_linearised_loop_predicts(
+    long_run: tuple[float, np.ndarray, np.ndarray],
+) -> None:
+    """The simulated robot shows the design's slow unstable mode, at the predicted rate."""
+    rel, tt, phi = long_run
+    predicted = _linear_loop_growth_rate(1.0)
+    assert predicted == pytest.approx(0.70, abs=0.02)
+    assert _linear_loop_growth_rate(0.03) > predicted  # R = 0.03 is worse
+    sel = (tt > rel + 3.0) & (tt < rel + 6.0)
+    envelope = np.abs(phi[sel])
+    slope = np.polyfit(tt[sel], np.log(np.maximum(envelope, 1e-3)), 1)[0]
+    assert slope == pytest.approx(predicted, rel=0.25)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="unstable accelerating-lean mode of the paper's design (+0.70/s, see module doc)",
+)
+def test_acceptance_stays_within_1_deg_from_3_s_after_release(
+    long_run: tuple[float, np.ndarray, np.ndarray],
+) -> None:
+    rel, tt, phi = long_run
+    late = tt > rel + 3.0
     assert np.max(np.abs(phi[late])) < 1.0
 
 
