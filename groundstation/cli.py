@@ -175,6 +175,57 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
 
 
 @app.command()
+def sweep(  # noqa: PLR0917 (typer maps each option to a parameter)
+    q11: Annotated[
+        str | None, typer.Option(help="Q11 values, comma-separated (default 1650).")
+    ] = None,
+    q22: Annotated[
+        str | None, typer.Option(help="Q22 values, comma-separated (default 25).")
+    ] = None,
+    r: Annotated[str | None, typer.Option(help="R values, comma-separated (default 3).")] = None,
+    paper: Annotated[
+        bool, typer.Option("--paper", help="The paper's five rows (Tables 2 and 3).")
+    ] = False,
+    sim: Annotated[
+        bool, typer.Option("--sim", help="On the simulated robot (the default and only target).")
+    ] = False,
+    out: Annotated[
+        Path | None, typer.Option(help="Directory for the recordings, table and plot.")
+    ] = None,
+    duration: Annotated[float, typer.Option(help="Seconds of each run after the release.")] = 30.0,
+    push_at: Annotated[
+        float, typer.Option(help="Push this many seconds after the release (0: no push).")
+    ] = 25.0,
+    push: Annotated[float, typer.Option(help="The push: phi_dot += this (rad/s).")] = 3.0,
+    tilt: Annotated[float, typer.Option(help="Release tilt (deg).")] = 5.0,
+    seed: Annotated[int, typer.Option(help="Noise seed of the simulated robot.")] = 1,
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Run the simulator in real time, not fast.")
+    ] = False,
+) -> None:
+    """Run LQR candidates on the simulated robot; print the paper's table (Markdown, CSV)."""
+    from groundstation.review.commands import (
+        candidates_from_options,
+        default_out_dir,
+        run_sweep_command,
+    )
+    from groundstation.review.sweep import SweepConfig
+
+    del sim  # runs always go to the simulated robot: a sweep must not arm a real one
+    candidates = candidates_from_options(q11, q22, r, paper=paper)
+    config = SweepConfig(
+        out_dir=out if out is not None else default_out_dir(),
+        duration_s=duration,
+        push_at_s=push_at if push_at > 0 else None,
+        push_rad_s=push,
+        tilt_deg=tilt,
+        seed=seed,
+        fast=not realtime,
+    )
+    run_sweep_command(candidates, config)
+
+
+@app.command()
 def flash(
     serial: Annotated[str, typer.Option(help="The robot's serial port, e.g. /dev/ttyACM0.")],
     hex_file: Annotated[

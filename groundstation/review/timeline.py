@@ -284,6 +284,9 @@ class ReviewFile:
         tphi: list[float] = []
         tx: list[float] = []
         t0 = self.t0_ns
+        names = TELEMETRY_COLUMNS
+        columns = [cols[c] for c in names]
+        modes_get = MODE_CODES.get
         for message in self.recording.messages(
             self._topics, start_ns=self.to_abs_ns(start_s), end_ns=self.to_abs_ns(end_s)
         ):
@@ -292,12 +295,18 @@ class ReviewFile:
                 continue
             ts = (message.log_time_ns - t0) / _NS
             if message.topic == "/telemetry":
-                us = data.get("t_mcu_us")
-                mcu.append(float(us) if isinstance(us, int) else math.nan)
+                try:
+                    # The fast path: every field present and numeric, as the recorder writes.
+                    row = [float(data[c]) for c in names]
+                    us = float(data["t_mcu_us"])
+                except (KeyError, TypeError, ValueError):
+                    row = [_number(data, c) for c in names]
+                    us = _number(data, "t_mcu_us")
                 t.append(ts)
-                for c in TELEMETRY_COLUMNS:
-                    cols[c].append(_number(data, c))
-                modes.append(MODE_CODES.get(str(data.get("mode")), -1))
+                mcu.append(us)
+                for column, value in zip(columns, row, strict=True):
+                    column.append(value)
+                modes.append(modes_get(str(data.get("mode")), -1))
             else:
                 tt.append(ts)
                 tphi.append(_number(data, "phi_deg"))
