@@ -119,9 +119,12 @@ class InnovationStats:
     fraction_within_2sigma: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class KalmanPreview:
     """What a candidate tuning estimates over a window of recorded IMU data.
+
+    The arrays are read-only. Compared by identity (``eq=False``): element-wise
+    array comparison has no single truth value.
 
     Parameters
     ----------

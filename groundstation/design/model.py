@@ -129,7 +129,7 @@ PAPER_PLANT = PlantParams()
 """Table 1 of the paper with the default friction ``b``."""
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class LinearModel:
     """A continuous linear plant ``x_dot = A x + B u``, ``y = C x`` with named states.
 
@@ -162,6 +162,30 @@ class LinearModel:
     weight_fields: tuple[str, ...]
     plant: PlantParams
     kind: Literal["reduced", "full"]
+
+    def _key(self) -> tuple[object, ...]:
+        return (
+            self.kind,
+            self.states,
+            self.gain_fields,
+            self.weight_fields,
+            self.plant,
+            self.A.shape,
+            self.A.tobytes(),
+            self.B.tobytes(),
+            self.C.shape,
+            self.C.tobytes(),
+        )
+
+    # Value semantics over the matrices' contents: the dataclass default would compare
+    # numpy arrays element-wise (ambiguous truth value) and cannot hash them.
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, LinearModel):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @property
     def n_states(self) -> int:

@@ -136,6 +136,16 @@ def test_discrete_design_approaches_continuous() -> None:
     assert at_500.cost_x0 == pytest.approx(continuous.cost_x0, rel=0.01)
 
 
+def test_designs_are_values() -> None:
+    first, second = design_lqr((1650.0, 25.0), 3.0), design_lqr((1650.0, 25.0), 3.0)
+    assert first == second
+    assert hash(first) == hash(second)
+    assert first != design_lqr((1650.0, 25.0), 2.0)
+    assert len({first, second}) == 1
+    assert first.model == reduced_model()
+    assert full_model() != full_model(replace(PAPER_PLANT, b=0.2))
+
+
 def test_checks_that_ran_are_listed() -> None:
     design = design_lqr((1650.0, 25.0), 3.0, rate_hz=500.0)
     names = [c.name for c in design.checks]
