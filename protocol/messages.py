@@ -7,6 +7,10 @@ dataclasses but built ~20x faster, which is what bounds the decoder's rate
 (see ``LINK-NOTES.md``). Enum-valued fields hold plain ``int`` on purpose:
 converting to ``IntEnum`` per frame would cost more than the parsing; compare
 them with the enums of ``protocol.spec`` (``IntEnum`` equals ``int``).
+``gc=False``: the garbage collector does not track them (cheaper to build, and
+no full-collection cost for big lists of decoded frames); safe because a
+frozen message holds only numbers, strings and other messages, so it can
+never be part of a reference cycle.
 """
 
 from __future__ import annotations
