@@ -22,7 +22,15 @@ import pytest
 
 from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
 from protocol import messages as msg
-from protocol.spec import PROTOCOL_VERSION, SPEC_HASH, Command, CommandStatus, Fault, Mode
+from protocol.spec import (
+    PROTOCOL_VERSION,
+    SPEC_HASH,
+    Command,
+    CommandStatus,
+    Fault,
+    Mode,
+    ResetCause,
+)
 
 from .station import Station
 
@@ -300,3 +308,24 @@ def test_acceptance_push_of_1_rad_s_recovers_within_1_s() -> None:
     after = (tt > t_push) & (np.abs(phi) >= 1.0)
     recovery_s = (tt[after][-1] - t_push) if after.any() else 0.0
     assert recovery_s < 1.0
+
+
+def test_reboot_keeps_the_simulation_running() -> None:
+    """REBOOT is a watchdog reset: simavr's reset empties the timer pool, the harness re-arms."""
+    robot = SimulatedRobot(ensure_firmware(), config=SimConfig(seed=6), fast=True)
+    station = Station(robot, truth_hz=0)
+    try:
+        station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
+        ack = station.command(Command.REBOOT)
+        assert ack.status == CommandStatus.OK
+        t_reboot = robot.status()["t"]
+        station.wait_for(lambda: len(station.messages(msg.Hello)) >= 2, 30.0)
+        station.wait_for(lambda: robot.status()["t"] > t_reboot + 1.5, 30.0)
+        status = robot.status()
+        hello = station.messages(msg.Hello)[-1]
+    finally:
+        station.close()
+        robot.close()
+    assert status["avr_resets"] == 1
+    assert hello.reset_cause == ResetCause.SOFTWARE
+    assert station.decoder.stats.lost_frames == 0

@@ -83,6 +83,7 @@ typedef struct sim_t {
 	uint64_t start_ns;
 	avr_cycle_count_t start_cycle;
 	double max_lag_s;
+	unsigned resets;          /* AVR resets (watchdog) since start */
 } sim_t;
 
 static volatile int g_stop;
@@ -210,6 +211,25 @@ static void hold_at(sim_t *s, double tilt_deg)
 }
 
 static void handle(void *ctx, int id, char *line);
+static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *param);
+
+static sim_t g_sim; /* large (rings): static, not on the stack */
+static void (*g_core_reset)(avr_t *avr);
+
+/* A watchdog reset (the firmware's REBOOT) runs avr_reset(), which empties
+ * simavr's cycle-timer pool: re-arm the plant step (and let the encoder
+ * edges restart), or the plant, pacing and pty would stop. Simulated time
+ * (avr->cycle) runs on, as a real clock would; the firmware restarts. */
+static void on_avr_reset(avr_t *avr)
+{
+	if (g_core_reset)
+		g_core_reset(avr);
+	sim_t *s = &g_sim;
+	for (int w = 0; w < 2; w++)
+		s->motors.enc[w].target = s->motors.enc[w].emitted;
+	avr_cycle_timer_register(avr, s->step_cycles, plant_tick, s);
+	s->resets++;
+}
 
 static void poll_control(void *ctx)
 {
@@ -267,14 +287,14 @@ static int format_status(sim_t *s, char *out, int cap)
 		"\"pty_attached\":%d,\"bytes_out\":%llu,\"bytes_written\":%llu,\"bytes_dropped\":%llu,"
 		"\"bytes_in\":%llu,\"overflows\":%llu,\"stalls\":%llu,\"stall_s\":%.3f,"
 		"\"wall_s\":%.3f,\"realtime_factor\":%.4f,\"sim_mhz\":%.3f,\"cpu_share\":%.4f,"
-		"\"max_lag_s\":%.4f,\"mpu_reads\":%u",
+		"\"max_lag_s\":%.4f,\"mpu_reads\":%u,\"avr_resets\":%u",
 		sim_time_s(s), (unsigned long long)s->avr->cycle, s->held, s->plant.fallen,
 		s->mpu.connected, s->pty.attached, (unsigned long long)s->pty.bytes_out,
 		(unsigned long long)s->pty.bytes_written, (unsigned long long)s->pty.bytes_dropped,
 		(unsigned long long)s->pty.bytes_in, (unsigned long long)s->pty.overflows,
 		(unsigned long long)s->pty.stalls, (double)s->pty.stall_ns * 1e-9, wall,
 		wall > 0 ? simt / wall : 0.0, wall > 0 ? simt * (double)s->avr->frequency / wall * 1e-6 : 0.0,
-		wall > 0 ? cpu_s() / wall : 0.0, s->max_lag_s, s->mpu.reads);
+		wall > 0 ? cpu_s() / wall : 0.0, s->max_lag_s, s->mpu.reads, s->resets);
 }
 
 static void set_truth_rate(sim_t *s, double hz)
@@ -472,8 +492,6 @@ static int parse(int argc, char **argv, options_t *o)
 	return 0;
 }
 
-static sim_t g_sim; /* large (rings): static, not on the stack */
-
 int main(int argc, char **argv)
 {
 	sim_t *s = &g_sim;
@@ -534,6 +552,8 @@ int main(int argc, char **argv)
 	set_truth_rate(s, s->o.truth_hz);
 	sample_sensors(s);
 	avr_cycle_timer_register(s->avr, s->step_cycles, plant_tick, s);
+	g_core_reset = s->avr->reset;
+	s->avr->reset = on_avr_reset;
 
 	struct sigaction sa = {.sa_handler = on_signal};
 	sigaction(SIGINT, &sa, NULL);
