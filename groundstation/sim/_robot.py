@@ -219,6 +219,7 @@ class SimulatedRobot:
         self._events: queue.Queue[dict[str, Any]] = queue.Queue()
         self._stdout_lines: queue.Queue[Any] = queue.Queue()
         self._callbacks: list[Callable[[SimTruth], None]] = []
+        self._queue_truth = False  # only once someone iterates: callbacks need no queue
         self._closed = False
         self._sock: socket.socket | None = None
         self.ready: dict[str, Any] = {}
@@ -344,7 +345,8 @@ class SimulatedRobot:
         kind = record.get("type")
         if kind == "truth":
             sample = TruthSample.from_record(record)
-            self._put_truth(sample)
+            if self._queue_truth:
+                self._put_truth(sample)
             if self._callbacks:
                 truth = sample.to_sim_truth()
                 for cb in list(self._callbacks):
@@ -463,6 +465,7 @@ class SimulatedRobot:
         self, rate_hz: float = 100.0, *, timeout_s: float | None = None
     ) -> Iterator[TruthSample]:
         """Yield full truth records until closed (or ``timeout_s`` without one)."""
+        self._queue_truth = True
         self.stream_truth(rate_hz)
         while True:
             try:
