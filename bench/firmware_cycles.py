@@ -122,9 +122,12 @@ def main() -> None:
         timeout=300,
     )
     end = json.loads(done.stdout.strip().splitlines()[-1])
+    per_core = end["sim_mhz"] / max(end["cpu_share"], 1e-9)
     print(
         f"harness free running (READY, no reader): {end['sim_mhz']:.1f} simulated MHz"
         f" = {end['realtime_factor']:.2f}x real time, {end['cpu_share'] * 100:.0f} % of one core"
+        f" ({per_core:.1f} MHz per CPU-second: real time needs ~{1600 / per_core:.0f} % of a"
+        " core on an idle machine)"
     )
 
     with SimulatedRobot(elf, config=SimConfig(seed=1)) as robot:
