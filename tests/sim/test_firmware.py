@@ -136,13 +136,21 @@ def test_kalman_angle_tracks_the_true_angle(balancing: Run) -> None:
 
 
 def test_encoders_follow_the_wheels(balancing: Run) -> None:
-    tel = balancing.station.telemetry()[-50]
-    truth = min(balancing.station.truth, key=lambda s: abs(s.t_sim_s - tel.t_us * 1e-6))
-    assert tel.enc_left == tel.enc_right
-    # wheel angle relative to the body, counted from the start (held at 5 deg)
-    counts = (truth.x_m / 0.0325 + truth.phi_rad - math.radians(5.0)) / (2 * math.pi) * 1496
-    assert tel.enc_left == pytest.approx(counts, abs=4)
-    assert abs(tel.enc_left) > 100  # it drifts: the 2-state law does not hold x
+    truth = list(balancing.station.truth)
+    t_truth = np.array([s.t_sim_s for s in truth])
+    checked = 0
+    for tel in balancing.station.telemetry()[-400::10]:
+        k = int(np.argmin(np.abs(t_truth - tel.t_us * 1e-6)))
+        if abs(t_truth[k] - tel.t_us * 1e-6) > 0.0011:
+            continue  # the truth stream drops records for a slow client
+        s = truth[k]
+        assert tel.enc_left == tel.enc_right
+        # wheel angle relative to the body, counted from the start (held at 5 deg)
+        counts = (s.x_m / 0.0325 + s.phi_rad - math.radians(5.0)) / (2 * math.pi) * 1496
+        assert tel.enc_left == pytest.approx(counts, abs=4)
+        checked += 1
+    assert checked >= 10
+    assert abs(balancing.station.telemetry()[-1].enc_left) > 100  # it drifts: x is not held
 
 
 def test_kalman_r_1_beats_r_0_03() -> None:

@@ -68,14 +68,21 @@ def test_saturated_line_loses_nothing(flood_elf: Path) -> None:
 def test_slow_reader_stalls_the_simulation_instead_of_losing(flood_elf: Path) -> None:
     with SimulatedRobot(flood_elf, fast=True) as robot:
         port = serial.Serial(robot.port, 1_000_000, timeout=0.02)
-        # 2 KiB every ~100 ms: ~20 kB/s of wall time, far slower than the line
-        data = _read_for(port, 2.5, pause_s=0.1, size=2048)
+        # 1 KiB every ~100 ms (~10 kB/s of wall time, far slower than the line)
+        # until the harness has stalled, however fast this machine runs it
+        chunks = []
+        deadline = time.monotonic() + 30.0
+        while robot.status()["stalls"] == 0 and time.monotonic() < deadline:
+            chunks.append(port.read(1024))
+            time.sleep(0.1)
+        chunks.append(_read_for(port, 1.0, pause_s=0.1, size=1024))
         st = robot.status()
         port.close()
+    data = b"".join(chunks)
     frames = _check_frames(data)
-    assert frames > 500
+    assert frames > 20
     assert st["stalls"] > 0
-    assert st["stall_s"] > 0.3
+    assert st["stall_s"] > 0.1
     assert st["overflows"] == 0
 
 

@@ -179,6 +179,9 @@ void pty_bridge_service(pty_bridge_t *b, volatile int *stop)
 			drop_all(b);
 			break;
 		}
+		uint64_t t1 = now_ns(); /* counted as it goes: status asks mid-stall */
+		b->stall_ns += t1 - t0;
+		t0 = t1;
 		if (b->idle)
 			b->idle(b->idle_ctx);
 	}
