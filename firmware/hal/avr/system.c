@@ -11,10 +11,14 @@
 
 #define REBOOT_MAGIC 0xB007u
 
-static uint8_t reset_flags;
-/* Survives the watchdog reset (not cleared by the C start-up): tells REBOOT from a hang. */
+/*
+ * All three live in .noinit: hal_early_init runs in .init3, before the C
+ * start-up clears .bss (.init4), which would wipe what it recorded. The
+ * marker also survives the watchdog reset: it tells a REBOOT from a hang.
+ */
+static uint8_t reset_flags __attribute__((section(".noinit")));
+static uint8_t software_reboot __attribute__((section(".noinit")));
 static uint16_t reboot_marker __attribute__((section(".noinit")));
-static uint8_t software_reboot;
 
 /*
  * Runs before main (.init3): after a watchdog reset the watchdog stays on
