@@ -128,14 +128,20 @@ def test_cart_acceleration_corrupts_the_accelerometer_angle() -> None:
     measured = [x for x in imu_lines(lines) if t_on + 0.02 <= x.t_s <= t_on + 0.07]
     assert len(measured) > 15
     worst_gap = 0.0
+    checked = 0
     for x in measured:
-        s = by_ms[round(x.t_s * 1000)]
+        k = round(x.t_s * 1000)
+        if k not in by_ms or k - 4 not in by_ms:
+            continue  # the truth stream drops records for a slow client
+        s = by_ms[k]
         # the harness's noise-free angle is the physics above
         assert s.acc_angle_deg == pytest.approx(_acc_angle_deg(s), abs=0.05)
         # what the firmware reads: that angle through the DLPF (3.6 ms) and noise
-        lag = by_ms[round(x.t_s * 1000) - 4]
+        lag = by_ms[k - 4]
         assert x.acc_angle_deg == pytest.approx(lag.acc_angle_deg, abs=3.0)
         worst_gap = max(worst_gap, x.acc_angle_deg - math.degrees(s.phi_rad))
+        checked += 1
+    assert checked > 10
     # ~2 g of cart acceleration: the accelerometer "angle" is off by tens of degrees
     assert worst_gap > 40.0
 

@@ -85,13 +85,14 @@ def test_unplugged_imu_nacks(probe_elf: Path) -> None:
     with SimulatedRobot(probe_elf, fast=True) as robot:
         port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
         read_lines(port, wall_s=3.0, until_t_s=0.1)
-        robot.set_imu_connected(False)
-        lines = read_lines(port, wall_s=3.0, until_t_s=0.4)
+        t_off = robot.request("imu off")["t"]
+        lines = read_lines(port, wall_s=5.0, until_t_s=t_off + 0.3)
         port.close()
         report = robot.twi_report()
     samples = imu_lines(lines)
-    errors = [x for x in samples if x.error and x.t_s > 0.15]
-    # every read after the unplug fails (the probe marks it " E")
-    assert len(errors) > 100
-    assert all(x.error for x in samples if x.t_s > 0.15)
+    after = [x for x in samples if x.t_s > t_off + 0.004]
+    # every read after the unplug fails (the probe marks it " E"), none before
+    assert len(after) > 100
+    assert all(x.error for x in after)
+    assert not any(x.error for x in samples if x.t_s < t_off - 0.004)
     assert report["nacks"] > 0

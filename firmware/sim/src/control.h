@@ -13,7 +13,7 @@
 #include <stddef.h>
 
 #define CONTROL_MAX_CLIENTS 4
-#define CONTROL_OUT_BYTES 65536
+#define CONTROL_OUT_BYTES 262144
 #define CONTROL_LINE_BYTES 256
 
 typedef struct control_client_t {
