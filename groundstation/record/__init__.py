@@ -24,6 +24,7 @@ from groundstation.record.salvage import SalvageReport as SalvageReport
 from groundstation.record.salvage import needs_salvage as needs_salvage
 from groundstation.record.salvage import salvage as salvage
 from groundstation.record.salvage import salvage_leftovers as salvage_leftovers
+from groundstation.record.salvage import start_salvage_leftovers as start_salvage_leftovers
 from groundstation.record.summary import SessionSummary as SessionSummary
 from groundstation.record.summary import summarize as summarize
 
@@ -43,5 +44,6 @@ __all__ = [
     "open_recording",
     "salvage",
     "salvage_leftovers",
+    "start_salvage_leftovers",
     "summarize",
 ]

@@ -24,6 +24,7 @@ from mcap.records import (
     Attachment,
     AttachmentIndex,
     Channel,
+    Chunk,
     Footer,
     Metadata,
     MetadataIndex,
@@ -34,10 +35,13 @@ from mcap.records import (
 
 __all__ = [
     "MAGIC",
+    "ChunkSpan",
     "FileState",
     "QuickSummary",
     "file_state",
     "read_attachment",
+    "read_chunk",
+    "read_chunk_spans",
     "read_metadata",
     "read_quick_summary",
 ]
@@ -116,6 +120,8 @@ class QuickSummary:
     attachment_indexes: list[AttachmentIndex] = field(default_factory=list)
     metadata_indexes: list[MetadataIndex] = field(default_factory=list)
     has_summary: bool = False
+    chunk_index_group: tuple[int, int] | None = None
+    """Offset and length of the chunk index group, read later by ``read_chunk_spans``."""
 
 
 def _records(data: bytes) -> list[tuple[int, ReadDataStream]]:
@@ -199,6 +205,8 @@ def read_quick_summary(f: IO[bytes]) -> QuickSummary:
             if code == Opcode.SUMMARY_OFFSET
         ]
         for group in groups:
+            if group.group_opcode == Opcode.CHUNK_INDEX:
+                summary.chunk_index_group = (group.group_start, group.group_length)
             if group.group_opcode not in _WANTED:
                 continue
             f.seek(group.group_start)
@@ -231,3 +239,63 @@ def read_metadata(f: IO[bytes], index: MetadataIndex) -> Metadata:
     """Read one metadata record through its index entry."""
     record: Metadata = Metadata.read(_read_record_at(f, index.offset, Opcode.METADATA))
     return record
+
+
+_CHUNK_INDEX_HEAD: Final = struct.Struct("<QQQQ")
+
+
+@dataclass(frozen=True, slots=True)
+class ChunkSpan:
+    """Where a chunk is and which log times it holds (the head of its ChunkIndex record)."""
+
+    start_ns: int
+    end_ns: int
+    offset: int
+    length: int
+
+
+def read_chunk_spans(f: IO[bytes], group: tuple[int, int]) -> list[ChunkSpan]:
+    """Parse the chunk index group, keeping only the time span and position of each chunk.
+
+    ``mcap.records.ChunkIndex.read`` builds every per-channel message index
+    offset and takes ~0.3 s for an hour's 3600 chunks; the first four fields,
+    unpacked in one call, are all a time-window read needs.
+
+    Parameters
+    ----------
+    f : binary file
+        The recording.
+    group : tuple of int
+        ``QuickSummary.chunk_index_group``.
+
+    Returns
+    -------
+    list of ChunkSpan
+        In file order.
+
+    """
+    f.seek(group[0])
+    data = f.read(group[1])
+    spans: list[ChunkSpan] = []
+    pos = 0
+    head = _RECORD_HEADER
+    while pos + head.size <= len(data):
+        opcode, length = head.unpack_from(data, pos)
+        pos += head.size
+        if opcode == Opcode.CHUNK_INDEX and length >= _CHUNK_INDEX_HEAD.size:
+            spans.append(ChunkSpan(*_CHUNK_INDEX_HEAD.unpack_from(data, pos)))
+        pos += length
+    return spans
+
+
+def read_chunk(f: IO[bytes], span: ChunkSpan) -> Chunk:
+    """Read one chunk record (still compressed) through its span."""
+    f.seek(span.offset)
+    data = f.read(span.length)
+    opcode, length = _RECORD_HEADER.unpack_from(data, 0)
+    if opcode != Opcode.CHUNK:
+        msg = f"expected a chunk at offset {span.offset}, found opcode {opcode}"
+        raise ValueError(msg)
+    stream = ReadDataStream(io.BytesIO(data[_RECORD_HEADER.size : _RECORD_HEADER.size + length]))
+    chunk: Chunk = Chunk.read(stream)
+    return chunk

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,13 +22,17 @@ from typing import IO, Any, Self
 import msgspec
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
 
 from groundstation.errors import RecordError
 from groundstation.record._mcapfile import (
+    ChunkSpan,
     FileState,
     QuickSummary,
     file_state,
     read_attachment,
+    read_chunk,
+    read_chunk_spans,
     read_metadata,
     read_quick_summary,
 )
@@ -45,6 +50,10 @@ _log = logging.getLogger(__name__)
 _NS = 1_000_000_000
 _OVERVIEW_TOPICS = frozenset({"/telemetry", "/link", "/params", "/log"})
 _json_decode = msgspec.json.decode
+
+
+def _log_time(message: Message) -> int:
+    return int(message.log_time)
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +136,11 @@ class Recording:
         self._reader: SeekingReader | None = None
         self._summary_ok = False
         """The file's own summary and indexes serve message reads."""
+        self._quick: QuickSummary | None = None
+        self._spans: list[ChunkSpan] | None = None
+        self._channels: dict[int, Channel] = {}
+        self._io_lock = threading.Lock()
+        """Chunk reads seek the shared file: one at a time (the UI reads from threads)."""
 
     # -- opening ----------------------------------------------------------------------------
 
@@ -152,6 +166,8 @@ class Recording:
     def _apply_summary(self, summary: QuickSummary) -> None:
         stats = summary.statistics
         assert stats is not None
+        self._quick = summary
+        self._channels = dict(summary.channels)
         for channel_id, channel in summary.channels.items():
             schema = summary.schemas.get(channel.schema_id)
             self._add_topic(
@@ -321,21 +337,12 @@ class Recording:
         """
         wanted = None if topics is None else set(topics)
         if self._summary_ok:
-            if self._reader is None:
-                self._file.seek(0)
-                self._reader = SeekingReader(self._file, validate_crcs=False)
             try:
-                for _schema, channel, message in self._reader.iter_messages(
-                    topics=None if wanted is None else sorted(wanted),
-                    starting_at=start_ns,
-                    ending_before=end_ns,
-                ):
-                    yield RecordedMessage(
-                        channel.topic,
-                        message.log_time,
-                        _decode(channel.message_encoding, message.data),
-                        message.data,
-                    )
+                spans = self._chunk_spans()
+                if spans:
+                    yield from self._indexed_messages(spans, wanted, start_ns, end_ns)
+                else:
+                    yield from self._library_messages(wanted, start_ns, end_ns)
             except Exception as exc:  # a damaged chunk: stop there, say so
                 reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
                 note = (
@@ -347,6 +354,99 @@ class Recording:
                 _log.warning("%s: %s", self.path, note)
             return
         yield from self._scan_messages(wanted, start_ns, end_ns)
+
+    def _chunk_spans(self) -> list[ChunkSpan]:
+        if self._spans is None:
+            group = self._quick.chunk_index_group if self._quick is not None else None
+            with self._io_lock:
+                self._spans = [] if group is None else read_chunk_spans(self._file, group)
+        return self._spans
+
+    def _indexed_messages(
+        self,
+        spans: list[ChunkSpan],
+        wanted: set[str] | None,
+        start_ns: int | None,
+        end_ns: int | None,
+    ) -> Iterator[RecordedMessage]:
+        """Read only the chunks whose time span meets the window, in log-time order.
+
+        Chunks whose spans overlap are read together and their messages merged;
+        a live recording's chunks follow each other, so that is one chunk at a time.
+        """
+        channels = self._channels
+        ids = None if wanted is None else {i for i, c in channels.items() if c.topic in wanted}
+        selected = sorted(
+            (
+                s
+                for s in spans
+                if (start_ns is None or s.end_ns >= start_ns)
+                and (end_ns is None or s.start_ns < end_ns)
+            ),
+            key=lambda s: (s.start_ns, s.offset),
+        )
+        cluster: list[ChunkSpan] = []
+        cluster_end = 0
+        for span in selected:
+            if cluster and span.start_ns >= cluster_end:
+                yield from self._cluster_messages(cluster, ids, start_ns, end_ns)
+                cluster = []
+            cluster_end = max(cluster_end, span.end_ns) if cluster else span.end_ns
+            cluster.append(span)
+        if cluster:
+            yield from self._cluster_messages(cluster, ids, start_ns, end_ns)
+
+    def _cluster_messages(
+        self,
+        cluster: list[ChunkSpan],
+        ids: set[int] | None,
+        start_ns: int | None,
+        end_ns: int | None,
+    ) -> Iterator[RecordedMessage]:
+        found: list[Message] = []
+        for span in cluster:
+            with self._io_lock:
+                chunk = read_chunk(self._file, span)
+            for record in breakup_chunk(chunk, validate_crc=True):
+                if not isinstance(record, Message):
+                    continue
+                if ids is not None and record.channel_id not in ids:
+                    continue
+                t = record.log_time
+                if (start_ns is not None and t < start_ns) or (end_ns is not None and t >= end_ns):
+                    continue
+                found.append(record)
+        found.sort(key=_log_time)  # stable: arrival order among equal times
+        channels = self._channels
+        for record in found:
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                continue
+            yield RecordedMessage(
+                channel.topic,
+                record.log_time,
+                _decode(channel.message_encoding, record.data),
+                record.data,
+            )
+
+    def _library_messages(
+        self, wanted: set[str] | None, start_ns: int | None, end_ns: int | None
+    ) -> Iterator[RecordedMessage]:
+        """Files without chunk indexes: the mcap library's reader."""
+        if self._reader is None:
+            self._file.seek(0)
+            self._reader = SeekingReader(self._file, validate_crcs=False)
+        for _schema, channel, message in self._reader.iter_messages(
+            topics=None if wanted is None else sorted(wanted),
+            starting_at=start_ns,
+            ending_before=end_ns,
+        ):
+            yield RecordedMessage(
+                channel.topic,
+                message.log_time,
+                _decode(channel.message_encoding, message.data),
+                message.data,
+            )
 
     def _scan_messages(
         self, wanted: set[str] | None, start_ns: int | None, end_ns: int | None

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -29,7 +31,13 @@ from groundstation.record._scan import RecordScan
 from groundstation.record.overview import OVERVIEW_MEDIA_TYPE, OVERVIEW_NAME, OverviewBuilder
 from groundstation.record.recorder import CHUNK_SIZE_BYTES, PART_SUFFIX
 
-__all__ = ["SalvageReport", "needs_salvage", "salvage", "salvage_leftovers"]
+__all__ = [
+    "SalvageReport",
+    "needs_salvage",
+    "salvage",
+    "salvage_leftovers",
+    "start_salvage_leftovers",
+]
 
 _log = logging.getLogger(__name__)
 _NS: Final = 1_000_000_000
@@ -347,3 +355,39 @@ def salvage_leftovers(
         except (RecordError, OSError) as exc:
             _log.warning("leftover %s not salvaged: %s", part, exc)
     return reports
+
+
+def start_salvage_leftovers(
+    directory: str | os.PathLike[str],
+    on_done: Callable[[list[SalvageReport]], None] | None = None,
+) -> threading.Thread:
+    """Salvage leftovers in a background thread, so that the station starts at once.
+
+    Salvage rewrites every message (about 2 minutes for an hour at 500 Hz on
+    an idle core); the leftovers stay ``.part`` until theirs is done, so an
+    interrupted salvage is simply redone at the next start.
+
+    Parameters
+    ----------
+    directory : path
+        The recordings directory.
+    on_done : callable, optional
+        Called from the thread with the reports.
+
+    Returns
+    -------
+    threading.Thread
+        Started, daemon (it never holds up the station's exit).
+
+    """
+
+    def run() -> None:
+        reports = salvage_leftovers(directory)
+        for report in reports:
+            _log.info("%s", report.line())
+        if on_done is not None:
+            on_done(reports)
+
+    thread = threading.Thread(target=run, name="salvage-leftovers", daemon=True)
+    thread.start()
+    return thread

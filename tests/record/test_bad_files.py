@@ -15,11 +15,13 @@ from mcap.writer import Writer
 
 from groundstation.errors import RecordError
 from groundstation.record import (
+    SalvageReport,
     export_csv,
     needs_salvage,
     open_recording,
     salvage,
     salvage_leftovers,
+    start_salvage_leftovers,
     summarize,
 )
 from groundstation.record._mcapfile import MAGIC, file_state
@@ -223,6 +225,20 @@ def test_salvage_leftovers_skips_live_files(good: Path, tmp_path: Path) -> None:
     assert node["errors"] == []
     assert "salvage" in node["metadata"]
     assert salvage_leftovers(tmp_path / "missing") == []
+
+
+def test_leftovers_in_the_background(good: Path, tmp_path: Path) -> None:
+    data = good.read_bytes()
+    part = tmp_path / "bg.mcap.part"
+    part.write_bytes(data[: len(data) // 2])
+    stamp = time.time() - 60
+    os.utime(part, (stamp, stamp))
+    done: list[list[SalvageReport]] = []
+    thread = start_salvage_leftovers(tmp_path, done.append)
+    thread.join(timeout=60)
+    assert not thread.is_alive()
+    assert [r.output for r in done[0]] == [tmp_path / "bg.mcap"]
+    assert done[0][0].messages > 0
 
 
 def test_salvage_cli_reports_recovery(good: Path, tmp_path: Path) -> None:

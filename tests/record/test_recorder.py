@@ -361,3 +361,23 @@ def test_hello_logged_again_after_a_reboot(tmp_path: Path) -> None:
     assert len(hellos) == 2
     assert "uptime 50 ms" in hellos[1]["message"]
     assert "firmware 1.2.3" in hellos[0]["message"]
+
+
+def test_indexed_reads_match_the_mcap_library(recorded: tuple[Path, list[SessionItem]]) -> None:
+    path, _ = recorded
+    with path.open("rb") as f:
+        reference = [
+            (channel.topic, message.log_time, message.data)
+            for _s, channel, message in make_reader(f).iter_messages()
+        ]
+    with open_recording(path) as recording:
+        ours = [(m.topic, m.log_time_ns, m.raw) for m in recording.messages()]
+        assert sorted(ours) == sorted(reference)
+        assert [t for _, t, _ in ours] == sorted(t for _, t, _ in ours)
+        start = recording.start_ns + 2_500_000_000
+        end = start + 1_000_000_000
+        window = list(recording.messages(["/telemetry", "/log"], start_ns=start, end_ns=end))
+    expected = [r for r in reference if r[0] in {"/telemetry", "/log"} and start <= r[1] < end]
+    assert sorted((m.topic, m.log_time_ns, m.raw) for m in window) == sorted(expected)
+    assert len([m for m in window if m.topic == "/telemetry"]) == 500
+    assert all(m.data is not None for m in window)
