@@ -219,7 +219,8 @@ uint8_t hal_imu_take(hal_imu_sample_t *s)
     const uint8_t st = imu_status;
     memcpy(raw, imu_raw, MPU_BURST_LEN);
     s->t_us = imu_t_us;
-    imu_status = imu_auto ? HAL_IMU_TIMEOUT : HAL_IMU_NONE; /* taken: the next tick must renew it */
+    /* Taken: the next tick must renew it, unless no read has been started yet (just set up). */
+    imu_status = imu_started ? HAL_IMU_TIMEOUT : HAL_IMU_NONE;
     SREG = sreg;
     if (st == HAL_IMU_OK) {
         s->ax = be16(raw + 0);
