@@ -64,6 +64,9 @@ class SimConfig:
     motor_vnl_mps
         DC motor model (back-EMF): no-load wheel speed, ~1.0 m/s for the 25GA370 at
         34:1; 0 (default) applies u as the force exactly, as the paper's model does.
+    accel_gravity_only
+        Idealised accelerometer that senses gravity only (no cart or body acceleration):
+        what the Kalman design assumes. For comparison runs; False is the real chip.
 
     """
 
@@ -84,6 +87,7 @@ class SimConfig:
     wheel_radius_m: float = 0.0325
     plant_hz: float = 1000.0
     motor_vnl_mps: float = 0.0
+    accel_gravity_only: bool = False
 
     def args(self) -> list[str]:
         """The robot-sim options for this configuration."""
@@ -106,6 +110,8 @@ class SimConfig:
         ]
         if not self.hold:
             out.append("--no-hold")
+        if self.accel_gravity_only:
+            out.append("--accel-gravity-only")
         if self.duration_s is not None:
             out.append(f"--duration={self.duration_s}")
         return out

@@ -337,3 +337,24 @@ def test_reboot_keeps_the_simulation_running() -> None:
     assert status["avr_resets"] == 1
     assert hello.reset_cause == ResetCause.SOFTWARE
     assert station.decoder.stats.lost_frames == 0
+
+
+def test_with_a_gravity_only_accelerometer_the_design_holds_and_recovers() -> None:
+    """What the sensor model adds: with an accelerometer that senses gravity only (what the
+    Kalman design assumes), the same firmware stays within 1 deg and recovers a 1 rad/s push
+    in ~0.2 s, as the nominal model predicts; the real chip's cart acceleration is what
+    makes the design's slow mode unstable."""
+    run = _start(SimConfig(seed=3, tilt_deg=5.0, accel_gravity_only=True))
+    try:
+        run.station.wait_t(run.released_t_s + 3.0)
+        t_push = run.robot.request("push 1.0")["t"]
+        run.station.wait_t(t_push + 3.0)
+        tt, phi = run.truth_arrays()
+    finally:
+        _stop(run)
+    steady = (tt > run.released_t_s + 1.5) & (tt < t_push)
+    assert np.max(np.abs(phi[steady])) < 1.0
+    after = (tt > t_push) & (np.abs(phi) >= 1.0)
+    recovery_s = float(tt[after][-1] - t_push) if after.any() else 0.0
+    assert 0.05 < recovery_s < 0.5
+    assert np.max(np.abs(phi[tt > t_push + 0.5])) < 1.0

@@ -53,6 +53,9 @@ static void specific_force_g(const imu_t *imu, const plant_params_t *pp, const p
 	double sn = sin(s->phi_rad), cs = cos(s->phi_rad);
 	double w2 = s->phi_dot_rps * s->phi_dot_rps;
 	double h = imu->p.l_imu_m;
+	if (imu->p.gravity_only) {
+		x_ddot = phi_ddot = w2 = 0.0;
+	}
 	double fx = x_ddot - h * (phi_ddot * cs - w2 * sn);
 	double fz = -h * (phi_ddot * sn + w2 * cs) + pp->g_mps2;
 	/* One chip "g" is the plant's g, so upright at rest reads 16384. */

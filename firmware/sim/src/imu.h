@@ -41,6 +41,8 @@ typedef struct imu_params_t {
 	double gyro_bias_rw_dps;     /* bias random walk, deg/s/sqrt(s): 0.005 */
 	double vib_g;                /* accel noise std at full duty, g: 0 */
 	double temp_c;               /* die temperature: 25 */
+	int gravity_only;            /* idealised: the accelerometer senses gravity only (no
+	                              * cart or body acceleration): what the Kalman design assumes */
 } imu_params_t;
 
 typedef struct imu_t {

@@ -422,6 +422,8 @@ static void usage(FILE *f)
 	      "  --wheel-radius M    (default 0.0325)\n"
 	      "  --motor-vnl MPS     DC motor model: no-load wheel speed (25GA370: ~1.0);\n"
 	      "                      default 0: the force is u exactly (ideal source)\n"
+	      "  --accel-gravity-only  idealised accelerometer: gravity only, no cart or body\n"
+	      "                      acceleration (what the Kalman design assumes; for comparison)\n"
 	      "  --selftest          run until the first 14-byte TWI burst, check it, exit\n",
 	      f);
 }
@@ -435,7 +437,7 @@ static int parse(int argc, char **argv, options_t *o)
 	};
 	enum { O_PTY = 256, O_CTL, O_SEED, O_TILT, O_NOHOLD, O_SPEED, O_FAST, O_DUR, O_PHZ,
 		O_THZ, O_AD, O_GD, O_GB, O_RW, O_VIB, O_LIMU, O_B, O_UMAX, O_CPR, O_WR, O_SELF,
-		O_VNL, O_HELP };
+		O_VNL, O_GRAV, O_HELP };
 	static const struct option opts[] = {
 		{"pty-link", 1, 0, O_PTY}, {"control", 1, 0, O_CTL}, {"seed", 1, 0, O_SEED},
 		{"tilt", 1, 0, O_TILT}, {"no-hold", 0, 0, O_NOHOLD}, {"speed", 1, 0, O_SPEED},
@@ -444,7 +446,7 @@ static int parse(int argc, char **argv, options_t *o)
 		{"gyro-density", 1, 0, O_GD}, {"gyro-bias", 1, 0, O_GB}, {"bias-rw", 1, 0, O_RW},
 		{"vib", 1, 0, O_VIB}, {"l-imu", 1, 0, O_LIMU}, {"friction", 1, 0, O_B},
 		{"u-max", 1, 0, O_UMAX}, {"enc-cpr", 1, 0, O_CPR}, {"wheel-radius", 1, 0, O_WR},
-		{"motor-vnl", 1, 0, O_VNL}, {"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
+		{"motor-vnl", 1, 0, O_VNL}, {"accel-gravity-only", 0, 0, O_GRAV}, {"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
 	};
 	int c;
 	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
@@ -471,6 +473,7 @@ static int parse(int argc, char **argv, options_t *o)
 		case O_CPR: o->enc_cpr = v; break;
 		case O_WR: o->wheel_radius_m = v; break;
 		case O_VNL: o->motor_vnl_mps = v; break;
+		case O_GRAV: o->imu.gravity_only = 1; break;
 		case O_SELF: o->selftest = 1; o->speed = 0; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: usage(stderr); return -1;
