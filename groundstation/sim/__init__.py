@@ -23,13 +23,19 @@ from groundstation.sim._harness import (
 from groundstation.sim._robot import SimConfig as SimConfig
 from groundstation.sim._robot import SimulatedRobot as SimulatedRobot
 from groundstation.sim._robot import TruthSample as TruthSample
+from groundstation.sim.headless import HeadlessSummary as HeadlessSummary
+from groundstation.sim.headless import Push as Push
+from groundstation.sim.headless import run_headless as run_headless
 
 __all__ = [
     "DEFAULT_ELF",
     "HARNESS",
+    "HeadlessSummary",
+    "Push",
     "SimConfig",
     "SimulatedRobot",
     "TruthSample",
     "ensure_firmware",
     "ensure_harness",
+    "run_headless",
 ]

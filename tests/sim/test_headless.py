@@ -1,0 +1,47 @@
+"""The headless run (body of ``groundstation sim --headless``) through the real session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from groundstation.errors import SimError
+from groundstation.sim.headless import Push, run_headless
+
+pytestmark = pytest.mark.sim
+
+
+def test_push_parses_t_colon_rate() -> None:
+    assert Push.parse("6:1.0") == Push(6.0, 1.0)
+    assert Push.parse("2.5:-0.5") == Push(2.5, -0.5)
+    for bad in ("6", "a:1", "-1:1", "1:nan"):
+        with pytest.raises(SimError, match="push"):
+            Push.parse(bad)
+
+
+def test_headless_run_records_and_summarises(tmp_path: Path) -> None:
+    lines: list[str] = []
+    record = tmp_path / "run.mcap"
+    summary = run_headless(
+        duration_s=3.0,
+        pushes=[Push(3.0, 0.5)],
+        seed=2,
+        fast=True,
+        record=record,
+        progress=lines.append,
+    )
+    assert summary.frames > 1400
+    assert summary.lost == 0
+    assert summary.crc_errors == 0
+    assert summary.released_t_s is not None
+    assert len(summary.pushes) == 1
+    assert summary.pushes[0].rate_rad_s == 0.5
+    assert summary.pushes[0].max_tilt_deg > 0.5
+    assert summary.final_mode == "armed"
+    assert record.exists()
+    assert record.stat().st_size > 10_000
+    assert len(lines) >= 2
+    text = "\n".join(summary.lines())
+    assert "lost 0" in text
+    assert "push 0.5 rad/s" in text
