@@ -175,6 +175,36 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
 
 
 @app.command()
+def replay(  # noqa: PLR0917 (typer maps each option to a parameter)
+    file: Annotated[Path, typer.Argument(help="A recording (.mcap).")],
+    compare: Annotated[
+        Path | None, typer.Option(help="A second recording to overlay on the plots.")
+    ] = None,
+    align: Annotated[
+        str, typer.Option(help="Compare aligned by the first 'release' or by the 'start'.")
+    ] = "release",
+    host: Annotated[str, typer.Option(help="Interface to serve the UI on.")] = "127.0.0.1",
+    http_port: Annotated[int, typer.Option(help="HTTP port of the UI.")] = 8080,
+    allow_remote: Annotated[
+        bool, typer.Option("--allow-remote", help="Allow a --host other than loopback.")
+    ] = False,
+) -> None:
+    """Review a recording in the browser: timeline, 3D, plots, compare, what-if, export."""
+    from groundstation.ui.review.run import run_replay_command
+
+    if align not in ("release", "start"):
+        _fail(f"--align {align!r}: use release or start", 2)
+    run_replay_command(
+        file,
+        compare=compare,
+        host=host,
+        http_port=http_port,
+        allow_remote=allow_remote,
+        align=align,
+    )
+
+
+@app.command()
 def sweep(  # noqa: PLR0917 (typer maps each option to a parameter)
     q11: Annotated[
         str | None, typer.Option(help="Q11 values, comma-separated (default 1650).")

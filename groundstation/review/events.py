@@ -9,6 +9,7 @@ station events with the same convention.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Final, Literal
 
@@ -16,9 +17,11 @@ from groundstation.record import Overview
 
 __all__ = ["EventKind", "TimelineEvent", "classify", "timeline_events"]
 
-EventKind = Literal["arm", "disarm", "fault", "push", "params", "mode", "warning"]
+EventKind = Literal["arm", "disarm", "fault", "push", "params", "warning"]
 
 _LEVEL_WARNING: Final = 3
+_SAME_S: Final = 0.1
+"""The robot's event and the station's echo of it arrive within this (s)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,16 +61,21 @@ def classify(name: str, message: str, level: int) -> EventKind | None:  # noqa: 
     text = message.lower()
     if code == "push":
         return "push"
-    if "fault" in code or (code.startswith("mode") and "fault" in text):
+    # ("eeprom_defaults" contains "fault" too: match the word, not the letters.)
+    if (
+        code == "fault"
+        or code.startswith("fault_")
+        or (code.startswith("mode") and "fault" in text)
+    ):
         return "fault"
     if code.startswith("mode") or code == "command_ack":
         if code == "command_ack" and ": ok" not in text:
             return "warning" if level >= _LEVEL_WARNING else None
         if "disarm" in text:
             return "disarm"
-        if "arm" in text:
+        if "armed" in text or "command arm" in text:
             return "arm"
-        return "mode" if code.startswith("mode") else None
+        return None  # calibrating, ready: not worth a jump
     if "params_rejected" in code or "param_ack" in code:
         return "warning"
     if level >= _LEVEL_WARNING:
@@ -88,8 +96,9 @@ def timeline_events(overview: Overview | None, offset_s: float = 0.0) -> list[Ti
     Returns
     -------
     list of TimelineEvent
-        Arm/disarm once per change (a command ack and the mode event that
-        follows it are one event), every fault and push, and every applied
+        Arm/disarm once per change (the command ack, the robot's event and
+        the station's mode event are one), faults and warnings (repeats of the
+        same kind within ``_SAME_S`` dropped), every push, and every applied
         parameter set whose hash differs from the one before.
 
     """
@@ -97,16 +106,23 @@ def timeline_events(overview: Overview | None, offset_s: float = 0.0) -> list[Ti
         return []
     out: list[TimelineEvent] = []
     last_mode: str | None = None
+    last_at: dict[str, float] = {}
     for e in overview.events:
         kind = classify(e.name, e.message, e.level)
         if kind is None:
             continue
         if kind in ("arm", "disarm"):
-            if kind == last_mode:
+            # A disarm before any arm is the robot's boot state, not an event.
+            if kind == last_mode or (kind == "disarm" and last_mode is None):
+                last_mode = last_mode or kind
                 continue
             last_mode = kind
-        elif kind == "fault":
-            last_mode = "fault"
+        elif kind in ("fault", "warning"):
+            if kind == "fault":
+                last_mode = "fault"
+            if e.t_s - last_at.get(kind, -math.inf) < _SAME_S:
+                continue
+        last_at[kind] = e.t_s
         out.append(TimelineEvent(e.t_s + offset_s, kind, f"{kind}: {e.message}"))
     previous: int | None = None
     for p in overview.params:
