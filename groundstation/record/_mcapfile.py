@@ -14,10 +14,13 @@ from __future__ import annotations
 
 import io
 import struct
+import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Final, Literal
 
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -38,6 +41,7 @@ __all__ = [
     "ChunkSpan",
     "FileState",
     "QuickSummary",
+    "chunk_messages",
     "file_state",
     "read_attachment",
     "read_chunk",
@@ -299,3 +303,85 @@ def read_chunk(f: IO[bytes], span: ChunkSpan) -> Chunk:
     stream = ReadDataStream(io.BytesIO(data[_RECORD_HEADER.size : _RECORD_HEADER.size + length]))
     chunk: Chunk = Chunk.read(stream)
     return chunk
+
+
+_MESSAGE_HEAD: Final = struct.Struct("<HIQQ")
+"""A Message record's fixed part: channel id, sequence, log time, publish time."""
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    if chunk.compression == "zstd":
+        data: bytes = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size
+        )
+    elif chunk.compression == "lz4":
+        import lz4.frame  # type: ignore[import-not-found,unused-ignore]
+
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = bytes(chunk.data)
+    else:
+        msg = f"unsupported chunk compression {chunk.compression!r}"
+        raise ValueError(msg)
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        msg = "chunk CRC mismatch"
+        raise ValueError(msg)
+    return data
+
+
+def chunk_messages(
+    chunk: Chunk,
+    channel_ids: set[int] | None,
+    start_ns: int | None,
+    end_ns: int | None,
+) -> Iterator[tuple[int, int, bytes]]:
+    """The messages of a chunk that match, as ``(channel_id, log_time, data)``, in file order.
+
+    ``mcap.stream_reader.breakup_chunk`` builds a stream and a record object
+    for every record (~15 us each); this walks the decompressed bytes with
+    one ``unpack_from`` per record and copies only the matching payloads.
+
+    Parameters
+    ----------
+    chunk : Chunk
+        From ``read_chunk``.
+    channel_ids : set of int, optional
+        Only these channels.
+    start_ns, end_ns : int, optional
+        Only ``start_ns <= log_time < end_ns``.
+
+    Yields
+    ------
+    tuple of (int, int, bytes)
+        One per matching message.
+
+    Raises
+    ------
+    ValueError
+        A chunk that does not decompress, fails its CRC, or whose records overrun it.
+
+    """
+    data = _decompress(chunk)
+    head = _RECORD_HEADER
+    message_head = _MESSAGE_HEAD
+    pos = 0
+    size = len(data)
+    low = -1 if start_ns is None else start_ns
+    high = 1 << 64 if end_ns is None else end_ns
+    while pos < size:
+        if pos + head.size > size:
+            msg = "truncated record in chunk"
+            raise ValueError(msg)
+        opcode, length = head.unpack_from(data, pos)
+        body = pos + head.size
+        pos = body + length
+        if pos > size:
+            msg = "record runs past the end of its chunk"
+            raise ValueError(msg)
+        if opcode != Opcode.MESSAGE:
+            continue
+        channel_id, _sequence, log_time, _publish = message_head.unpack_from(data, body)
+        if channel_ids is not None and channel_id not in channel_ids:
+            continue
+        if low <= log_time < high:
+            yield channel_id, log_time, data[body + message_head.size : pos]

@@ -22,13 +22,13 @@ from typing import IO, Any, Self
 import msgspec
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
 
 from groundstation.errors import RecordError
 from groundstation.record._mcapfile import (
     ChunkSpan,
     FileState,
     QuickSummary,
+    chunk_messages,
     file_state,
     read_attachment,
     read_chunk,
@@ -52,8 +52,8 @@ _OVERVIEW_TOPICS = frozenset({"/telemetry", "/link", "/params", "/log"})
 _json_decode = msgspec.json.decode
 
 
-def _log_time(message: Message) -> int:
-    return int(message.log_time)
+def _log_time(message: tuple[int, int, bytes]) -> int:
+    return message[1]
 
 
 @dataclass(frozen=True, slots=True)
@@ -403,30 +403,22 @@ class Recording:
         start_ns: int | None,
         end_ns: int | None,
     ) -> Iterator[RecordedMessage]:
-        found: list[Message] = []
+        found: list[tuple[int, int, bytes]] = []
         for span in cluster:
             with self._io_lock:
                 chunk = read_chunk(self._file, span)
-            for record in breakup_chunk(chunk, validate_crc=True):
-                if not isinstance(record, Message):
-                    continue
-                if ids is not None and record.channel_id not in ids:
-                    continue
-                t = record.log_time
-                if (start_ns is not None and t < start_ns) or (end_ns is not None and t >= end_ns):
-                    continue
-                found.append(record)
-        found.sort(key=_log_time)  # stable: arrival order among equal times
+            found.extend(chunk_messages(chunk, ids, start_ns, end_ns))
+        if len(cluster) > 1:
+            found.sort(key=_log_time)  # stable: arrival order among equal times
+        elif any(found[i][1] > found[i + 1][1] for i in range(len(found) - 1)):
+            found.sort(key=_log_time)
         channels = self._channels
-        for record in found:
-            channel = channels.get(record.channel_id)
+        for channel_id, log_time, data in found:
+            channel = channels.get(channel_id)
             if channel is None:
                 continue
             yield RecordedMessage(
-                channel.topic,
-                record.log_time,
-                _decode(channel.message_encoding, record.data),
-                record.data,
+                channel.topic, log_time, _decode(channel.message_encoding, data), data
             )
 
     def _library_messages(
