@@ -256,6 +256,46 @@ def sweep(  # noqa: PLR0917 (typer maps each option to a parameter)
 
 
 @app.command()
+def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
+    headless: Annotated[
+        bool, typer.Option("--headless", help="No UI: run, report each second, summarise.")
+    ] = False,
+    duration: Annotated[float, typer.Option(help="Robot seconds to run after arming.")] = 10.0,
+    record: Annotated[
+        Path | None, typer.Option(help="Record the session (with /sim/truth) to FILE.mcap.")
+    ] = None,
+    push: Annotated[
+        list[str] | None,
+        typer.Option(help="A push T:RATE (robot time in s : rad/s added to phi_dot); repeat."),
+    ] = None,
+    tilt: Annotated[float, typer.Option(help="Initial tilt (deg), held until armed.")] = 5.0,
+    seed: Annotated[int, typer.Option(help="Noise seed of the simulated robot.")] = 1,
+    fast: Annotated[bool, typer.Option("--fast", help="Free running, not real time.")] = False,
+) -> None:
+    """Run the simulated robot with the station's link: arm, push, summarise (--headless)."""
+    from groundstation.errors import SimError
+    from groundstation.sim.headless import Push, run_headless
+
+    if not headless:
+        _fail("sim needs --headless (the UI on the simulated robot is 'groundstation ui')", 2)
+    try:
+        pushes = [Push.parse(p) for p in push or []]
+    except SimError as exc:
+        _fail(str(exc), 2)
+    summary = run_headless(
+        duration_s=duration,
+        pushes=pushes,
+        tilt_deg=tilt,
+        seed=seed,
+        record=record,
+        fast=fast,
+        progress=typer.echo,
+    )
+    for line in summary.lines():
+        typer.echo(line)
+
+
+@app.command()
 def flash(
     serial: Annotated[str, typer.Option(help="The robot's serial port, e.g. /dev/ttyACM0.")],
     hex_file: Annotated[

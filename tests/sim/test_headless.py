@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -45,3 +47,29 @@ def test_headless_run_records_and_summarises(tmp_path: Path) -> None:
     text = "\n".join(summary.lines())
     assert "lost 0" in text
     assert "push 0.5 rad/s" in text
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "groundstation", "sim", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_cli_sim_headless_prints_a_summary() -> None:
+    result = _cli("--headless", "--duration", "2", "--fast", "--push", "2.5:0.5", "--seed", "4")
+    assert result.returncode == 0, result.stderr
+    out = result.stdout
+    assert "lost 0" in out
+    assert "push 0.5 rad/s at t=" in out
+    assert "t=" in out.splitlines()[0]
+
+
+def test_cli_sim_bad_push_is_a_usage_error() -> None:
+    result = _cli("--headless", "--push", "soon:1")
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0
+    assert "T:RATE" in result.stderr
