@@ -5,6 +5,8 @@
 
 #include <stddef.h>
 
+#include "fastmath.h"
+
 static void set_mode(ctrl_t *c, uint8_t mode, uint8_t fault)
 {
     if (c->mode == mode && c->fault == fault) {
@@ -115,7 +117,7 @@ uint8_t ctrl_calib_sample(ctrl_t *c, float gyro_rate_dps, float acc_angle_deg)
 
 void ctrl_check_tilt(ctrl_t *c, float angle_deg, float cutoff_deg)
 {
-    if (c->mode == PROTO_MODE_ARMED && !(angle_deg <= cutoff_deg && angle_deg >= -cutoff_deg)) {
+    if (c->mode == PROTO_MODE_ARMED && fm_abs_gt(angle_deg, cutoff_deg)) { /* NaN trips it too */
         ctrl_fault(c, PROTO_FAULT_TILT);
     }
 }

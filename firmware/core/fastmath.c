@@ -3,6 +3,20 @@
  */
 #include "fastmath.h"
 
+#include <string.h>
+
+uint32_t fm_bits(float v)
+{
+    uint32_t b;
+    memcpy(&b, &v, sizeof b);
+    return b;
+}
+
+uint8_t fm_abs_gt(float v, float limit)
+{
+    return (fm_bits(v) & 0x7FFFFFFFUL) > fm_bits(limit);
+}
+
 /*
  * atan(t) ~ t (c1 + c3 t^2 + c5 t^4 + c7 t^6) on [0, 1]: minimax (Lawson
  * iterations on a dense grid), max |error| 8.14e-5 rad; pre-scaled to degrees.

@@ -19,6 +19,17 @@
 #define FM_DEG_PER_RAD 57.2957795130823f
 #define FM_RAD_PER_DEG 0.0174532925199433f
 
+/*
+ * |v| > limit for a finite limit >= 0, as an integer compare of the IEEE-754
+ * bits (positive binary32 values order like their bit patterns): ~10 AVR
+ * cycles instead of two ~75-cycle float compares. NaN counts as greater
+ * (|NaN| > limit), which is the safe answer for every interlock using it.
+ */
+uint8_t fm_abs_gt(float v, float limit);
+
+/* The IEEE-754 bits of v (a well-defined type pun). */
+uint32_t fm_bits(float v);
+
 /* atan2(y, x) in degrees, in [-180, 180], for raw sensor counts; 0 for (0, 0). */
 float fm_atan2_deg(int16_t y, int16_t x);
 

@@ -3,6 +3,8 @@
  */
 #include "kalman.h"
 
+#include <string.h>
+
 void kf_tune(kf_t *kf, float q_angle, float q_bias, float r)
 {
     kf->q_angle = q_angle;
@@ -24,7 +26,7 @@ void kf_reset(kf_t *kf, float angle_deg, float bias_dps)
 float kf_step(kf_t *kf, float acc_angle_deg, float gyro_rate_dps, float dt_s)
 {
     /* Q dt changes only with dt or the tuning: keep the products (saves two multiplications). */
-    if (dt_s != kf->dt_s) {
+    if (memcmp(&dt_s, &kf->dt_s, sizeof dt_s) != 0) { /* bit compare: cheaper than a float one */
         kf->dt_s = dt_s;
         kf->q_angle_dt = kf->q_angle * dt_s;
         kf->q_bias_dt = kf->q_bias * dt_s;
@@ -56,11 +58,14 @@ float kf_step(kf_t *kf, float acc_angle_deg, float gyro_rate_dps, float dt_s)
     kf->angle_deg += k0 * y;
     kf->bias_dps += k1 * y;
 
-    /* P = (I - K H) P, with the a priori P00 and P01 on the right-hand side. */
-    const float p00 = kf->p00;
+    /*
+     * P = (I - K H) P with the a priori P on the right-hand side. Since
+     * 1 - K0 = R / S:  P00 (1 - K0) = R K0  and  P01 (1 - K0) = R K1, one
+     * multiplication each instead of a multiply-subtract.
+     */
     const float p01 = kf->p01;
-    kf->p00 = p00 - k0 * p00;
-    kf->p01 = p01 - k0 * p01;
+    kf->p00 = kf->r * k0;
+    kf->p01 = kf->r * k1;
     kf->p11 -= k1 * p01;
     kf->p10 = kf->p01; /* = P10 - K1 P00, the same value */
 

@@ -3,6 +3,10 @@
  */
 #include "lqr.h"
 
+#include <string.h>
+
+#include "fastmath.h"
+
 float lqr_u(const lqr_gains_t *k, const lqr_state_t *s, uint8_t with_x)
 {
     float kx = k->k_phi * s->phi_rad + k->k_phidot * s->phidot_radps;
@@ -14,14 +18,14 @@ float lqr_u(const lqr_gains_t *k, const lqr_state_t *s, uint8_t with_x)
 
 float lqr_saturate(float u, float u_max)
 {
-    if (u > u_max) {
-        return u_max;
-    }
-    if (u < -u_max) {
-        return -u_max;
-    }
-    if (u != u) { /* NaN fails every comparison: never let it reach the motors */
+    /* On the IEEE bits (u_max > 0): no float compare, ~10x cheaper on the AVR. */
+    const uint32_t b = fm_bits(u);
+    const uint32_t mag = b & 0x7FFFFFFFUL;
+    if (mag > 0x7F800000UL) { /* NaN: never let it reach the motors */
         return 0.0f;
+    }
+    if (mag > fm_bits(u_max)) {
+        return (b & 0x80000000UL) ? -u_max : u_max;
     }
     return u;
 }
@@ -38,17 +42,14 @@ float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8
 
 uint8_t lqr_duty(float u_sat, float duty_per_n, uint8_t *forward)
 {
-    float mag = u_sat;
-    *forward = u_sat > 0.0f;
-    if (mag < 0.0f) {
-        mag = -mag;
-    }
-    float d = mag * duty_per_n + 0.5f; /* round half up; mag <= u_max keeps d <= 255.5 */
-    if (d >= 255.0f) {
+    const uint32_t b = fm_bits(u_sat);
+    *forward = !(b & 0x80000000UL) && b != 0u; /* u > 0 (u_sat is never NaN) */
+    float mag;
+    const uint32_t mag_bits = b & 0x7FFFFFFFUL;
+    memcpy(&mag, &mag_bits, sizeof mag);
+    const float d = mag * duty_per_n + 0.5f; /* round half up; >= 0.5 */
+    if (fm_bits(d) >= 0x437F0000UL) {        /* d >= 255.0f */
         return 255u;
-    }
-    if (!(d > 0.0f)) {
-        return 0u;
     }
     return (uint8_t)d;
 }

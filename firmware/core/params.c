@@ -20,14 +20,14 @@ uint8_t params_check(const proto_params_t *p, uint8_t *field)
         float v, lo, hi;
         if (i < PROTO_PARAM_LOOP_HZ_INDEX) { /* the 16 f32 fields come first */
             const uint8_t *q = b + 4u * i;
-            const uint32_t u = (uint32_t)q[0] | (uint32_t)q[1] << 8 | (uint32_t)q[2] << 16 |
-                               (uint32_t)q[3] << 24;
-            memcpy(&v, &u, sizeof v);
-            /* v - v is 0 for every finite v and NaN for NaN and +-inf. */
-            if (!(v - v == 0.0f)) {
+            /* IEEE-754 binary32: exponent all ones (NaN, +-inf) is an integer test on two bytes. */
+            if ((q[3] & 0x7Fu) == 0x7Fu && (q[2] & 0x80u)) {
                 *field = i;
                 return PROTO_PARAM_STATUS_NOT_FINITE;
             }
+            const uint32_t u = (uint32_t)q[0] | (uint32_t)q[1] << 8 | (uint32_t)q[2] << 16 |
+                               (uint32_t)q[3] << 24;
+            memcpy(&v, &u, sizeof v);
         } else {
             const uint8_t *q = b + 64u + 2u * (i - PROTO_PARAM_LOOP_HZ_INDEX);
             v = (float)(uint16_t)(q[0] | (uint16_t)q[1] << 8);

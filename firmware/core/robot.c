@@ -70,7 +70,6 @@ static void derive(robot_t *r)
 {
     kf_tune(&r->kf, r->params.kf_q_angle, r->params.kf_q_bias, r->params.kf_r);
     r->duty_per_n = 255.0f / r->params.u_max;
-    r->param_hash = params_hash(&r->params);
     derive_lqr(r);
 }
 
@@ -117,6 +116,8 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     link_init(&r->link, io->tx, io->ctx);
     ctrl_init(&r->ctrl, on_mode, r);
     r->param_source = params_image_load(eeprom_image, &r->params);
+    r->param_hash = params_hash(&r->params);
+    r->param_stage = 0;
     r->reset_cause = reset_cause;
     r->pending_payload = NULL;
     r->saving = 0;
@@ -267,27 +268,44 @@ static uint8_t handle_frame(robot_t *r, const proto_frame_t *f, robot_out_t *out
 
 static void apply_pending(robot_t *r, robot_out_t *out)
 {
+    /* The follow-up of the set applied one or two iterations ago (see robot_t.param_stage). */
+    /*
+     * One frame per iteration, so the TX buffer drains in the idle time
+     * instead of by interrupt during the next iteration's work.
+     */
+    if (r->param_stage == 4u) {
+        r->param_stage = 0; /* RX again from this iteration on */
+    } else if (r->param_stage == 3u) {
+        r->param_stage = 4;
+        event(r, PROTO_EVENT_PARAMS_APPLIED, PROTO_LEVEL_INFO, (int32_t)r->param_hash, 0.0f);
+    } else if (r->param_stage == 2u) {
+        r->param_stage = 3;
+        send_param_ack(r, r->param_request, PROTO_PARAM_STATUS_OK, PROTO_FIELD_NONE);
+    } else if (r->param_stage == 1u) {
+        r->param_hash = params_hash(&r->params); /* ~6500 cycles: an iteration of its own */
+        r->param_stage = 2;
+    }
     if (r->pending_payload == NULL) {
         return;
     }
     proto_param_set_t set;
     proto_unpack_param_set(r->pending_payload, PROTO_PARAM_SET_LEN, &set);
     r->pending_payload = NULL;
-    /* Re-checked against the mode now in force: ARMED may have begun since it was received. */
-    uint8_t field;
-    const uint8_t st = params_validate(&set.params, &r->params, r->ctrl.mode, &field);
-    if (st != PROTO_PARAM_STATUS_OK) {
-        send_param_ack(r, set.request_id, st, field);
-        event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f);
+    /* The bounds were checked on receipt; the mode may have changed since (ARM came first). */
+    if (r->ctrl.mode == PROTO_MODE_ARMED && set.params.loop_hz != r->params.loop_hz) {
+        send_param_ack(r, set.request_id, PROTO_PARAM_STATUS_REFUSED_MODE,
+                       PROTO_PARAM_LOOP_HZ_INDEX);
+        event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, PROTO_PARAM_LOOP_HZ_INDEX,
+              0.0f);
         return;
     }
     if (set.params.loop_hz != r->params.loop_hz) {
         out->new_loop_hz = set.params.loop_hz;
     }
-    r->params = set.params;
+    r->params = set.params; /* from here on this iteration runs on the new set */
     derive(r);
-    send_param_ack(r, set.request_id, PROTO_PARAM_STATUS_OK, PROTO_FIELD_NONE);
-    event(r, PROTO_EVENT_PARAMS_APPLIED, PROTO_LEVEL_INFO, (int32_t)r->param_hash, 0.0f);
+    r->param_request = set.request_id;
+    r->param_stage = 1;
 }
 
 void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
@@ -339,8 +357,9 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     }
 
     ROBOT_PROBE(2);
-    /* 4. what the station sent: at most ROBOT_RX_BUDGET bytes, one PARAM_SET */
-    for (uint8_t n = 0; n < ROBOT_RX_BUDGET; n++) {
+    /* 4. what the station sent: at most ROBOT_RX_BUDGET bytes, one PARAM_SET, none while the
+     *    last PARAM_SET's follow-up runs */
+    for (uint8_t n = 0; n < ROBOT_RX_BUDGET && r->param_stage == 0u; n++) {
         uint8_t b;
         proto_frame_t f;
         if (!r->rx(r->link.ctx, &b)) {

@@ -6,7 +6,8 @@
  * (motor duty and direction, timer rate, EEPROM save, reboot). Everything in
  * between lives here, so the host tests drive exactly the code the robot
  * runs:
- *   1. apply a pending PARAM_SET (atomically, start of the iteration), ack it
+ *   1. apply a pending PARAM_SET (atomically, start of the iteration); its
+ *      hash, PARAM_ACK and PARAMS_APPLIED follow in the next three iterations
  *   2. the sample: accelerometer angle, gyro rate, Kalman predict + correct
  *   3. interlocks: IMU, loop timing, calibration, tilt
  *   4. received frames: COMMAND, PARAM_SET, PARAM_GET
@@ -34,7 +35,9 @@
 /* Sensor scales fixed by the hardware contract (ACCEL_CONFIG 0, GYRO_CONFIG 0). */
 #define ROBOT_GYRO_LSB_PER_DPS 131.0f
 /* Bytes of received data handled per iteration at most (bounds the loop's work). */
-#define ROBOT_RX_BUDGET 128u
+/* Bytes of received data decoded per iteration at most: protocol/c's decoder costs ~230 AVR
+ * cycles a byte, so this bounds it to ~350 us (a PARAM_SET frame arrives over 4 iterations). */
+#define ROBOT_RX_BUDGET 24u
 
 /* What the IMU read of this iteration gave. */
 enum robot_imu_status {
@@ -81,6 +84,13 @@ typedef struct {
      * until it has been applied (the RX loop stops at it). NULL: none.
      */
     const uint8_t *pending_payload;
+    /*
+     * After a PARAM_SET is applied its follow-up is spread over the next
+     * iterations, each well inside the period: 1 = compute the new hash,
+     * 2 = send PARAM_ACK, 3 = send PARAMS_APPLIED, 4 = done. RX pauses meanwhile.
+     */
+    uint8_t param_stage;
+    uint16_t param_request;
     uint8_t saving;
     uint8_t param_source, reset_cause;
     uint8_t imu_fault_latched;

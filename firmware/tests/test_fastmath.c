@@ -59,5 +59,16 @@ int main(void)
     CHECK_NEAR(fm_atan2_deg(-32768, -32768), -135.0, 6e-3);
     /* Leaning backward by 10 deg: ax = +g sin(10), az = g cos(10) -> +10 deg. */
     CHECK_NEAR(fm_atan2_deg(2845, 16135), 10.0, 6e-3);
+    /* fm_abs_gt against the float comparison over signs, magnitudes and limits. */
+    const float vals[] = {0.0f, -0.0f, 1e-30f, 44.999f, 45.0f, 45.001f, -45.001f, -44.0f, 1e30f,
+                          -1e30f, INFINITY, -INFINITY};
+    const float limits[] = {0.0f, 10.0f, 45.0f, 80.0f};
+    for (unsigned i = 0; i < sizeof vals / sizeof vals[0]; i++) {
+        for (unsigned j = 0; j < sizeof limits / sizeof limits[0]; j++) {
+            CHECK_EQ_INT(fm_abs_gt(vals[i], limits[j]), fabsf(vals[i]) > limits[j]);
+        }
+    }
+    CHECK_EQ_INT(fm_abs_gt(NAN, 45.0f), 1); /* a NaN angle trips the interlock */
+    CHECK_EQ_INT(fm_abs_gt(-NAN, 45.0f), 1);
     return check_exit("test_fastmath");
 }

@@ -25,6 +25,12 @@ static void test_saturation_and_duty(void)
     CHECK_NEAR(lqr_saturate(-12.0f, 10.0f), -10.0, 0.0);
     CHECK_NEAR(lqr_saturate(3.5f, 10.0f), 3.5, 0.0);
     CHECK_NEAR(lqr_saturate(NAN, 10.0f), 0.0, 0.0);
+    CHECK_NEAR(lqr_saturate(-NAN, 10.0f), 0.0, 0.0);
+    CHECK_NEAR(lqr_saturate(INFINITY, 10.0f), 10.0, 0.0);
+    CHECK_NEAR(lqr_saturate(-INFINITY, 10.0f), -10.0, 0.0);
+    CHECK_NEAR(lqr_saturate(10.0f, 10.0f), 10.0, 0.0);
+    CHECK_NEAR(lqr_saturate(-9.999f, 10.0f), -9.999, 1e-6);
+    CHECK_NEAR(lqr_saturate(-0.0f, 10.0f), 0.0, 0.0);
     uint8_t fwd = 9;
     CHECK_EQ_INT(lqr_duty(10.0f, 25.5f, &fwd), 255);
     CHECK_EQ_INT(fwd, 1);
@@ -34,6 +40,16 @@ static void test_saturation_and_duty(void)
     CHECK_EQ_INT(lqr_duty(0.0f, 25.5f, &fwd), 0);
     CHECK_EQ_INT(fwd, 0);
     CHECK_EQ_INT(lqr_duty(0.01f, 25.5f, &fwd), 0);
+    CHECK_EQ_INT(lqr_duty(-0.0f, 25.5f, &fwd), 0);
+    CHECK_EQ_INT(fwd, 0);
+    CHECK_EQ_INT(lqr_duty(9.99f, 25.5f, &fwd), 255); /* 255.2 rounds to 255 */
+    CHECK_EQ_INT(lqr_duty(-9.97f, 25.5f, &fwd), 254); /* 254.2 */
+    /* Every duty over a fine sweep equals round(|u| / u_max * 255). */
+    for (int i = -2000; i <= 2000; i++) {
+        const float u = (float)i * 0.005f;
+        CHECK_EQ_INT(lqr_duty(u, 25.5f, &fwd), (int)floor(fabs((double)u) * 25.5 + 0.5));
+        CHECK_EQ_INT(fwd, i > 0);
+    }
 }
 
 static void test_cost_rate(void)

@@ -35,6 +35,7 @@ typedef struct {
     uint16_t station_seq;
     int32_t last_seq;
     int seq_gaps;
+    uint16_t seen_new_loop_hz; /* last non-zero out.new_loop_hz */
 } harness_t;
 
 static uint8_t fake_rx(void *ctx, uint8_t *b)
@@ -184,10 +185,45 @@ static robot_in_t sample(float angle_deg, float rate_dps)
     return in;
 }
 
+static void step_keep(harness_t *h, const robot_in_t *in)
+{
+    robot_step(&h->r, in, &h->out);
+    if (h->out.new_loop_hz) {
+        h->seen_new_loop_hz = h->out.new_loop_hz;
+    }
+}
+
 static void step(harness_t *h, const robot_in_t *in)
 {
     h->n_msgs = 0;
-    robot_step(&h->r, in, &h->out);
+    step_keep(h, in);
+}
+
+/*
+ * Step until everything queued has been received and answered (RX takes
+ * ROBOT_RX_BUDGET bytes per iteration; a PARAM_SET's ack follows two
+ * iterations after it is applied), keeping the messages of all those steps.
+ */
+static int deliver(harness_t *h, const robot_in_t *in)
+{
+    h->n_msgs = 0;
+    int n = 0;
+    do {
+        step_keep(h, in);
+        n++;
+    } while ((h->rx_tail != h->rx_head || h->r.pending_payload != NULL || h->r.param_stage != 0) &&
+             n < 40);
+    CHECK(n < 40);
+    return n;
+}
+
+/* Step until a received PARAM_SET waits for the next iteration. */
+static void step_until_pending(harness_t *h, const robot_in_t *in)
+{
+    for (int n = 0; n < 20 && h->r.pending_payload == NULL; n++) {
+        step(h, in);
+    }
+    CHECK(h->r.pending_payload != NULL);
 }
 
 static void boot(harness_t *h, const uint8_t *img, uint8_t reset_cause, uint8_t imu)
@@ -515,12 +551,23 @@ static void test_param_set_applied_next_iteration(void)
     p.k_phidot = 6.2051f;
     p.r = 1.0f;
     send_param_set(&h, 77, &p);
-    step(&h, &in);
-    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0); /* not yet */
+    step_until_pending(&h, &in); /* the whole frame is in: validated, waiting */
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
     CHECK_NEAR(h.r.params.k_phi, 29.6942, 1e-4);
     const float u_before = h.r.u;
-    step(&h, &in);
+    step(&h, &in); /* applied at the start of this iteration, all at once */
+    CHECK_NEAR(h.r.params.k_phi, 46.5885, 1e-4);
+    CHECK_NEAR(h.r.params.r, 1.0, 0.0);
+    /* The new gain is what this iteration used: u scales with k_phi (same state). */
+    CHECK(fabsf(h.r.u) > fabsf(u_before) * 1.3f);
+    CHECK_EQ_INT(h.out.new_loop_hz, 0);
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
+    step(&h, &in); /* the new hash */
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
+    step(&h, &in); /* the answer */
     const proto_param_ack_t a = param_ack(&h);
+    CHECK(!has_event(&h, PROTO_EVENT_PARAMS_APPLIED, (int32_t)a.param_hash));
+    step(&h, &in); /* and the event, one frame per iteration */
     CHECK_EQ_INT(a.request_id, 77);
     CHECK_EQ_INT(a.status, PROTO_PARAM_STATUS_OK);
     CHECK_EQ_INT(a.field, PROTO_FIELD_NONE);
@@ -528,9 +575,7 @@ static void test_param_set_applied_next_iteration(void)
     CHECK_EQ_INT(a.param_hash, proto_params_hash(&p));
     CHECK(a.param_hash != old_hash);
     CHECK(has_event(&h, PROTO_EVENT_PARAMS_APPLIED, (int32_t)a.param_hash));
-    /* The new gain is what this iteration used: u scales with k_phi (same state). */
-    CHECK(fabsf(h.r.u) > fabsf(u_before) * 1.3f);
-    CHECK_EQ_INT(h.out.new_loop_hz, 0);
+    CHECK_EQ_INT(h.r.param_hash, a.param_hash);
 }
 
 static void test_param_set_rejections_change_nothing(void)
@@ -557,7 +602,7 @@ static void test_param_set_rejections_change_nothing(void)
         float *fields = &p.k_x; /* the 16 floats are consecutive members */
         fields[cases[i].field] = cases[i].value;
         send_param_set(&h, (uint16_t)(100 + i), &p);
-        step(&h, &in);
+        deliver(&h, &in); /* a rejection is answered in the iteration that completes the frame */
         const proto_param_ack_t a = param_ack(&h);
         CHECK_EQ_INT(a.request_id, 100 + i);
         CHECK_EQ_INT(a.status, cases[i].status);
@@ -572,7 +617,7 @@ static void test_param_set_rejections_change_nothing(void)
     proto_params_t p = cur;
     p.enc_cpr = 0;
     send_param_set(&h, 200, &p);
-    step(&h, &in);
+    deliver(&h, &in);
     CHECK_EQ_INT(param_ack(&h).status, PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
     CHECK_EQ_INT(param_ack(&h).field, PROTO_PARAM_ENC_CPR_INDEX);
 
@@ -581,15 +626,14 @@ static void test_param_set_rejections_change_nothing(void)
     p.loop_hz = 250;
     send_command(&h, 201, PROTO_CMD_ARM);
     send_param_set(&h, 202, &p);
-    step(&h, &in);
+    deliver(&h, &in);
     CHECK_EQ_INT(param_ack(&h).status, PROTO_PARAM_STATUS_REFUSED_MODE);
     CHECK_EQ_INT(param_ack(&h).field, PROTO_PARAM_LOOP_HZ_INDEX);
     send_command(&h, 203, PROTO_CMD_DISARM);
     send_param_set(&h, 204, &p);
-    step(&h, &in);
-    step(&h, &in);
+    deliver(&h, &in);
     CHECK_EQ_INT(param_ack(&h).status, PROTO_PARAM_STATUS_OK);
-    CHECK_EQ_INT(h.out.new_loop_hz, 250);
+    CHECK_EQ_INT(h.seen_new_loop_hz, 250);
     CHECK_EQ_INT(h.r.params.loop_hz, 250);
 }
 
@@ -604,9 +648,9 @@ static void test_param_get_and_set_in_same_burst(void)
     proto_param_get_t g = {2};
     uint8_t gp[PROTO_PARAM_GET_LEN];
     station_send(&h, PROTO_MSG_PARAM_GET, gp, proto_pack_param_get(&g, gp));
-    step(&h, &in); /* the set is pending; the GET waits in RX */
+    step_until_pending(&h, &in); /* the set is pending; the GET waits in RX */
     CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
-    step(&h, &in); /* set applied + acked, then the GET answered with the new values */
+    deliver(&h, &in); /* set applied + acked, then the GET answered with the new values */
     CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 2);
     proto_param_ack_t a1, a2;
     const msg_t *m1 = find(&h, PROTO_MSG_PARAM_ACK, 0), *m2 = find(&h, PROTO_MSG_PARAM_ACK, 1);
@@ -659,8 +703,7 @@ static void test_commands_save_reboot_reset_j(void)
     proto_params_t p = h.r.params;
     p.k_phi = 34.847f;
     send_param_set(&h, 7, &p);
-    step(&h, &in);
-    step(&h, &in);
+    deliver(&h, &in);
     send_command(&h, 8, PROTO_CMD_SAVE_PARAMS);
     step(&h, &in);
     CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
@@ -793,7 +836,7 @@ static void test_golden_station_frames(void)
     CHECK_EQ_INT(proto_unpack_param_ack((const uint8_t *)g->payload, g->payload_len, &golden), 0);
     CHECK_EQ_INT(p.param_hash, golden.param_hash);
     push_raw(&h, vector("param_set_max")); /* in bounds, but loop_hz 1000 while ARMED */
-    step(&h, &in); /* a rejection is answered at once */
+    deliver(&h, &in); /* a rejection is answered at once */
     p = param_ack(&h);
     CHECK_EQ_INT(p.request_id, 65535);
     CHECK_EQ_INT(p.status, PROTO_PARAM_STATUS_REFUSED_MODE);
@@ -805,7 +848,7 @@ static void test_golden_station_frames(void)
     CHECK_EQ_INT(a.command, PROTO_CMD_PING);
     CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_OK);
     push_raw(&h, vector("param_set_min")); /* in bounds, loop_hz 100: refused while ARMED */
-    step(&h, &in);
+    deliver(&h, &in);
     p = param_ack(&h);
     CHECK_EQ_INT(p.request_id, 2);
     CHECK_EQ_INT(p.status, PROTO_PARAM_STATUS_REFUSED_MODE);
@@ -813,12 +856,12 @@ static void test_golden_station_frames(void)
     send_command(&h, 9, PROTO_CMD_DISARM);
     step(&h, &in);
     push_raw(&h, vector("param_set_min"));
-    step(&h, &in);
+    step_until_pending(&h, &in);
     CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
-    step(&h, &in);
+    deliver(&h, &in);
     p = param_ack(&h);
     CHECK_EQ_INT(p.status, PROTO_PARAM_STATUS_OK);
-    CHECK_EQ_INT(h.out.new_loop_hz, 100);
+    CHECK_EQ_INT(h.seen_new_loop_hz, 100);
     CHECK_NEAR(h.r.params.k_phi, 0.0, 0.0);
     CHECK_EQ_INT(proto_vector_check(0), 0); /* (and the header's own check stays used) */
 }

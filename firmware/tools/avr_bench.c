@@ -129,6 +129,27 @@ int main(void)
     TIME("proto_crc16(62 B)", crc = proto_crc16(wire, 62));
     sink = crc;
 
+    proto_params_t pp;
+    proto_params_defaults(&pp);
+    volatile uint32_t hh;
+    TIME("params_hash", hh = params_hash(&pp));
+    (void)hh;
+    uint8_t fld;
+    TIME("params_validate", sink = params_validate(&pp, &pp, PROTO_MODE_ARMED, &fld));
+    uint8_t setp[PROTO_PARAM_SET_LEN];
+    proto_param_set_t ps;
+    ps.request_id = 5;
+    ps.params = pp;
+    proto_pack_param_set(&ps, setp);
+    TIME("proto_unpack_param_set", proto_unpack_param_set(setp, sizeof setp, &ps));
+    {
+        uint8_t w[PROTO_WIRE_MAX(PROTO_PARAM_SET_LEN)];
+        const size_t n = proto_frame_encode(PROTO_MSG_PARAM_SET, 1, setp, sizeof setp, w, sizeof w);
+        proto_decoder_t d;
+        proto_decoder_init(&d);
+        proto_frame_t f;
+        TIME("decode PARAM_SET frame (78 B)", for (size_t i = 0; i < n; i++) proto_decoder_feed(&d, w[i], &f));
+    }
     link_t l;
     link_init(&l, sink_tx, NULL);
     TIME("link_send_telemetry", link_send_telemetry(&l, &t));

@@ -20,38 +20,35 @@ static const int8_t qdec[16] = {
     0, +1, -1, 0,  /* prev 11: ->01 fwd, ->10 back */
 };
 
-static volatile int32_t enc_left, enc_right;
+/*
+ * The interrupts only add to 16-bit counts (an edge costs ~half the cycles
+ * of a 32-bit add with its register saves); hal_enc_read folds them into the
+ * 32-bit totals every loop iteration, long before 32767 edges can pile up.
+ */
+static volatile int16_t edges_left, edges_right;
 static uint8_t state_left, state_right;
+static int32_t total_left, total_right;
 
-static uint8_t read_left(void)
-{
-    const uint8_t d = PIND;
-    return (uint8_t)(((d >> PD2) & 1u) << 1 | ((d >> PD4) & 1u));
-}
-
-static uint8_t read_right(void)
-{
-    return (uint8_t)(((PIND >> PD3) & 1u) << 1 | ((PINC >> PC0) & 1u));
-}
-
-static void update_right(void)
-{
-    const uint8_t s = read_right();
-    enc_right += qdec[(uint8_t)(state_right << 2 | s)];
-    state_right = s;
-}
+#define LEFT_STATE(d) ((uint8_t)((((d) >> PD2) & 1u) << 1 | (((d) >> PD4) & 1u)))
+#define RIGHT_STATE(d, c) ((uint8_t)((((d) >> PD3) & 1u) << 1 | (((c) >> PC0) & 1u)))
 
 ISR(PCINT2_vect)
 {
-    const uint8_t s = read_left();
-    enc_left += qdec[(uint8_t)(state_left << 2 | s)];
-    state_left = s;
-    update_right();
+    const uint8_t d = PIND;
+    const uint8_t c = PINC;
+    const uint8_t l = LEFT_STATE(d);
+    const uint8_t r = RIGHT_STATE(d, c);
+    edges_left += qdec[(uint8_t)(state_left << 2 | l)];
+    edges_right += qdec[(uint8_t)(state_right << 2 | r)];
+    state_left = l;
+    state_right = r;
 }
 
 ISR(PCINT1_vect)
 {
-    update_right();
+    const uint8_t r = RIGHT_STATE(PIND, PINC);
+    edges_right += qdec[(uint8_t)(state_right << 2 | r)];
+    state_right = r;
 }
 
 void hal_enc_init(void)
@@ -60,8 +57,8 @@ void hal_enc_init(void)
     DDRC &= (uint8_t)~_BV(PC0);
     PORTD |= _BV(PD2) | _BV(PD3) | _BV(PD4); /* pull-ups for open-collector encoders */
     PORTC |= _BV(PC0);
-    state_left = read_left();
-    state_right = read_right();
+    state_left = LEFT_STATE(PIND);
+    state_right = RIGHT_STATE(PIND, PINC);
     PCMSK2 = _BV(PCINT18) | _BV(PCINT19) | _BV(PCINT20);
     PCMSK1 = _BV(PCINT8);
     PCIFR = _BV(PCIF1) | _BV(PCIF2);
@@ -72,7 +69,12 @@ void hal_enc_read(int32_t *left, int32_t *right)
 {
     const uint8_t sreg = SREG;
     cli();
-    *left = enc_left;
-    *right = enc_right;
+    const int16_t l = edges_left, r = edges_right;
+    edges_left = 0;
+    edges_right = 0;
     SREG = sreg;
+    total_left += l;
+    total_right += r;
+    *left = total_left;
+    *right = total_right;
 }

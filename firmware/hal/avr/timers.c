@@ -38,8 +38,17 @@ uint32_t hal_time_us(void)
         ovf++;
     }
     SREG = sreg;
-    /* counts = ovf * 65536 + t, at 0.5 us: us = ovf * 32768 + t / 2 (mod 2^32) */
-    return (ovf << 15) | (t >> 1);
+    /*
+     * counts = ovf * 65536 + t at 0.5 us: us = ovf * 32768 + t / 2 (mod 2^32),
+     * i.e. (ovf:t) >> 1 with ovf's bit 16 on top. Written with byte moves and
+     * one 32-bit shift: avr-gcc -Os would loop 15 times for ovf << 15.
+     */
+    const uint32_t counts = (uint32_t)(uint16_t)ovf << 16 | t;
+    uint32_t us = counts >> 1;
+    if (ovf & 0x10000UL) {
+        us |= 0x80000000UL;
+    }
+    return us;
 }
 
 /* The tick: count it and start the next IMU burst read so it overlaps the loop's work. */
