@@ -42,6 +42,7 @@ __all__ = [
     "FileState",
     "QuickSummary",
     "chunk_messages",
+    "decompress_chunk",
     "file_state",
     "read_attachment",
     "read_chunk",
@@ -309,7 +310,8 @@ _MESSAGE_HEAD: Final = struct.Struct("<HIQQ")
 """A Message record's fixed part: channel id, sequence, log time, publish time."""
 
 
-def _decompress(chunk: Chunk) -> bytes:
+def decompress_chunk(chunk: Chunk) -> bytes:
+    """The chunk's records, decompressed and CRC-checked (``ValueError`` otherwise)."""
     if chunk.compression == "zstd":
         data: bytes = zstandard.ZstdDecompressor().decompress(
             chunk.data, max_output_size=chunk.uncompressed_size
@@ -361,7 +363,7 @@ def chunk_messages(
         A chunk that does not decompress, fails its CRC, or whose records overrun it.
 
     """
-    data = _decompress(chunk)
+    data = decompress_chunk(chunk)
     head = _RECORD_HEADER
     message_head = _MESSAGE_HEAD
     pos = 0

@@ -37,6 +37,7 @@ from groundstation.record._mcapfile import (
     read_quick_summary,
 )
 from groundstation.record._scan import RecordScan
+from groundstation.record._walk import OverviewFeed, walk
 from groundstation.record.overview import (
     OVERVIEW_NAME,
     Overview,
@@ -212,6 +213,43 @@ class Recording:
         except (msgspec.ValidationError, msgspec.DecodeError) as exc:
             self.notes.append(f"the overview attachment is not of this version ({exc})")
 
+    def _open_by_walk(self, *, unfinished: bool) -> bool:
+        """Unfinished or summary-less files written in chunks: one fast walk (``_walk``).
+
+        Returns False for files the walk cannot index (messages outside chunks, or
+        chunks without message indexes), which then take the general scan.
+        """
+        feed = OverviewFeed()
+        found = walk(self._file, self.size_bytes, on_message=feed)
+        if found.unchunked or found.needs_rewrite:
+            return False
+        if found.header is not None:
+            self.library = found.header.library
+        self._channels = dict(found.channels)
+        for channel_id, channel in found.channels.items():
+            schema = found.schemas.get(channel.schema_id)
+            self._add_topic(channel, schema, found.counts.get(channel_id, 0))
+        self.message_count = found.messages
+        self.start_ns, self.end_ns = found.start_ns, found.end_ns
+        for _index, metadata in found.metadata:
+            self._take_metadata(metadata)
+        for _attachment_index, attachment in found.attachments:
+            self.attachments.append(attachment.name)
+            if attachment.name == OVERVIEW_NAME and self.overview is None:
+                self._take_overview(attachment)
+        self._spans = found.spans
+        if unfinished:
+            self.notes.append(
+                f"unfinished recording (no footer): {self.message_count} messages readable, "
+                f"{found.good_end} of {self.size_bytes} bytes; {found.stop_reason}; "
+                f"run `groundstation salvage {self.path}`"
+            )
+        elif found.stop_reason and not found.data_end_seen:
+            self.notes.append(f"reading stopped early: {found.stop_reason}")
+        if self.overview is None and feed.fed:
+            self.overview = feed.builder.build(rebuilt=True)
+        return True
+
     def _open_by_scan(self, *, unfinished: bool) -> None:  # noqa: PLR0912  (one per record kind)
         """Read every record: counts, times, metadata and the overview in one pass."""
         self._file.seek(0)
@@ -336,7 +374,7 @@ class Recording:
 
         """
         wanted = None if topics is None else set(topics)
-        if self._summary_ok:
+        if self._summary_ok or self._spans is not None:
             try:
                 spans = self._chunk_spans()
                 if spans:
@@ -528,7 +566,9 @@ def open_recording(path: str | os.PathLike[str]) -> Recording:
         if state.kind == "complete" and recording._open_complete():
             recording._summary_ok = True
         else:
-            recording._open_by_scan(unfinished=state.kind == "unfinished")
+            unfinished = state.kind == "unfinished"
+            if not recording._open_by_walk(unfinished=unfinished):
+                recording._open_by_scan(unfinished=unfinished)
         recording._describe()
     except BaseException:
         recording.close()

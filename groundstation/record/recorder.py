@@ -823,6 +823,8 @@ class Recorder:
         try:
             self._overview.sequence(self._seq_lost, self._seq_resyncs)
             overview = self._overview.build()
+            # The last chunk first: the overview and metadata follow every message.
+            _flush(self._writer)
             now = time.time_ns()
             self._writer.add_attachment(
                 create_time=now,

@@ -12,22 +12,41 @@ from __future__ import annotations
 
 import logging
 import os
+import struct
 import threading
 import time
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Final
+from typing import IO, Any, Final
 
 import msgspec
-from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    MessageIndex,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.writer import CompressionType, IndexType, Writer
 
 from groundstation import __version__ as STATION_VERSION
 from groundstation.errors import RecordError
-from groundstation.record._mcapfile import file_state
+from groundstation.record._mcapfile import MAGIC, file_state
 from groundstation.record._scan import RecordScan
+from groundstation.record._walk import OverviewFeed, WalkResult, walk
 from groundstation.record.overview import OVERVIEW_MEDIA_TYPE, OVERVIEW_NAME, OverviewBuilder
 from groundstation.record.recorder import CHUNK_SIZE_BYTES, PART_SUFFIX
 
@@ -187,13 +206,183 @@ def salvage(
             stop_reason="empty file: nothing was recorded",
             source_removed=remove_part and source.name.endswith(PART_SUFFIX),
         )
-    report = _rewrite(source, target, state.size)
+    report = _append_summary(source, target, state.size) or _rewrite(source, target, state.size)
     removed = False
     if remove_part and source.name.endswith(PART_SUFFIX):
         source.unlink()
         removed = True
     _log.info("%s", report.line())
     return SalvageReport(**{**report.__dict__, "source_removed": removed})
+
+
+def _end(builder: RecordBuilder) -> bytes:
+    data: bytes = builder.end()  # type: ignore[no-untyped-call]  # mcap 1.6 leaves it unannotated
+    return data
+
+
+def _append_summary(source: Path, target: Path, size: int) -> SalvageReport | None:
+    """Salvage by copying the intact data section verbatim and appending a new summary.
+
+    The chunks are neither decompressed into messages for a new Writer nor
+    compressed again, so this runs at the speed of the walk (10x the
+    rewrite). Returns None for files it cannot handle (messages outside
+    chunks), which then go through ``_rewrite``.
+    """
+    feed = OverviewFeed()
+    with source.open("rb") as f_in:
+        found = walk(f_in, size, on_message=feed)
+        if found.unchunked or found.needs_rewrite or found.header is None:
+            return None
+        tmp = target.with_name(target.name + ".salvage-tmp")
+        with tmp.open("wb") as f_out:
+            f_in.seek(0)
+            remaining = found.good_end
+            while remaining:
+                block = f_in.read(min(remaining, 1 << 20))
+                f_out.write(block)
+                remaining -= len(block)
+            _write_summary(f_out, found, feed, source, size)
+            f_out.flush()
+            os.fsync(f_out.fileno())
+    os.replace(tmp, target)
+    topics: dict[str, int] = {}
+    for channel_id, n in found.counts.items():
+        channel = found.channels.get(channel_id)
+        if channel is not None:
+            topics[channel.topic] = topics.get(channel.topic, 0) + n
+    return SalvageReport(
+        source=source,
+        output=target,
+        was_complete=False,
+        messages=found.messages,
+        topics=topics,
+        start_ns=found.start_ns,
+        end_ns=found.end_ns,
+        bytes_read=found.good_end,
+        bytes_total=size,
+        stop_reason=None if found.data_end_seen else found.stop_reason,
+    )
+
+
+def _write_summary(  # noqa: PLR0915  (the summary's records in file order, top to bottom)
+    out: IO[bytes], found: WalkResult, feed: OverviewFeed, source: Path, size: int
+) -> None:
+    """Append metadata, the rebuilt overview, DataEnd, the summary, footer and magic."""
+    builder = RecordBuilder()
+    offset = found.good_end
+    metadata_indexes = [index for index, _ in found.metadata]
+    attachment_indexes = [index for index, a in found.attachments if a.name != OVERVIEW_NAME]
+
+    def emit() -> int:
+        nonlocal offset
+        data = _end(builder)
+        out.write(data)
+        start = offset
+        offset += len(data)
+        return start
+
+    if found.reindex is not None:
+        chunk_index, entries = found.reindex
+        start = offset
+        for channel_id, records in entries.items():
+            chunk_index.message_index_offsets[channel_id] = offset + builder.count
+            MessageIndex(channel_id=channel_id, records=records).write(builder)
+        chunk_index.message_index_length = builder.count
+        emit()
+        assert offset - start == chunk_index.message_index_length
+    if found.messages:
+        overview = msgspec.json.encode(feed.builder.build(rebuilt=True))
+        now = time.time_ns()
+        end_ns = found.end_ns
+        Attachment(
+            create_time=now,
+            log_time=end_ns,
+            name=OVERVIEW_NAME,
+            media_type=OVERVIEW_MEDIA_TYPE,
+            data=overview,
+        ).write(builder)
+        length = builder.count
+        start = emit()
+        attachment_indexes.append(
+            AttachmentIndex(
+                offset=start,
+                length=length,
+                log_time=end_ns,
+                create_time=now,
+                data_size=len(overview),
+                name=OVERVIEW_NAME,
+                media_type=OVERVIEW_MEDIA_TYPE,
+            )
+        )
+    library = found.header.library if found.header is not None else ""
+    Metadata(
+        "salvage",
+        {
+            "source": source.name,
+            "source_library": library,
+            "messages": str(found.messages),
+            "bytes_read": str(found.good_end),
+            "bytes_total": str(size),
+            "stop_reason": found.stop_reason or "",
+            "salvaged_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        },
+    ).write(builder)
+    length = builder.count
+    metadata_indexes.append(MetadataIndex(offset=emit(), length=length, name="salvage"))
+    DataEnd(0).write(builder)
+    emit()
+
+    summary_start = offset
+    groups: list[SummaryOffset] = []
+
+    def group(opcode: Opcode, records: list[Any]) -> None:
+        start = builder.count
+        for record in records:
+            record.write(builder)
+        groups.append(
+            SummaryOffset(
+                group_opcode=opcode,
+                group_start=summary_start + start,
+                group_length=builder.count - start,
+            )
+        )
+
+    group(Opcode.SCHEMA, list(found.schemas.values()))
+    group(Opcode.CHANNEL, list(found.channels.values()))
+    group(
+        Opcode.STATISTICS,
+        [
+            Statistics(
+                message_count=found.messages,
+                schema_count=len(found.schemas),
+                channel_count=len(found.channels),
+                attachment_count=len(attachment_indexes),
+                metadata_count=len(metadata_indexes),
+                chunk_count=len(found.chunk_indexes),
+                message_start_time=found.start_ns,
+                message_end_time=found.end_ns,
+                channel_message_counts=dict(found.counts),
+            )
+        ],
+    )
+    group(Opcode.CHUNK_INDEX, found.chunk_indexes)
+    group(Opcode.ATTACHMENT_INDEX, attachment_indexes)
+    group(Opcode.METADATA_INDEX, metadata_indexes)
+    summary_offset_start = summary_start + builder.count
+    for summary_offset in groups:
+        summary_offset.write(builder)
+    summary = _end(builder)
+    # The footer's CRC covers the summary and the footer's own first fields (MCAP spec).
+    crc = zlib.crc32(summary)
+    crc = zlib.crc32(
+        struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start), crc
+    )
+    out.write(summary)
+    Footer(
+        summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc
+    ).write(builder)
+    out.write(_end(builder))
+    out.write(MAGIC)
 
 
 def _rewrite(  # noqa: PLR0912, PLR0915  (one branch per record kind, read top to bottom)

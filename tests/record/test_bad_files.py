@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.writer import Writer
@@ -253,3 +254,41 @@ def test_salvage_cli_reports_recovery(good: Path, tmp_path: Path) -> None:
     again = run_cli("salvage", str(tmp_path / "crash.mcap"))
     assert again.returncode == 0
     assert "already complete" in again.stdout
+
+
+def test_fast_salvage_keeps_what_the_slow_rewrite_keeps(good: Path, tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+
+    from groundstation.record.salvage import _rewrite
+
+    data = good.read_bytes()
+    part = tmp_path / "cut.mcap.part"
+    part.write_bytes(data[: int(len(data) * 0.8)])
+    slow = _rewrite(part, tmp_path / "slow.mcap", part.stat().st_size)
+    fast = salvage(part, remove_part=False)
+    assert fast.output == tmp_path / "cut.mcap"
+    assert fast.topics == slow.topics
+    assert (fast.start_ns, fast.end_ns) == (slow.start_ns, slow.end_ns)
+
+    def content(path: Path) -> tuple[list[tuple[str, int, bytes]], dict[str, dict[str, str]], Any]:
+        with path.open("rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            messages = sorted((c.topic, m.log_time, m.data) for _s, c, m in reader.iter_messages())
+            metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+            attachments = [
+                (a.name, a.log_time, json.loads(a.data)) for a in reader.iter_attachments()
+            ]
+        return messages, metadata, attachments
+
+    fast_messages, fast_meta, fast_att = content(fast.output)
+    slow_messages, slow_meta, slow_att = content(tmp_path / "slow.mcap")
+    assert fast_messages == slow_messages
+    assert fast_meta["session"] == slow_meta["session"]
+    assert fast_meta["salvage"]["messages"] == str(fast.messages)
+    assert [a[0] for a in fast_att] == ["overview.json"]
+    assert fast_att[0][1] == fast.end_ns
+    assert fast_att[0][2]["summary"] == slow_att[0][2]["summary"]
+    assert fast_att[0][2]["telemetry"] == slow_att[0][2]["telemetry"]
+    node = verify_with_node(fast.output)
+    assert node["errors"] == []
+    assert node["messages"] == fast.messages
