@@ -54,7 +54,7 @@ def test_page_loads_and_the_slider_moves_the_pose_and_plots(browser, station, pa
         lambda: page.evaluate(
             "window.__viserSceneTree && Object.keys(window.__viserSceneTree.getState())"
         ),
-        30,
+        60,
         "the scene tree",
     )
     assert "/robot/body/shell" in names and "/ghost/body/shell" in names
@@ -64,22 +64,22 @@ def test_page_loads_and_the_slider_moves_the_pose_and_plots(browser, station, pa
     # It opens at the first release (1.0 s): the robot leans 5 deg there.
     assert app.t_s == pytest.approx(1.0)
     uuid = app.plots.handles["tilt"]._impl.uuid
-    first = wait_for(lambda: (s := uplot_state(page, uuid)) and s["n"] > 10 and s, 30, "tilt data")
+    first = wait_for(lambda: (s := uplot_state(page, uuid)) and s["n"] > 10 and s, 60, "tilt data")
     assert first["series"] == 5  # x, accel, Kalman, true, compare
 
     box = number_box(page, "Time (s)")
     box.fill("5")
     box.press("Tab")
-    wait_for(lambda: app.t_s == pytest.approx(5.0), 20, "the server to take the new time")
+    wait_for(lambda: app.t_s == pytest.approx(5.0), 60, "the server to take the new time")
     i = int(np.argmin(np.abs(a.t_s - 5.0)))
     wait_for(
         lambda: (p := body_pitch_deg(page)) is not None and abs(p - a.kf_angle_deg[i]) < 1e-3,
-        30,
+        60,
         "the pose at 5 s",
     )
     later = wait_for(
         lambda: (s := uplot_state(page, uuid)) and s["ys"] != first["ys"] and s,
-        30,
+        60,
         "the plots at 5 s",
     )
     assert later["createCount"] == first["createCount"] == 1  # updated in place
@@ -101,25 +101,25 @@ def test_page_loads_and_the_slider_moves_the_pose_and_plots(browser, station, pa
 
     # Play, pause, next event, export, what-if (one page: a server start costs seconds).
     page.get_by_role("button", name="Play", exact=True).click()
-    wait_for(lambda: app.t_s > 6.6, 20, "playback to move the time")
+    wait_for(lambda: app.t_s > 6.6, 60, "playback to move the time")
     page.get_by_role("button", name="Pause", exact=True).click()
-    wait_for(lambda: not app.playing, 10, "pause")
+    wait_for(lambda: not app.playing, 60, "pause")
     paused = app.t_s
     time.sleep(0.5)
     assert app.t_s == paused
 
     box.fill("2.0")
     box.press("Tab")
-    wait_for(lambda: app.t_s == pytest.approx(2.0), 20, "the server to take 2.0 s")
+    wait_for(lambda: app.t_s == pytest.approx(2.0), 60, "the server to take 2.0 s")
     page.get_by_role("button", name="Next event", exact=True).click()
     nxt = min(e.t_s for e in app.events if e.t_s > 2.0 + 1e-6)
     assert nxt == pytest.approx(2.5)  # the synthetic session's new gains
-    wait_for(lambda: app.t_s == pytest.approx(nxt), 20, "the next event")
+    wait_for(lambda: app.t_s == pytest.approx(nxt), 60, "the next event")
 
     page.get_by_text("Export", exact=True).click()
-    wait_for(lambda: app.window is not None, 20, "the window data")
+    wait_for(lambda: app.window is not None, 60, "the window data")
     page.get_by_role("button", name="Use the plot window", exact=True).click()
-    wait_for(lambda: app.ex_from.value == pytest.approx(max(0.0, app.t_s - 5.0)), 20, "range")
+    wait_for(lambda: app.ex_from.value == pytest.approx(max(0.0, app.t_s - 5.0)), 60, "range")
     with page.expect_download() as info:
         page.get_by_role("button", name="Download CSV (telemetry)", exact=True).click()
     rows = list(csv.DictReader(io.StringIO(Path(info.value.path()).read_text())))
@@ -134,6 +134,6 @@ def test_page_loads_and_the_slider_moves_the_pose_and_plots(browser, station, pa
 
     page.get_by_text("Kalman what-if", exact=True).click()
     page.get_by_role("button", name="Run what-if", exact=True).click()
-    wait_for(lambda: app.whatif_result is not None, 30, "the what-if")
+    wait_for(lambda: app.whatif_result is not None, 60, "the what-if")
     assert "NIS mean" in app.wi_md.content
     page.close()

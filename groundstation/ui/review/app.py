@@ -2,10 +2,12 @@
 
 One thread (:meth:`ReviewApp._run`, 30 Hz) renders what the chosen time
 shows: the pose at once after a seek (one chunk read), the window plots at
-up to ``PLOT_HZ`` (a cold 10 s window reads ten buckets; playback reads one
-new bucket a second). Controls are shared (``server.gui``): a review has no
-robot to protect, and every tab looks at the same time. Every value a client
-sends is checked here (widget min/max are display-only, VISER-NOTES.md).
+up to ``PLOT_HZ``, slower when a browser falls behind (the live UI's
+``RateGovernor`` on viser's send queue; a cold 10 s window reads ten
+buckets, playback reads one new bucket a second). Controls are shared
+(``server.gui``): a review has no robot to protect, and every tab looks at
+the same time. Every value a client sends is checked here (widget min/max
+are display-only, VISER-NOTES.md).
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ from groundstation.review.overview_series import overview_series
 from groundstation.review.png import PlotSeries, plot_png
 from groundstation.review.whatif import MAX_WHATIF_S
 from groundstation.ui.decimate import minmax_envelope
-from groundstation.ui.plots import MAX_POINTS
+from groundstation.ui.plots import MAX_POINTS, ClientLag
+from groundstation.ui.rate import RateGovernor
 from groundstation.ui.review.plots import (
     HALF_WINDOW_S,
     OverviewPlots,
@@ -113,6 +116,9 @@ class ReviewApp:
         self._slider_sync = 0.0
         self.window: WindowData | None = None
         self.ticks = 0
+        # The live UI's rule: no faster than the slowest browser takes the charts.
+        self.governor = RateGovernor(max_hz=PLOT_HZ, min_hz=0.5, increase_hz=1.0)
+        self._lag = ClientLag(server)
         self.events: list[TimelineEvent] = timeline_events(
             review.overview, review.overview_offset_s()
         )
@@ -470,9 +476,10 @@ class ReviewApp:
             if now >= self._slider_sync or not playing:
                 self._slider_sync = now + 0.25
                 _set(self.slider, round(t, 2))
-        if t != self._plotted_t and (now >= self._next_plot or not playing):
-            self._next_plot = now + 1.0 / PLOT_HZ
+        if t != self._plotted_t and now >= self._next_plot:
             self._plot(t)
+            self._lag.mark(now)
+            self._next_plot = now + 1.0 / self.governor.observe(now, self._lag.lag_s(now))
         self.ticks += 1
 
     def _pose(self, t: float) -> None:
