@@ -46,7 +46,7 @@ AVR_LDFLAGS := $(AVR_EXTRA) -mmcu=$(MCU) -Wl,--gc-sections -Wl,--undefined=_mmcu
 AVR_OBJ := $(patsubst %.c,$(AVROBJ)/%.o,$(CORE_SRC) $(HAL_SRC) $(APP_SRC)) \
            $(patsubst $(PROTO)/%.c,$(AVROBJ)/proto/%.o,$(PROTO_SRC))
 
-.PHONY: all test tools size bench fuzz clean
+.PHONY: all test tools size bench fuzz sim clean
 # Keep the objects between runs (make would delete them as intermediates).
 .SECONDARY:
 all: $(BUILD)/robot.elf $(BUILD)/robot.hex
@@ -74,6 +74,10 @@ BENCH_OBJ := $(filter-out $(AVROBJ)/app/% $(AVROBJ)/hal/%,$(AVR_OBJ))
 $(BUILD)/bench.elf: tools/avr_bench.c $(filter-out $(AVROBJ)/core/robot.o,$(BENCH_OBJ)) core/robot.c
 	$(AVR_CC) $(AVR_CFLAGS) '-DROBOT_PROBE(i)=(probe_t[i] = TCNT1)' -include avr/io.h \
 	    -include stdint.h -Dprobe_decl $(AVR_LDFLAGS) -o $@ $^ -lm
+
+# The simulated robot (simavr harness) that runs this ELF: firmware/sim/README.md.
+sim: $(BUILD)/robot.elf
+	$(MAKE) -C sim
 
 bench: $(BUILD)/bench.elf
 	simavr -m $(MCU) -f 16000000 $< 2>&1 | grep -v '^Loaded\|^SIMAVR\|sleeping'
