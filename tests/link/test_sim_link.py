@@ -106,11 +106,6 @@ def test_bad_gains_never_reach_the_firmware(sim: object, changes: dict[str, floa
         session.close()
 
 
-@pytest.mark.xfail(
-    reason="the simulated robot goes silent after a REBOOT command (sim/firmware watchdog "
-    "reset, reported to the lead); the same flow passes against the pty robot",
-    strict=False,
-)
 def test_reboot_command_is_detected_and_asks_before_reapplying(sim: object) -> None:
     recorder = Recorder()
     session = open_session(sim.port, recorder)  # type: ignore[attr-defined]
