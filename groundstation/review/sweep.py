@@ -22,6 +22,11 @@ simulated one), with the definitions the recorder's overview uses
   before the push.
 - push recovery: from the push to the start of the last in-band stretch
   before the end.
+- first in band: the start of the first in-band stretch held 0.5 s, even if
+  the robot leaves the band later (``first_settle_s``).
+
+A run that stops early (a fault, a disarm) is measured over its armed
+stretch, as if it ended there; ``outcome`` says what stopped it.
 
 Disturbance script timing: the push is sent when the station sees the first
 frame past the scheduled time, so it lands a few ms (robot time) late; the
@@ -49,7 +54,7 @@ from groundstation.design.lqr import design_lqr
 from groundstation.errors import DesignError, GroundstationError, SimError
 from groundstation.link.stats import LinkStats
 from groundstation.listener import SimTruth, StationEvent
-from groundstation.record.overview import OverviewBuilder
+from groundstation.record.overview import SETTLE_BAND_DEG, SETTLE_HOLD_S, OverviewBuilder
 from groundstation.review.timeline import MODE_NAMES, Window, open_review
 from protocol.codec import Received
 from protocol.messages import Params, Telemetry
@@ -197,6 +202,8 @@ class SweepRow:
     max_tilt_deg: float | None
     push_t_s: float | None
     """When the push landed, robot time after the release."""
+    first_settle_s: float | None
+    """Start of the first in-band stretch held ``SETTLE_HOLD_S`` (even if it leaves later)."""
     outcome: str
     """``ok``, or what ended the run early (``fault tilt at 3.2 s``, ``refused: ...``)."""
     file: Path | None
@@ -287,7 +294,7 @@ def run_candidate(
     try:
         k1, k2 = _design(candidate)
     except DesignError as exc:
-        return SweepRow(candidate, math.nan, math.nan, None, None, None, None, None,
+        return SweepRow(candidate, math.nan, math.nan, None, None, None, None, None, None,
                         f"refused: {exc}", None)  # fmt: skip
     config.out_dir.mkdir(parents=True, exist_ok=True)
     path = config.out_dir / f"run-{index:02d}-{candidate.name}.mcap"
@@ -399,6 +406,26 @@ def _drive(
         watch.wait(lambda t=t_us: watch.t_us != t, 0.05)  # type: ignore[misc]
 
 
+def first_settle_s(t_s: np.ndarray, angle_deg: np.ndarray) -> float | None:
+    """Start of the first stretch with ``|angle| < SETTLE_BAND_DEG`` lasting ``SETTLE_HOLD_S``.
+
+    The overview's settling time asks for the band *for good* (the last stretch
+    of the window); a robot that settles and later drifts away (the paper's
+    2-state law does not hold the position) still settled here.
+    """
+    inside = np.abs(angle_deg) < SETTLE_BAND_DEG
+    if t_s.size == 0:
+        return None
+    # Stretch starts and ends (exclusive) of consecutive in-band frames.
+    edges = np.diff(np.concatenate(([0], inside.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1)
+    for a, b in zip(starts, ends, strict=True):
+        if t_s[b - 1] - t_s[a] >= SETTLE_HOLD_S:
+            return float(t_s[a] - t_s[0])
+    return None
+
+
 def _metrics(
     w: Window, push_s: float | None
 ) -> tuple[float | None, float | None, float | None, float | None]:
@@ -439,12 +466,16 @@ def _measure(
         w = review.window(0.0, review.duration_s + 1.0)
     armed = np.flatnonzero(w.mode == Mode.ARMED)
     if armed.size == 0:
-        return SweepRow(candidate, k1, k2, None, None, None, None, None, outcome, path)
+        return SweepRow(candidate, k1, k2, None, None, None, None, None, None, outcome, path)
     t_mcu = w.t_mcu_s
     release_s = float(t_mcu[armed[0]])
     push_s = None if push_us is None else push_us * 1e-6
-    # The builder's times are relative to its first frame: feed from the release on.
+    # The builder's times are relative to its first frame: feed from the release on, and
+    # only the armed stretch: a fault (reported in ``outcome``) ends the run like its end.
     run = np.flatnonzero(t_mcu >= release_s)
+    stopped = np.flatnonzero(w.mode[run] != Mode.ARMED)
+    if stopped.size:
+        run = run[: stopped[0]]
     sub = Window(
         w.start_s, w.end_s, w.t_s[run], t_mcu[run],
         {c: v[run] for c, v in w.columns.items()}, w.mode[run],
@@ -460,6 +491,7 @@ def _measure(
         push_recovery_s=recovery,
         max_tilt_deg=max_tilt,
         push_t_s=None if push_s is None else push_s - release_s,
+        first_settle_s=first_settle_s(rel, w.col("kf_angle_deg")[run]),
         outcome=outcome,
         file=path,
         t_s=rel,
@@ -510,14 +542,15 @@ def markdown_table(rows: Sequence[SweepRow]) -> str:
     """The paper's table (Q11, Q22, R, K1, K2, J, settling, push recovery) plus context."""
     paper = any(r.candidate in PAPER_J for r in rows)
     head = ["Q11", "Q22", "R", "K1", "K2", "J", "settling (s)", "push recovery (s)"]
-    head += ["max tilt (deg)", "push at (s)", "outcome"] + (["paper J"] if paper else [])
+    head += ["first in band (s)", "max tilt (deg)", "push at (s)", "outcome"]
+    head += ["paper J"] if paper else []
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         c = r.candidate
         cells = [
             f"{c.q11:g}", f"{c.q22:g}", f"{c.r:g}", _fmt(r.k1, 4), _fmt(r.k2, 4), _fmt(r.J, 2),
-            _fmt(r.settling_time_s, 3), _fmt(r.push_recovery_s, 3), _fmt(r.max_tilt_deg, 2),
-            _fmt(r.push_t_s, 3), r.outcome,
+            _fmt(r.settling_time_s, 3), _fmt(r.push_recovery_s, 3), _fmt(r.first_settle_s, 3),
+            _fmt(r.max_tilt_deg, 2), _fmt(r.push_t_s, 3), r.outcome,
         ]  # fmt: skip
         if paper:
             cells.append(_fmt(PAPER_J.get(c), 2))
@@ -527,7 +560,7 @@ def markdown_table(rows: Sequence[SweepRow]) -> str:
 
 CSV_COLUMNS: Final = (
     "q11", "q22", "r", "k1", "k2", "J", "settling_time_s", "push_recovery_s",
-    "max_tilt_deg", "push_t_s", "outcome", "file",
+    "first_settle_s", "max_tilt_deg", "push_t_s", "outcome", "file",
 )  # fmt: skip
 
 
@@ -544,8 +577,9 @@ def csv_text(rows: Sequence[SweepRow]) -> str:
         c = r.candidate
         writer.writerow([
             cell(c.q11), cell(c.q22), cell(c.r), cell(r.k1), cell(r.k2), cell(r.J),
-            cell(r.settling_time_s), cell(r.push_recovery_s), cell(r.max_tilt_deg),
-            cell(r.push_t_s), r.outcome, "" if r.file is None else str(r.file),
+            cell(r.settling_time_s), cell(r.push_recovery_s), cell(r.first_settle_s),
+            cell(r.max_tilt_deg), cell(r.push_t_s), r.outcome,
+            "" if r.file is None else str(r.file),
         ])  # fmt: skip
     return out.getvalue()
 

@@ -2,6 +2,7 @@ import csv
 import io
 import math
 
+import numpy as np
 import pytest
 
 from groundstation.design.lqr import design_lqr
@@ -103,3 +104,15 @@ def test_sweep_on_the_simulated_robot(tmp_path, capsys):
     svg = svg_plot(rows)
     assert svg.startswith("<svg") and svg.count("<polyline") == 4  # 2 runs x (tilt, J)
     assert tilt_png(rows)[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_first_settle_is_the_first_stretch_held_half_a_second():
+    from groundstation.review.sweep import first_settle_s
+
+    t = np.arange(0.0, 5.0, 0.002)
+    angle = np.where(t < 0.8, 5.0, 0.2)  # in band from 0.8 s ...
+    angle[(t > 1.0) & (t < 1.1)] = 2.0  # ... out again after 0.2 s (too short) ...
+    angle[t > 4.0] = 3.0  # ... and it drifts away at the end
+    assert first_settle_s(t, angle) == pytest.approx(1.1, abs=0.003)
+    assert first_settle_s(t, np.full(t.shape, 2.0)) is None
+    assert first_settle_s(t[:0], angle[:0]) is None
