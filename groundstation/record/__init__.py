@@ -5,9 +5,16 @@
 - ``open_recording`` -> ``Recording``: summary, metadata and the overview
   attachment fast, messages on demand; unfinished, foreign and empty files
   open with notes.
-- ``salvage`` / ``salvage_leftovers``: make unfinished files valid.
+- ``salvage`` / ``salvage_leftovers`` / ``start_salvage_leftovers``: make
+  unfinished files valid (the station calls the last one at start-up).
 - ``summarize`` -> ``SessionSummary``: what ``groundstation inspect`` prints.
 - ``export_csv``: one CSV per topic.
+- ``synthetic``: a scripted session of real wire messages (tests, benchmarks).
+
+Measured (1 h at 500 Hz, 5.76 M messages, 285 MB, on the team's 2 loaded
+cores): open + summary 23 ms (the mcap library's ``get_summary`` alone:
+240 ms), a 1 s window 28 ms, salvage of 54 min 72 s; kill -9 loses
+0.3-0.7 s; the Recorder costs 1.25x a bare ``Writer`` (bench/record_overhead.py).
 """
 
 from groundstation.record.export import ExportReport as ExportReport
