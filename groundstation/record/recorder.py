@@ -259,7 +259,8 @@ class Recorder:
                     raise RecordError(msg)
         try:
             final.parent.mkdir(parents=True, exist_ok=True)
-            self._file = self.part_path.open("wb")
+            # "xb" unless overwriting: two recorders never share a file.
+            self._file = self.part_path.open("wb" if overwrite else "xb")
         except OSError as exc:
             msg = f"cannot create {self.part_path}: {exc.strerror or exc}"
             raise RecordError(msg) from exc

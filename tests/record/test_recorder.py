@@ -21,7 +21,7 @@ from groundstation.record._schemas import TOPICS
 from groundstation.record.synthetic import SessionItem, SyntheticSession
 from protocol.codec import Received
 from protocol.messages import CommandAck, Event, Hello, ParamAck, Params, Telemetry
-from protocol.spec import MODE_NAMES, Fault, Mode, ParamStatus
+from protocol.spec import MODE_NAMES, PROTOCOL_VERSION, Fault, Mode, ParamStatus
 
 from .helpers import record_synthetic
 
@@ -267,7 +267,7 @@ def test_session_metadata_and_overview(recorded: tuple[Path, list[SessionItem]])
         attachments = {a.name: a for a in reader.iter_attachments()}
     session = metadata["session"]
     assert session["firmware_version"] == "1.2.3"
-    assert session["protocol_version"] == "1"
+    assert session["protocol_version"] == str(PROTOCOL_VERSION)
     assert json.loads(session["robot_model"])["L_m"] == 0.113
     assert "station_version" in session
     assert metadata["session_end"]["firmware_version"] == "1.2.3"
