@@ -202,6 +202,7 @@ class ReviewApp:
             self.wi_q_angle = gui.add_number("Q_angle", tuning.q_angle, step=1e-6)
             self.wi_q_bias = gui.add_number("Q_bias", tuning.q_bias, step=1e-6)
             self.wi_r = gui.add_number("R", tuning.r, step=1e-4)
+            self.wi_window = gui.add_button("What-if on the plot window")
             self.wi_run = gui.add_button("Run what-if", color="green")
             self.wi_md = gui.add_markdown(
                 "_the robot's own tuning at the chosen time is filled in; change it and run_"
@@ -293,6 +294,17 @@ class ReviewApp:
         @self.wi_run.on_click
         def _(_: viser.GuiEvent[Any]) -> None:
             self.run_whatif()
+
+        @self.wi_window.on_click
+        def _(_: viser.GuiEvent[Any]) -> None:
+            with self._lock:
+                t = self.t_s
+            _set(self.wi_from, max(0.0, t - HALF_WINDOW_S))
+            _set(self.wi_to, min(self.duration_s, t + HALF_WINDOW_S))
+            tuning = self._tuning_at(t)
+            _set(self.wi_q_angle, tuning.q_angle)
+            _set(self.wi_q_bias, tuning.q_bias)
+            _set(self.wi_r, tuning.r)
 
         @self.ex_window.on_click
         def _(_: viser.GuiEvent[Any]) -> None:
