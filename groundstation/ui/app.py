@@ -31,6 +31,7 @@ from groundstation.ui.status import RecordingState, format_log, format_status
 logger = logging.getLogger(__name__)
 
 TICK_HZ = 30.0
+SCENE_HZ = 15.0  # each pose update costs every browser a WebGL frame
 TEXT_HZ = 4.0
 
 
@@ -144,16 +145,25 @@ class LiveApp:
         period = 1.0 / TICK_HZ
         next_t = time.monotonic()
         next_plot = next_t
+        next_scene = next_t
         next_text = next_t
         while not self._stop.is_set():
             now = time.monotonic()
             try:
-                self._tick(now, plots=now >= next_plot, text=now >= next_text)
+                self._tick(
+                    now, plots=now >= next_plot, scene=now >= next_scene, text=now >= next_text
+                )
             except Exception:  # keep the page alive; the bug is logged
                 logger.exception("UI update failed")
             if now >= next_plot:
-                rate = self.governor.observe(now, self._lag.lag_s(now))
+                lag_s = self._lag.lag_s(now)
+                rate = self.governor.observe(now, lag_s)
                 next_plot = now + 1.0 / rate
+            if now >= next_scene:
+                # The 3D view follows the plots' rate when a browser falls behind.
+                next_scene = now + max(1.0 / SCENE_HZ, 1.0 / self.governor.rate_hz)
+                if self.ticks % 60 == 0:
+                    logger.debug("plots at %.1f Hz (client lag %.2f s)", rate, lag_s)
             if now >= next_text:
                 next_text = now + 1.0 / TEXT_HZ
             next_t += period
@@ -163,13 +173,13 @@ class LiveApp:
                 delay = 0.0
             self._stop.wait(max(0.0, delay))
 
-    def _tick(self, now: float, *, plots: bool, text: bool) -> None:
+    def _tick(self, now: float, *, plots: bool, scene: bool, text: bool) -> None:
         if self.controller is not None:
             self.controller.tick()
         st = self.model.status()
         with self.server.atomic():
             tm = st.telemetry
-            if tm is not None:
+            if tm is not None and scene:
                 truth = st.truth if self.options.sim else None
                 self.scene.update(
                     Pose(

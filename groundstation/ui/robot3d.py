@@ -27,6 +27,8 @@ WHEEL_WIDTH_M = 0.026
 IMU_HEIGHT_M = 0.08  # sim default l_imu_m
 GRID_SECTION_M = 0.25
 
+# No shadows anywhere: they cost a second render pass per frame, too much for
+# software WebGL (the headless test browser); the grid shows the pose well enough.
 # A cylinder's axis is its local +Z; the wheel axle is along Y.
 _AXLE_WXYZ = (math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0)
 
@@ -73,6 +75,7 @@ class RobotScene:
             color=(220, 60, 60),
             dimensions=(0.006, 0.5, 0.001),
             cast_shadow=False,
+            receive_shadow=False,
         )
         self._robot = self._build("/robot", color=(40, 90, 170), opacity=None)
         self._ghost = self._build("/ghost", color=(150, 150, 150), opacity=0.35)
@@ -96,6 +99,8 @@ class RobotScene:
             dimensions=(BODY_DEPTH_M, BODY_WIDTH_M, BODY_HEIGHT_M),
             position=(0.0, 0.0, BODY_HEIGHT_M / 2),
             opacity=opacity,
+            cast_shadow=False,
+            receive_shadow=False,
         )
         s.add_box(
             f"{name}/body/imu",
@@ -103,6 +108,8 @@ class RobotScene:
             dimensions=(0.02, 0.016, 0.004),
             position=(BODY_DEPTH_M / 2 + 0.002, 0.0, IMU_HEIGHT_M),
             opacity=opacity,
+            cast_shadow=False,
+            receive_shadow=False,
         )
         wheels = []
         for side, y in (("left", 1.0), ("right", -1.0)):
@@ -118,6 +125,8 @@ class RobotScene:
                 color=(30, 30, 30),
                 wxyz=_AXLE_WXYZ,
                 opacity=opacity,
+                cast_shadow=False,
+                receive_shadow=False,
             )
             # A spoke so that wheel rotation (travel) is visible.
             s.add_box(
@@ -125,6 +134,8 @@ class RobotScene:
                 color=(240, 240, 240),
                 dimensions=(0.006, WHEEL_WIDTH_M * 1.05, r * 1.9),
                 opacity=opacity,
+                cast_shadow=False,
+                receive_shadow=False,
             )
             wheels.append(wheel)
         return RobotScene._Parts(root, body, (wheels[0], wheels[1]))
@@ -137,8 +148,13 @@ class RobotScene:
         parts.root.position = (offset_m, 0.0, self._wheel_radius_m)
 
     def update(self, pose: Pose) -> None:
-        """Pose everything (call inside ``server.atomic()``)."""
-        if pose == self._last:
+        """Pose everything (call inside ``server.atomic()``).
+
+        Changes below what anyone can see (0.1 deg, 0.5 mm) send nothing: every
+        pose message makes each browser render a frame, which software WebGL
+        pays dearly for.
+        """
+        if self._last is not None and not _visible_change(self._last, pose):
             return
         self._last = pose
         self._pose_parts(self._robot, pose.phi_deg, pose.x_m, 0.0)
@@ -158,3 +174,17 @@ class RobotScene:
         client.camera.up_direction = (0.0, 0.0, 1.0)
         client.camera.position = (0.55, 0.5, 0.3)
         client.camera.look_at = (0.0, 0.0, 0.07)
+
+
+def _visible_change(a: Pose, b: Pose) -> bool:
+    def differs(x: float | None, y: float | None, tol: float) -> bool:
+        if x is None or y is None:
+            return (x is None) != (y is None)
+        return abs(x - y) > tol
+
+    return (
+        differs(a.phi_deg, b.phi_deg, 0.1)
+        or differs(a.x_m, b.x_m, 5e-4)
+        or differs(a.true_phi_deg, b.true_phi_deg, 0.1)
+        or differs(a.true_x_m, b.true_x_m, 5e-4)
+    )

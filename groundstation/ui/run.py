@@ -43,6 +43,7 @@ class StationOptions:
     allow_remote: bool = False
     read_only: bool = False
     record_dir: Path | None = None  # record every session into it from the start
+    recordings_dir: Path = DEFAULT_RECORD_DIR  # where Start recording writes without record_dir
     sim_seed: int = 1
     truth_rate_hz: float = 100.0
 
@@ -89,7 +90,7 @@ class LiveStation:
         if self.sim is not None:
             session = self.session
             self.sim.on_truth(lambda t: session.feed_truth(time.time_ns(), t), o.truth_rate_hz)
-        self.recording = SessionRecording(self.session, o.record_dir or DEFAULT_RECORD_DIR)
+        self.recording = SessionRecording(self.session, o.record_dir or o.recordings_dir)
         if o.record_dir is not None:
             self.recording.start()
         model = self.model
@@ -169,7 +170,7 @@ def run_ui_command(
         One line: both ``--serial`` and ``--sim``, a busy port, a refused host, no robot.
 
     """
-    import sys
+    import signal
 
     from groundstation.ui.server import UiError
 
@@ -184,6 +185,24 @@ def run_ui_command(
         read_only=read_only,
         record_dir=record_dir,
     )
+
+    def _terminate(signum: int, frame: object) -> None:
+        # SIGTERM stops like Ctrl-C: the simulator and the recording are closed.
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        _serve(options, read_only=read_only, record_dir=record_dir, duration_s=duration_s)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _serve(
+    options: StationOptions, *, read_only: bool, record_dir: Path | None, duration_s: float | None
+) -> None:
+    import sys
+
+    serial = options.serial
     with LiveStation(options) as station:
         assert station.address is not None
         robot = "simulated robot" if serial is None else serial
