@@ -36,7 +36,7 @@ def _fail(message: str, code: int) -> NoReturn:
 def _default(ctx: typer.Context) -> None:
     """With no command: the simulated robot and the live UI on http://127.0.0.1:8080."""
     if ctx.invoked_subcommand is None:
-        ctx.invoke(design)
+        ctx.invoke(ui)
 
 
 def _two_or_four(value: int) -> int:
