@@ -30,6 +30,7 @@ since ``t0_ns``, the first message of the session.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Final
 
 import msgspec
@@ -75,6 +76,7 @@ class TelemetryBins(msgspec.Struct, kw_only=True):
     J_min: list[float] = msgspec.field(default_factory=list)
     J_max: list[float] = msgspec.field(default_factory=list)
     J_last: list[float] = msgspec.field(default_factory=list)
+    """NaN/inf frames are left out of the envelopes; a bin without a finite frame is left out."""
     mode: list[str] = msgspec.field(default_factory=list)
 
 
@@ -90,6 +92,7 @@ class LinkSeries(msgspec.Struct, kw_only=True):
     framing_errors: list[int] = msgspec.field(default_factory=list)
     latency_ms_p50: list[float] = msgspec.field(default_factory=list)
     latency_ms_p99: list[float] = msgspec.field(default_factory=list)
+    """A sample with a non-finite value is left out (JSON has no NaN)."""
 
 
 class ParamChange(msgspec.Struct, kw_only=True):
@@ -175,6 +178,11 @@ class Overview(msgspec.Struct, kw_only=True):
 
 
 _DECODER: Final = msgspec.json.Decoder(Overview)
+
+
+def _number(value: Any) -> float:
+    """A JSON number; null (how msgspec writes NaN) reads back as NaN."""
+    return math.nan if value is None else float(value)
 
 
 def decode_overview(data: bytes) -> Overview:
@@ -263,15 +271,27 @@ class OverviewBuilder:
             return
         tel = self._tel
         assert self._t0_ns is not None
+        envelopes = []
+        for values in (angles, self._us, self._js):
+            lo, hi = min(values), max(values)
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                # NaN poisons min/max and JSON has no NaN: the envelope of the finite frames.
+                finite = [v for v in values if math.isfinite(v)]
+                if not finite:
+                    self._angles, self._us, self._js = [], [], []
+                    return
+                lo, hi = min(finite), max(finite)
+            envelopes.append((lo, hi))
+        last = next((v for v in reversed(self._js) if math.isfinite(v)), envelopes[2][1])
         tel.t_s.append(round((self._bin_start_ns - self._t0_ns) / _NS, 6))
         tel.frames.append(len(angles))
-        tel.angle_deg_min.append(min(angles))
-        tel.angle_deg_max.append(max(angles))
-        tel.u_min.append(min(self._us))
-        tel.u_max.append(max(self._us))
-        tel.J_min.append(min(self._js))
-        tel.J_max.append(max(self._js))
-        tel.J_last.append(self._js[-1])
+        tel.angle_deg_min.append(envelopes[0][0])
+        tel.angle_deg_max.append(envelopes[0][1])
+        tel.u_min.append(envelopes[1][0])
+        tel.u_max.append(envelopes[1][1])
+        tel.J_min.append(envelopes[2][0])
+        tel.J_max.append(envelopes[2][1])
+        tel.J_last.append(last)
         tel.mode.append(self._mode)
         self._summary.telemetry_frames += len(angles)
         self._angles, self._us, self._js = [], [], []
@@ -299,7 +319,7 @@ class OverviewBuilder:
         self._j_end = j
         tilt = abs(angle_deg)
         self._window_max_deg = max(self._window_max_deg, tilt)
-        if tilt >= SETTLE_BAND_DEG:
+        if not tilt < SETTLE_BAND_DEG:  # NaN counts as out of band
             self._stretch_ns = None
         elif self._stretch_ns is None:
             self._stretch_ns = t_ns
@@ -391,7 +411,13 @@ class OverviewBuilder:
     ) -> None:
         """One ``/link`` sample."""
         link = self._link
-        link.t_s.append(self._t(t_ns))
+        t_s = self._t(t_ns)
+        self._summary.link_lost = lost
+        self._summary.link_crc_errors = crc_errors
+        self._summary.link_framing_errors = framing_errors
+        if not all(math.isfinite(v) for v in (frames_per_s, latency_ms_p50, latency_ms_p99)):
+            return  # JSON has no NaN: the sample is left out of the series
+        link.t_s.append(t_s)
         link.connected.append(connected)
         link.frames.append(frames)
         link.frames_per_s.append(frames_per_s)
@@ -400,9 +426,6 @@ class OverviewBuilder:
         link.framing_errors.append(framing_errors)
         link.latency_ms_p50.append(latency_ms_p50)
         link.latency_ms_p99.append(latency_ms_p99)
-        self._summary.link_lost = lost
-        self._summary.link_crc_errors = crc_errors
-        self._summary.link_framing_errors = framing_errors
 
     def params(self, t_ns: int, record: dict[str, Any]) -> None:
         """One ``/params`` message (the applied set), as a dict of its fields."""
@@ -459,9 +482,9 @@ class OverviewBuilder:
         if topic == "/telemetry":
             self.telemetry(
                 t_ns,
-                float(data["kf_angle_deg"]),
-                float(data["u"]),
-                float(data["J"]),
+                _number(data["kf_angle_deg"]),
+                _number(data["u"]),
+                _number(data["J"]),
                 str(data["mode"]),
             )
         elif topic == "/link":
@@ -469,12 +492,12 @@ class OverviewBuilder:
                 t_ns,
                 connected=bool(data.get("connected", True)),
                 frames=int(data["frames"]),
-                frames_per_s=float(data.get("frames_per_s", 0.0)),
+                frames_per_s=_number(data.get("frames_per_s", 0.0)),
                 lost=int(data["lost"]),
                 crc_errors=int(data["crc_errors"]),
                 framing_errors=int(data.get("framing_errors", 0)),
-                latency_ms_p50=float(data.get("latency_ms_p50", 0.0)),
-                latency_ms_p99=float(data["latency_ms_p99"]),
+                latency_ms_p50=_number(data.get("latency_ms_p50", 0.0)),
+                latency_ms_p99=_number(data["latency_ms_p99"]),
             )
         elif topic == "/params":
             self.params(t_ns, data)

@@ -381,3 +381,31 @@ def test_indexed_reads_match_the_mcap_library(recorded: tuple[Path, list[Session
     assert sorted((m.topic, m.log_time_ns, m.raw) for m in window) == sorted(expected)
     assert len([m for m in window if m.topic == "/telemetry"]) == 500
     assert all(m.data is not None for m in window)
+
+
+def test_nan_frames_do_not_break_the_overview(tmp_path: Path) -> None:
+    path = tmp_path / "nan.mcap"
+    nan = float("nan")
+    with Recorder(path) as recorder:
+        for i in range(1500):
+            bad = 500 <= i < 1000  # the whole second bin is NaN, the third one partly
+            angle = nan if bad or (i % 7 == 0 and i > 1000) else 0.5
+            telemetry = Telemetry(
+                i * 2000, 0, 0, 16384, 0, 0, 0, angle, 0.0, angle, 0.0, 0, 0,
+                nan if bad else 0.1, nan if bad else float(i), int(Mode.ARMED), 0, 800, 0, 0,
+            )  # fmt: skip
+            recorder.on_received(10**18 + i * 2_000_000, Received(i, telemetry))
+        stats = LinkStats(True, 1, 1, nan, 1.0, 0, 0, 0, float("inf"), 1.0, 0.0, 0.0, 0)
+        recorder.on_link_stats(10**18 + 2 * 10**9, stats)
+    with open_recording(path) as recording:
+        assert recording.notes == []
+        overview = recording.overview
+        assert overview is not None
+        assert overview.telemetry.t_s == [0.0, 2.0]  # the all-NaN bin is left out
+        assert overview.telemetry.angle_deg_max == [0.5, 0.5]
+        assert overview.link.t_s == []  # a non-finite sample is left out
+        assert overview.summary.link_lost == 0
+        assert overview.summary.max_tilt_deg == 0.5
+        values = [m.data for m in recording.messages(["/telemetry"])]
+    assert values[600] is not None
+    assert values[600]["u"] is None  # msgspec writes NaN as null
