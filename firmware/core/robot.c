@@ -63,6 +63,7 @@ static void derive_lqr(robot_t *r)
     r->w_loop.q_phidot = p->q_phidot * cc_dt;
     r->w_loop.r = p->r * dt;
     r->use_x = p->k_x != 0.0f || p->k_xdot != 0.0f || p->q_x != 0.0f || p->q_xdot != 0.0f;
+    accomp_set_scale(&r->accomp, m, inv_dt);
 }
 
 /* Constants derived from the parameters, so the loop multiplies instead of dividing. */
@@ -125,6 +126,7 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->u = 0.0f;
     r->J = 0.0f;
     r->enc_sum_prev = 0;
+    accomp_reset(&r->accomp);
     r->overruns = 0;
     r->tx_dropped_reported = 0;
     r->uptime_us_frac = 0;
@@ -339,9 +341,11 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     /* 2. the sample: tilt from gravity, rate from the gyro, fused by the Kalman filter */
     float acc_angle_deg = 0.0f;
     float gyro_rate_dps = 0.0f;
+    /* ax less the wheels' acceleration, which the chip also senses (see accel_comp.h) */
+    const int16_t ax = accomp_step(&r->accomp, in->enc_left + in->enc_right, in->ax);
     if (in->imu_status == ROBOT_IMU_OK) {
         /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract). */
-        acc_angle_deg = fm_atan2_deg(in->ax, in->az);
+        acc_angle_deg = fm_atan2_deg(ax, in->az);
         /* phi positive backward is a negative rotation about the chip's +Y axis. */
         gyro_rate_dps = (float)in->gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
         kf_step(&r->kf, acc_angle_deg, gyro_rate_dps, r->dt_s);

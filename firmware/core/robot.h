@@ -21,6 +21,7 @@
 
 #include <stdint.h>
 
+#include "accel_comp.h"
 #include "ctrl.h"
 #include "kalman.h"
 #include "link.h"
@@ -108,6 +109,7 @@ typedef struct {
     lqr_weights_t w_loop;
     uint8_t use_x; /* any of k_x, k_xdot, q_x, q_xdot non-zero */
     int32_t enc_sum_prev;
+    accomp_t accomp; /* wheel acceleration taken out of ax before the filter */
     float u, J;
     uint16_t period_us;
     uint16_t hello_ticks;       /* ticks until the next heartbeat */
