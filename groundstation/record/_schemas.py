@@ -119,6 +119,12 @@ class LinkRecord(msgspec.Struct, gc=False):
     clock_offset_us: float
     clock_drift_ppm: float
     reconnects: int
+    state: str
+    seq_gaps: int
+    reboots: int
+    version_errors: int
+    unknown_ids: int
+    latency_ms_max: float
 
 
 class TruthRecord(msgspec.Struct, gc=False):
@@ -234,6 +240,12 @@ _DESCRIPTIONS: Final[dict[str, str]] = {
     "clock_offset_us": "robot-to-station clock offset (us)",
     "clock_drift_ppm": "robot clock drift (ppm)",
     "reconnects": "reconnects since the session started",
+    "state": "link state: closed, connecting, handshake, connected, reconnecting",
+    "seq_gaps": "sequence gaps (each may hide several frames, total)",
+    "reboots": "robot reboots detected (total)",
+    "version_errors": "frames of another protocol version (total)",
+    "unknown_ids": "frames with an unknown message id (total)",
+    "latency_ms_max": "frame latency, maximum over the last second (ms)",
     "t_sim_s": "simulation time (s)",
     "phi_deg": "true tilt (deg)",
     "phi_dot_dps": "true tilt rate (deg/s)",

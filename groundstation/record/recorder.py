@@ -428,6 +428,12 @@ class Recorder:
                     clock_offset_us=stats.clock_offset_us,
                     clock_drift_ppm=stats.clock_drift_ppm,
                     reconnects=stats.reconnects,
+                    state=stats.state,
+                    seq_gaps=stats.seq_gaps,
+                    reboots=stats.reboots,
+                    version_errors=stats.version_errors,
+                    unknown_ids=stats.unknown_ids,
+                    latency_ms_max=stats.latency_ms_max,
                 )
                 self._add(self._ch_link, t_ns, self._enc.encode(record))
                 self._overview.link(

@@ -169,7 +169,8 @@ def test_link_and_truth_field_by_field(recorded: tuple[Path, list[SessionItem]])
         for name in (
             "connected", "frames", "bytes", "frames_per_s", "bytes_per_s", "lost",
             "crc_errors", "framing_errors", "latency_ms_p50", "latency_ms_p99",
-            "clock_offset_us", "clock_drift_ppm", "reconnects",
+            "clock_offset_us", "clock_drift_ppm", "reconnects", "state", "seq_gaps",
+            "reboots", "version_errors", "unknown_ids", "latency_ms_max",
         ):  # fmt: skip
             assert link[name] == getattr(stats, name), name
     truths = [(i.t_ns, i.payload) for i in items if i.kind == "truth"]
