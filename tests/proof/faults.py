@@ -5,6 +5,9 @@ must survive are known from the faults alone. The oracle re-derives every
 counter of ``protocol.codec.DecoderStats`` from the corrupted bytes with its
 own COBS decoder and table CRC (not ``binascii``) and the contract's check
 order, so a test can demand exact equality with the real ``StreamDecoder``.
+Both wire layouts are known: version 1 (``COBS(header|payload|crc16)``) and
+version 2 (``COBS(header|payload)|crc3``, the CRC over the encoded bytes); the
+one in force is ``protocol.spec.PROTOCOL_VERSION``.
 """
 
 from __future__ import annotations
@@ -34,10 +37,6 @@ from protocol.spec import (
     SPEC_HASH,
     payload_size,
 )
-
-BODY_LENGTHS = {int(m.msg_id): HEADER_SIZE + payload_size(m) + CRC_SIZE for m in MESSAGES}
-MIN_BODY = HEADER_SIZE + CRC_SIZE
-
 
 # ---- a stream of real frames ---------------------------------------------------------
 
@@ -238,10 +237,72 @@ class Expected:
         }
 
 
+def crc3_ref(crc: int) -> bytes:
+    """Version 2's wire form of a CRC-16: three 7-bit groups, low first, top bit set."""
+    return bytes((0x80 | (crc & 0x7F), 0x80 | ((crc >> 7) & 0x7F), 0x80 | (crc >> 14)))
+
+
+def open_v1(seg: bytes) -> tuple[str, bytes | None]:
+    """Version 1: ``COBS(header | payload | crc16 BE)``; COBS, length, then CRC."""
+    body = cobs_decode_ref(seg)
+    if body is None or not HEADER_SIZE + CRC_SIZE <= len(body) <= BODY_MAX:
+        return "framing", None
+    if crc16_ref(body) != 0:
+        return "crc", None
+    return "ok", body[:-CRC_SIZE]
+
+
+def open_v2(seg: bytes) -> tuple[str, bytes | None]:
+    """Version 2: ``COBS(header | payload) | crc3``; length, CRC over the wire bytes, COBS."""
+    if len(seg) < HEADER_SIZE + 1 + CRC_SIZE:
+        return "framing", None
+    encoded, check = seg[:-CRC_SIZE], seg[-CRC_SIZE:]
+    if crc3_ref(crc16_ref(encoded)) != check:
+        return "crc", None
+    body = cobs_decode_ref(encoded)
+    if body is None or not HEADER_SIZE <= len(body) <= BODY_MAX:
+        return "framing", None
+    return "ok", body
+
+
+def seal_ref(body: bytes) -> bytes:
+    """A complete frame around any body, CRC correct, in this protocol version's layout."""
+    if PROTOCOL_VERSION == 1:
+        return cobs_encode_ref(body + crc16_ref(body).to_bytes(2, "big")) + b"\x00"
+    encoded = cobs_encode_ref(body)
+    return encoded + crc3_ref(crc16_ref(encoded)) + b"\x00"
+
+
+def cobs_encode_ref(data: bytes) -> bytes:
+    """COBS with canonical full blocks (no empty group after a final 0xFF block)."""
+    out = bytearray()
+    block = bytearray()
+    full = False
+    for byte in data:
+        full = False
+        if byte == 0:
+            out += bytes([len(block) + 1]) + block
+            block.clear()
+        else:
+            block.append(byte)
+            if len(block) == 254:
+                out += b"\xff" + block
+                block.clear()
+                full = True
+    if not full or not data:
+        out += bytes([len(block) + 1]) + block
+    return bytes(out)
+
+
+# Payload + header length per id (CRC excluded in both versions' bodies here).
+PAYLOAD_BODY = {int(m.msg_id): HEADER_SIZE + payload_size(m) for m in MESSAGES}
+
+
 def oracle(data: bytes) -> Expected:
-    """The contract, segment by segment: size, COBS, length, CRC, version, seq, id, length."""
+    """The contract, segment by segment: size, framing and CRC, version, seq, id, length."""
     ex = Expected()
     expected_seq: int | None = None
+    open_segment = open_v1 if PROTOCOL_VERSION == 1 else open_v2
     *segments, tail = data.split(b"\x00")
     for seg in segments:
         if not seg:
@@ -249,13 +310,14 @@ def oracle(data: bytes) -> Expected:
         if len(seg) > ENCODED_MAX:
             ex.framing_errors += 1
             continue
-        body = cobs_decode_ref(seg)
-        if body is None or not MIN_BODY <= len(body) <= BODY_MAX:
+        verdict, body = open_segment(seg)
+        if verdict == "framing":
             ex.framing_errors += 1
             continue
-        if crc16_ref(body) != 0:
+        if verdict == "crc":
             ex.crc_errors += 1
             continue
+        assert body is not None
         if body[0] != PROTOCOL_VERSION:
             ex.version_errors += 1
             continue
@@ -266,7 +328,7 @@ def oracle(data: bytes) -> Expected:
             if gap < 0x8000:
                 ex.lost_frames += gap
         expected_seq = (seq + 1) & 0xFFFF
-        length = BODY_LENGTHS.get(body[1])
+        length = PAYLOAD_BODY.get(body[1])
         if length is None:
             ex.unknown_ids += 1
             continue

@@ -12,13 +12,14 @@ firmware's receive path in ``tests/firmware/test_fuzz.py``; both run in CI.)
 from __future__ import annotations
 
 import random
+import struct
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from protocol import codec
 
-from .faults import feed_chunked, make_stream, oracle
+from .faults import feed_chunked, make_stream, oracle, seal_ref
 
 _BASE = make_stream(60, seed=3, first_seq=65520)
 
@@ -77,9 +78,18 @@ def _agree(data: bytes, chunk_seed: int) -> None:
     for r, body in zip(got, ex.bodies, strict=True):
         assert r.seq == body[2] | body[3] << 8
         assert int(codec.message_id(r.message)) == body[1]
+        assert codec.encode(r.message, r.seq) == seal_ref(body) or _has_nan(body)
     whole = codec.StreamDecoder()
     whole.feed(data)
     assert whole.stats == s
+
+
+def _has_nan(body: bytes) -> bool:
+    # A NaN's payload bits may not survive f32 -> float -> f32: no byte comparison then.
+    return any(
+        struct.unpack_from("<f", body, i)[0] != struct.unpack_from("<f", body, i)[0]
+        for i in range(4, len(body) - 3)
+    )
 
 
 @SETTINGS
@@ -102,9 +112,5 @@ def test_mutated_streams_match_the_oracle(data: bytes, chunk_seed: int) -> None:
 def test_crc_valid_garbage_bodies_are_counted_by_kind(frames: list[bytes], chunk_seed: int) -> None:
     # Bodies with a correct CRC but arbitrary header, id and length: the checks behind the
     # CRC (version, unknown id, length, seq) are reached, which random bytes rarely do.
-    from protocol.frame import DELIMITER, cobs_encode, crc16
-
-    data = b"".join(
-        cobs_encode(body + crc16(body).to_bytes(2, "big")) + DELIMITER for body in frames
-    )
+    data = b"".join(seal_ref(body) for body in frames if body)
     _agree(data, chunk_seed)

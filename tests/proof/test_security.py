@@ -1,0 +1,281 @@
+"""The web UI's exposure: loopback by default, remote only on request, read-only means read-only.
+
+The read-only test talks to viser's websocket directly (``wsclient.py``), as a
+modified page could: it sends GUI updates, button holds, form submits and
+command triggers for every GUI element it was shown, with values of every
+type, and then checks at the robot (a pty robot that logs every frame the
+station sends) that nothing but the station's own PING/PARAM_GET arrived, and
+that no recording started. The same raw clicks on a control station do arm the
+robot, which shows that the messages are the real thing.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from groundstation.link.pty_robot import PtyRobot
+from groundstation.ui.run import LiveStation, StationOptions
+from protocol.messages import CommandMsg, ParamGet, ParamSet
+from protocol.spec import Command, Mode
+
+from .helpers import ROOT, wait_until
+from .wsclient import WsClient
+
+STATION = ROOT / ".venv" / "bin" / "groundstation"
+
+
+@pytest.fixture
+def robot(tmp_path: Path) -> Iterator[PtyRobot]:
+    peer = PtyRobot(tmp_path / "ttyROBOT", telemetry_hz=200.0)
+    peer.start()
+    try:
+        yield peer
+    finally:
+        peer.stop()
+
+
+def listening_addresses(port: int) -> set[str]:
+    """Local addresses in LISTEN state on ``port`` (from /proc/net/tcp and tcp6)."""
+    found: set[str] = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as f:
+            next(f)
+            for line in f:
+                fields = line.split()
+                local, state = fields[1], fields[3]
+                addr_hex, port_hex = local.rsplit(":", 1)
+                if state != "0A" or int(port_hex, 16) != port:
+                    continue
+                if len(addr_hex) == 8:
+                    found.add(".".join(str(b) for b in reversed(bytes.fromhex(addr_hex))))
+                else:
+                    found.add(addr_hex)
+    return found
+
+
+def run_station(*args: str, cwd: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [str(STATION), "ui", *args],
+        cwd=cwd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+
+
+def read_until(proc: subprocess.Popen[str], text: str, timeout_s: float = 60.0) -> list[str]:
+    assert proc.stderr is not None
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        lines.append(line.rstrip("\n"))
+        if text in line:
+            return lines
+    raise AssertionError(f"{text!r} not printed: {lines}")
+
+
+def finish(proc: subprocess.Popen[str]) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        _, err = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    return err
+
+
+def test_ui_listens_on_loopback_only_by_default(robot: PtyRobot, tmp_path: Path) -> None:
+    proc = run_station("--serial", str(robot.port_path), "--http-port", "0", cwd=tmp_path)
+    try:
+        lines = read_until(proc, " live on ")
+        url = lines[-1].split(" live on ")[1].split()[0].rstrip(",")
+        assert url.startswith("http://127.0.0.1:")
+        port = int(url.rsplit(":", 1)[1])
+        assert listening_addresses(port) == {"127.0.0.1"}
+        assert not any("warning" in x for x in lines)
+    finally:
+        finish(proc)
+
+
+def test_non_loopback_host_needs_the_opt_in_and_warns(robot: PtyRobot, tmp_path: Path) -> None:
+    refused = run_station(
+        "--serial", str(robot.port_path), "--host", "0.0.0.0", "--http-port", "0", cwd=tmp_path
+    )
+    _, err = refused.communicate(timeout=60)
+    assert refused.returncode == 1
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1, err
+    assert "--allow-remote" in lines[0]
+    proc = run_station(
+        "--serial",
+        str(robot.port_path),
+        "--host",
+        "0.0.0.0",
+        "--allow-remote",
+        "--http-port",
+        "0",
+        cwd=tmp_path,
+    )
+    try:
+        lines = read_until(proc, "warning")
+        assert any("authentication" in x for x in lines)
+    finally:
+        finish(proc)
+
+
+@pytest.fixture
+def make_station(tmp_path: Path) -> Iterator[Any]:
+    started: list[LiveStation] = []
+
+    def make(robot: PtyRobot, *, read_only: bool) -> LiveStation:
+        st = LiveStation(
+            StationOptions(
+                serial=str(robot.port_path),
+                http_port=0,
+                read_only=read_only,
+                recordings_dir=tmp_path / "recordings",
+            )
+        )
+        started.append(st)
+        return st
+
+    yield make
+    for st in started:
+        st.close()
+
+
+def _hostile_burst(client: WsClient, elements: dict[str, dict[str, Any]]) -> int:
+    """Everything a modified page could send about the elements it knows; the count sent."""
+    values: list[Any] = [True, False, 1, 0, 99.0, -5.0, 1e9, "arm", [1.0, 2.0], None]
+    sent = 0
+    for uuid in elements:
+        for value in values:
+            client.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
+            sent += 1
+        client.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"disabled": False}})
+        client.send({"type": "GuiButtonHoldMessage", "uuid": uuid, "frequency": 10.0})
+        client.send({"type": "GuiFormSubmitMessage", "uuid": uuid})
+        client.send({"type": "CommandTriggerMessage", "uuid": uuid})
+        sent += 4
+    return sent
+
+
+def station_actions(robot: PtyRobot) -> list[object]:
+    """What the station sent beyond its own PING (handshake) and PARAM_GET (read-back)."""
+    with robot._lock:
+        received = list(robot.received)
+    return [
+        m
+        for m in received
+        if not isinstance(m, ParamGet)
+        and not (isinstance(m, CommandMsg) and m.command == Command.PING)
+    ]
+
+
+def test_read_only_client_cannot_change_anything_even_with_raw_messages(
+    robot: PtyRobot, make_station: Any, tmp_path: Path
+) -> None:
+    station = make_station(robot, read_only=True)
+    assert station.address is not None
+    client = WsClient(station.address.url)
+    try:
+        elements = client.wait_elements(3)
+        labels = {p.get("label") for p in elements.values()}
+        assert not labels & {"Apply", "Arm", "Disarm", "Start recording", "Save to EEPROM"}
+        clients = wait_until(station.server.get_clients, 30.0, "the raw client")
+        assert station.app.panel(next(iter(clients))) is None  # no control panel built
+        time.sleep(1.0)  # the station has set up this client (a control panel would be wired)
+        params_before = station.session.params_state()
+        sent = _hostile_burst(client, elements)
+        assert sent > 20
+        time.sleep(2.0)
+        assert station_actions(robot) == []
+        assert robot.mode == Mode.READY
+        after = station.session.params_state()
+        assert (after.desired, after.applied, after.robot_hash) == (
+            params_before.desired,
+            params_before.applied,
+            params_before.robot_hash,
+        )
+        assert not (tmp_path / "recordings").exists() or not any(
+            (tmp_path / "recordings").iterdir()
+        )
+        assert station.recording.state().path is None  # no recording running
+    finally:
+        client.close()
+
+
+def test_the_same_raw_click_arms_a_control_station(robot: PtyRobot, make_station: Any) -> None:
+    # The positive control of the test above: these raw messages do reach a control panel.
+    station = make_station(robot, read_only=False)
+    assert station.address is not None
+    client = WsClient(station.address.url)
+    try:
+        # The panel is registered once built and wired: a click before that finds no callback.
+        clients = wait_until(station.server.get_clients, 30.0, "the raw client")
+        wait_until(lambda: station.app.panel(next(iter(clients))), 30.0, "its controls")
+        uuid = wait_until(lambda: client.uuid_of("Arm"), 30.0, "the Arm button")
+        wait_until(lambda: station.session.snapshot().mode == Mode.READY, 10.0, "READY")
+        client.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": True}})
+        wait_until(
+            lambda: [m for m in station_actions(robot) if isinstance(m, CommandMsg)],
+            10.0,
+            "the ARM command at the robot",
+        )
+        commands = [m.command for m in station_actions(robot) if isinstance(m, CommandMsg)]
+        assert commands == [Command.ARM]
+        assert not [m for m in station_actions(robot) if isinstance(m, ParamSet)]
+    finally:
+        client.close()
+
+
+class _TunnelAttempt(Exception):
+    pass
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="any client can open a public share tunnel: viser 1.1.1 registers a ShareUrlRequest "
+    "handler that calls request_share_url() (share.viser.studio) for every client; "
+    "groundstation/ui/server.py only hides the share button (show_share_button=False) and "
+    "never unregisters the handler, so a read-only viewer can publish the control UI",
+)
+@pytest.mark.parametrize("read_only", [True, False])
+def test_no_client_can_open_a_share_tunnel(
+    robot: PtyRobot, make_station: Any, monkeypatch: pytest.MonkeyPatch, read_only: bool
+) -> None:
+    import viser._viser
+
+    attempts: list[tuple[str, int]] = []
+
+    class NoTunnel:
+        """Stands in for the external share service: records the attempt, never connects."""
+
+        def __init__(self, host: str, port: int) -> None:
+            attempts.append((host, port))
+            raise _TunnelAttempt(host)
+
+    monkeypatch.setattr(viser._viser, "ViserTunnel", NoTunnel)
+    station = make_station(robot, read_only=read_only)
+    assert station.address is not None
+    client = WsClient(station.address.url)
+    try:
+        client.wait_elements(3)
+        client.send({"type": "ShareUrlRequest"})
+        time.sleep(1.5)
+        assert attempts == [], f"a client made the station open a tunnel to {attempts}"
+    finally:
+        client.close()
