@@ -358,7 +358,7 @@ class Recording:
         start_ns: int | None = None,
         end_ns: int | None = None,
     ) -> Iterator[RecordedMessage]:
-        """Messages in log-time order (unfinished files: file order), decoded from JSON.
+        """Messages in log-time order, decoded from JSON (only the chunks that meet the window).
 
         Parameters
         ----------
