@@ -72,7 +72,7 @@ def range_csv(
         raise RecordError(msg)
     stem = f"{Path(review.path).stem}_{start_s:.1f}-{end_s:.1f}s"
     with tempfile.TemporaryDirectory(prefix="review-csv-") as tmp:
-        with review._lock:  # the Recording's file handle is shared with the seeks
+        with review.io_lock:  # the Recording's file handle is shared with the seeks
             report = export_csv(
                 review.recording,
                 tmp,

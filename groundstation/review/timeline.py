@@ -249,6 +249,11 @@ class ReviewFile:
         """The file has ``/sim/truth`` (a simulated robot)."""
         return self._has_truth
 
+    @property
+    def io_lock(self) -> threading.Lock:
+        """Held while the file is read; take it to read ``recording`` directly."""
+        return self._lock
+
     def summary(self) -> SessionSummary:
         """What ``groundstation inspect`` prints (computed once)."""
         with self._lock:

@@ -40,6 +40,7 @@ from groundstation.ui.decimate import minmax_envelope
 from groundstation.ui.plots import MAX_POINTS, ClientLag
 from groundstation.ui.rate import RateGovernor
 from groundstation.ui.review.plots import (
+    COLORS,
     HALF_WINDOW_S,
     OverviewPlots,
     ReviewPlots,
@@ -431,10 +432,8 @@ class ReviewApp:
         if spec is None or data is None or data.x.size < 2:
             msg = f"no data for the plot {which!r} yet"
             raise GroundstationError(msg)
-        from groundstation.ui.review.plots import _C
-
         series = [
-            PlotSeries(label, y, _C[color])
+            PlotSeries(label, y, COLORS[color])
             for (label, color), y in zip(spec.series, data.columns[which], strict=True)
         ]
         png = plot_png(data.x + data.t_s, series, title=f"{spec.title} {stem}", x_label="t (s)")

@@ -21,12 +21,12 @@ from groundstation.review.timeline import FloatArray, Window
 from groundstation.ui.decimate import minmax_envelope
 from groundstation.ui.plots import MAX_POINTS, PANEL_WIDTH_PX
 
-__all__ = ["HALF_WINDOW_S", "OverviewPlots", "ReviewPlots", "WindowData"]
+__all__ = ["COLORS", "HALF_WINDOW_S", "OverviewPlots", "ReviewPlots", "WindowData", "window_data"]
 
 HALF_WINDOW_S = 5.0
 _RATE_HZ = 500.0  # for bucket alignment only: a wrong guess just moves bucket edges
 
-_C = {
+COLORS = {
     "acc": "#e69f00",
     "kf": "#0072b2",
     "truth": "#999999",
@@ -67,7 +67,7 @@ def _specs(truth: bool, compare: bool) -> tuple[_Spec, ...]:
 def _series(spec: _Spec, width: float = 1.25) -> tuple[viser.uplot.Series, ...]:
     out: list[viser.uplot.Series] = [{"label": "s from t"}]
     out += [
-        {"label": label, "stroke": _C[color], "width": width, "spanGaps": False}
+        {"label": label, "stroke": COLORS[color], "width": width, "spanGaps": False}
         for label, color in spec.series
     ]
     return tuple(out)
