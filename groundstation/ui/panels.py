@@ -274,6 +274,24 @@ class ClientPanel:
 
     def _revert(self) -> None:
         self._c.revert()
+        sent = self._c.param_state().pending
+        if sent is None:
+            return
+        # The widgets show what is being reverted to (their callbacks ignore our writes).
+        for g, value in (
+            (self.q11, sent.q_phi),
+            (self.q22, sent.q_phidot),
+            (self.r, sent.r),
+            (self.k1, sent.k_phi),
+            (self.k2, sent.k_phidot),
+            (self.kf_q_angle, sent.kf_q_angle),
+            (self.kf_q_bias, sent.kf_q_bias),
+            (self.kf_r, sent.kf_r),
+        ):
+            g.good = g.rng.clamp(value)
+            g.handle.value = g.good
+        self._update_preview()
+        self._update_k_preview()
 
     def _set_kf_text(self, text: str) -> None:
         self.kf_text.content = text
