@@ -1,17 +1,21 @@
 """The real firmware ELF in the simulated robot, through pyserial and the wire protocol.
 
 Needs ``firmware/build/robot.elf`` (built by ``make -C firmware`` if missing).
-The acceptance figures of issue 4 that the paper's design does not reach in
-this plant are strict xfails with the reason measured here: the paper's
-2-state LQR with the angle+bias Kalman filter has an unstable closed-loop
-mode on the full cart-pendulum. A steady accelerating lean (x'' = -g tan phi)
-looks upright to the accelerometer and still to the gyro, so the estimate
-follows it and the lean grows: +0.70 /s with R = 1, +1.19 /s with R = 0.03
-(linearised loop at 500 Hz; the simulation shows the same doubling time).
+Issue 4's acceptance with the paper's default gains: |phi| < 1 deg from 3 s
+after release, a 1.0 rad/s push recovered within 1 s, no lost frames (seeds
+3, 7, 11), and R = 1 against R = 0.03. The chip senses the wheels'
+acceleration (a steady accelerating lean reads upright and still: an
+unstable mode of the paper's design, +0.70 /s, see ``test_loop_model``); the
+firmware takes the encoders' acceleration out of ax (``firmware/core/accel_comp.c``).
+Measured here (seed 3): recovery 0.17 s with R = 1, 0.55 s with R = 0.03;
+Kalman error 0.03 vs 0.16 deg RMS. The issue's "R = 0.03: 9-17 deg RMS,
+never settles" came from a model with the acceleration's sign flipped
+(``test_loop_model``); the real-sign contrast is the one asserted here.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -153,23 +157,101 @@ def test_encoders_follow_the_wheels(balancing: Run) -> None:
     assert abs(balancing.station.telemetry()[-1].enc_left) > 100  # it drifts: x is not held
 
 
+@dataclass(frozen=True)
+class PushRun:
+    """A run released at 5 deg and pushed by 1.0 rad/s 4 s later, kept after the robot stops."""
+
+    released_t_s: float
+    push_t_s: float
+    tt: np.ndarray  # truth time (s) and phi (deg)
+    phi_deg: np.ndarray
+    kt: np.ndarray  # telemetry time (s) and Kalman angle (deg)
+    kf_deg: np.ndarray
+    lost_frames: int
+    crc_errors: int
+    bytes_dropped: int
+
+    def kf_rms_deg(self, t0_s: float, t1_s: float) -> float:
+        sel = (self.kt > t0_s) & (self.kt < t1_s)
+        err = self.kf_deg[sel] - np.interp(self.kt[sel], self.tt, self.phi_deg)
+        return float(np.sqrt(np.mean(err**2)))
+
+    def recovery_s(self) -> float:
+        """Time from the push until |phi| < 1 deg for good."""
+        bad = (self.tt > self.push_t_s) & (np.abs(self.phi_deg) >= 1.0)
+        assert self.tt[-1] > self.push_t_s + 2.0
+        return float(self.tt[bad][-1] - self.push_t_s) if bad.any() else 0.0
+
+
+@functools.cache
+def _pushed_run(seed: int, kf_r: float = 1.0, gravity_only: bool = False) -> PushRun:
+    run = _start(
+        SimConfig(seed=seed, tilt_deg=5.0, accel_gravity_only=gravity_only),
+        kf_r=None if kf_r == 1.0 else kf_r,
+    )
+    try:
+        run.station.wait_t(run.released_t_s + 4.0)
+        t_push = run.robot.request("push 1.0")["t"]
+        run.station.wait_t(t_push + 2.5)
+        tt, phi = run.truth_arrays()
+        tel = run.station.telemetry()
+        stats = run.station.decoder.stats
+        dropped = run.robot.status()["bytes_dropped"]
+    finally:
+        _stop(run)
+    return PushRun(
+        run.released_t_s,
+        t_push,
+        tt,
+        phi,
+        np.array([t.t_us * 1e-6 for t in tel]),
+        np.array([t.kf_angle_deg for t in tel]),
+        stats.lost_frames,
+        stats.crc_errors,
+        dropped,
+    )
+
+
+ACCEPTANCE_SEEDS = (3, 7, 11)
+
+
+@pytest.mark.parametrize("seed", ACCEPTANCE_SEEDS)
+def test_acceptance_stays_within_1_deg_from_3_s_after_release(seed: int) -> None:
+    run = _pushed_run(seed)
+    late = (run.tt > run.released_t_s + 3.0) & (run.tt < run.push_t_s)
+    assert late.sum() > 200
+    assert np.max(np.abs(run.phi_deg[late])) < 1.0
+    settled = run.tt > run.push_t_s + 1.0
+    assert np.max(np.abs(run.phi_deg[settled])) < 1.0
+
+
+@pytest.mark.parametrize("seed", ACCEPTANCE_SEEDS)
+def test_acceptance_push_of_1_rad_s_recovers_within_1_s(seed: int) -> None:
+    run = _pushed_run(seed)
+    assert np.max(np.abs(run.phi_deg[run.tt > run.push_t_s])) > 1.0  # the push did tip it
+    assert run.recovery_s() < 1.0  # measured 0.17 s (the paper's robot: 1.266 s)
+
+
+@pytest.mark.parametrize("seed", ACCEPTANCE_SEEDS)
+def test_acceptance_zero_lost_frames(seed: int) -> None:
+    run = _pushed_run(seed)
+    assert run.lost_frames == 0
+    assert run.crc_errors == 0
+    assert run.bytes_dropped == 0
+    assert run.kf_rms_deg(run.released_t_s, run.tt[-1]) < 0.5  # the Kalman angle tracks
+
+
 def test_kalman_r_1_beats_r_0_03() -> None:
     """Why the paper chose R = 1: with the library default 0.03 the estimate follows the
-    accelerometer, which cart acceleration corrupts, and the robot does not settle."""
-    worse = _start(SimConfig(seed=3, tilt_deg=5.0), kf_r=0.03)
-    try:
-        worse.station.wait_t(worse.released_t_s + 2.5)
-        tt, phi = worse.truth_arrays()
-        tel = worse.station.telemetry()
-    finally:
-        _stop(worse)
-    kt = np.array([t.t_us * 1e-6 for t in tel])
-    kf = np.array([t.kf_angle_deg for t in tel])
-    sel = (kt > worse.released_t_s + 0.2) & (kt < worse.released_t_s + 2.0)
-    rms_003 = float(np.sqrt(np.mean((kf[sel] - np.interp(kt[sel], tt, phi)) ** 2)))
-    win = (tt > worse.released_t_s + 1.5) & (tt < worse.released_t_s + 2.5)
-    assert rms_003 > 1.0
-    assert np.max(np.abs(phi[win])) > 3.0  # never settles
+    accelerometer, which the body's motion still corrupts (the tangential h phi'' and what
+    the low-passed wheel compensation misses): a larger Kalman error and a slower recovery."""
+    good, worse = _pushed_run(3), _pushed_run(3, kf_r=0.03)
+    window = (good.released_t_s + 0.2, good.push_t_s)
+    rms_1 = good.kf_rms_deg(*window)
+    rms_003 = worse.kf_rms_deg(worse.released_t_s + 0.2, worse.push_t_s)
+    assert rms_003 > 2.5 * rms_1  # measured 0.15 vs 0.03 deg
+    assert worse.recovery_s() > 2.0 * good.recovery_s()  # measured 0.55 vs 0.17 s
+    assert worse.lost_frames == 0
 
 
 def test_imu_unplugged_faults_and_stops_the_motors() -> None:
@@ -194,9 +276,12 @@ def test_imu_unplugged_faults_and_stops_the_motors() -> None:
 
 
 def test_a_fall_trips_the_tilt_cutoff() -> None:
-    # With an ideal force source the saturated wheels reach several m/s, and the
-    # encoder interrupts (~50k/s) overrun the loop first (FAULT OVERRUN). The
-    # DC motor model limits the wheels to the 25GA370's ~1 m/s.
+    # With the ideal force source the compensated firmware recovers pushes up to
+    # 6 rad/s; a fall needs more, beyond the gyro's 250 deg/s (the Kalman angle
+    # lags), and the saturated wheels then reach 5.6 m/s, where the encoder
+    # interrupts (~80k/s) overrun the loop first (FAULT OVERRUN, Kalman 24 deg).
+    # The DC motor model limits the wheels to the 25GA370's ~1 m/s, and with it
+    # the paper's gains do not hold (+2.4 /s, test_loop_model): it falls by itself.
     run = _start(SimConfig(seed=5, tilt_deg=5.0, motor_vnl_mps=1.0))
     try:
         run.station.wait_t(run.released_t_s + 1.0)
@@ -214,108 +299,6 @@ def test_a_fall_trips_the_tilt_cutoff() -> None:
     after = [s for s in run.station.truth if s.t_sim_s > t_fault.t_us * 1e-6 + 0.01]
     assert after
     assert all(s.u_n == 0.0 for s in after)
-
-
-@pytest.fixture(scope="module")
-def long_run() -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
-    run = _start(SimConfig(seed=3, tilt_deg=5.0))
-    try:
-        run.station.wait_t(run.released_t_s + 6.0)
-        tt, phi = run.truth_arrays()
-    finally:
-        _stop(run)
-    yield run.released_t_s, tt, phi
-
-
-def _linear_loop_growth_rate(kf_r: float) -> float:
-    """Fastest closed-loop eigenvalue (1/s) of the linearised plant + Kalman + LQR at 500 Hz.
-
-    Plant: eq. (15) with b = 0.1; accelerometer angle phi + (x'' - h phi'')/g
-    (h = 0.08 m), gyro phi_dot; the angle+bias filter (Q_angle 0.001, Q_bias
-    0.003, R) at its steady-state gain; u = -(K1 angle + K2 (rate - bias)).
-    """
-    from scipy.linalg import expm
-
-    big_m = small_m = 0.285
-    lc, g, ic, b, h, dt = 0.0565, 9.8, 0.003639165, 0.1, 0.08, 0.002
-    k1, k2, deg = 29.6942, 4.1158, 180.0 / math.pi
-    q = ic * (big_m + small_m) + big_m * small_m * lc**2
-    j = ic + small_m * lc**2
-    a = np.array(
-        [
-            [0, 1, 0, 0],
-            [0, -j * b / q, small_m**2 * g * lc**2 / q, 0],
-            [0, 0, 0, 1],
-            [0, -small_m * lc * b / q, small_m * g * lc * (big_m + small_m) / q, 0],
-        ]
-    )
-    bu = np.array([0, j / q, 0, small_m * lc / q])
-    ad = expm(a * dt)
-    bd = sum(expm(a * dt * (i + 0.5) / 200) @ bu * dt / 200 for i in range(200))
-    p = np.zeros((2, 2))
-    for _ in range(100_000):  # the filter's covariance recursion to steady state
-        p00 = p[0, 0] + dt * (dt * p[1, 1] - p[0, 1] - p[1, 0] + 0.001)
-        p01, p10, p11 = p[0, 1] - dt * p[1, 1], p[1, 0] - dt * p[1, 1], p[1, 1] + 0.003 * dt
-        s = p00 + kf_r
-        g0, g1 = p00 / s, p10 / s
-        p = np.array([[p00 - g0 * p00, p01 - g0 * p01], [p10 - g1 * p00, p11 - g1 * p01]])
-    # z = [x, x_dot, phi, phi_dot, angle_deg, bias_dps]
-    cu = np.zeros(6)
-    cu[4], cu[3], cu[5] = -k1 / deg, -k2, k2 / deg
-    z = np.zeros((6, 6))
-    z[:4, :4] = ad
-    z[:4, :] += np.outer(bd, cu)
-    xdd = np.r_[a[1], 0, 0] + bu[1] * cu
-    pdd = np.r_[a[3], 0, 0] + bu[3] * cu
-    acc = np.r_[0, 0, deg, 0, 0, 0] + (xdd - h * pdd) / g * deg
-    pred = np.r_[0, 0, 0, dt * deg, 1, -dt]
-    z[4] = pred + g0 * (acc - pred)
-    z[5] = np.r_[0, 0, 0, 0, 0, 1] + g1 * (acc - pred)
-    return float(max((np.log(np.linalg.eigvals(z).astype(complex)) / dt).real))
-
-
-def test_lean_grows_at_the_rate_the_linearised_loop_predicts(
-    long_run: tuple[float, np.ndarray, np.ndarray],
-) -> None:
-    """The simulated robot shows the design's slow unstable mode, at the predicted rate."""
-    rel, tt, phi = long_run
-    predicted = _linear_loop_growth_rate(1.0)
-    assert predicted == pytest.approx(0.70, abs=0.02)
-    assert _linear_loop_growth_rate(0.03) > predicted  # R = 0.03 is worse
-    sel = (tt > rel + 3.0) & (tt < rel + 6.0)
-    envelope = np.abs(phi[sel])
-    slope = np.polyfit(tt[sel], np.log(np.maximum(envelope, 1e-3)), 1)[0]
-    assert slope == pytest.approx(predicted, rel=0.25)
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="unstable accelerating-lean mode of the paper's design (+0.70/s, see module doc)",
-)
-def test_acceptance_stays_within_1_deg_from_3_s_after_release(
-    long_run: tuple[float, np.ndarray, np.ndarray],
-) -> None:
-    rel, tt, phi = long_run
-    late = tt > rel + 3.0
-    assert np.max(np.abs(phi[late])) < 1.0
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="unstable accelerating-lean mode of the paper's design (+0.70/s, see module doc)",
-)
-def test_acceptance_push_of_1_rad_s_recovers_within_1_s() -> None:
-    run = _start(SimConfig(seed=3, tilt_deg=5.0))
-    try:
-        run.station.wait_t(run.released_t_s + 2.0)
-        t_push = run.robot.request("push 1.0")["t"]
-        run.station.wait_t(t_push + 2.0)
-        tt, phi = run.truth_arrays()
-    finally:
-        _stop(run)
-    after = (tt > t_push) & (np.abs(phi) >= 1.0)
-    recovery_s = (tt[after][-1] - t_push) if after.any() else 0.0
-    assert recovery_s < 1.0
 
 
 def test_reboot_keeps_the_simulation_running() -> None:
@@ -339,22 +322,13 @@ def test_reboot_keeps_the_simulation_running() -> None:
     assert station.decoder.stats.lost_frames == 0
 
 
-def test_with_a_gravity_only_accelerometer_the_design_holds_and_recovers() -> None:
-    """What the sensor model adds: with an accelerometer that senses gravity only (what the
-    Kalman design assumes), the same firmware stays within 1 deg and recovers a 1 rad/s push
-    in ~0.2 s, as the nominal model predicts; the real chip's cart acceleration is what
-    makes the design's slow mode unstable."""
-    run = _start(SimConfig(seed=3, tilt_deg=5.0, accel_gravity_only=True))
-    try:
-        run.station.wait_t(run.released_t_s + 3.0)
-        t_push = run.robot.request("push 1.0")["t"]
-        run.station.wait_t(t_push + 3.0)
-        tt, phi = run.truth_arrays()
-    finally:
-        _stop(run)
-    steady = (tt > run.released_t_s + 1.5) & (tt < t_push)
-    assert np.max(np.abs(phi[steady])) < 1.0
-    after = (tt > t_push) & (np.abs(phi) >= 1.0)
-    recovery_s = float(tt[after][-1] - t_push) if after.any() else 0.0
-    assert 0.05 < recovery_s < 0.5
-    assert np.max(np.abs(phi[tt > t_push + 0.5])) < 1.0
+def test_with_a_gravity_only_accelerometer_the_compensation_overcorrects() -> None:
+    """The firmware's compensation is matched to the real chip: with an idealised chip that
+    senses gravity only, it subtracts an acceleration the chip never saw. The design still
+    holds within 1 deg, but the push takes ~3x longer than with the real chip's model
+    (measured 0.56 s vs 0.17 s; before the compensation, gravity-only was the only way to
+    hold: 0.18 s)."""
+    ideal, real = _pushed_run(3, gravity_only=True), _pushed_run(3)
+    steady = (ideal.tt > ideal.released_t_s + 1.5) & (ideal.tt < ideal.push_t_s)
+    assert np.max(np.abs(ideal.phi_deg[steady])) < 1.0
+    assert 2.0 * real.recovery_s() < ideal.recovery_s() < 1.0
