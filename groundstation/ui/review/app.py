@@ -124,6 +124,7 @@ class ReviewApp:
             review.overview, review.overview_offset_s()
         )
         summary = review.summary()
+        self.clock_ratio = self._clock_ratio()
 
         name = getattr(review.path, "name", str(review.path))
         server.gui.set_panel_label(f"replay: {name}")
@@ -137,6 +138,11 @@ class ReviewApp:
         self._build_timeline()
         with gui.add_folder("Session summary", order=2, expand_by_default=False):
             notes = "".join(f"\n- {n}" for n in summary.notes)
+            if self.clock_ratio != 1.0:
+                notes += (
+                    f"\n- the station's clock ran {self.clock_ratio:.2f} s per robot second "
+                    "(a simulation not in real time): playback speeds are in robot time"
+                )
             gui.add_markdown("```\n" + "\n".join(summary.lines()) + "\n```" + notes)
         if compare is not None and self.alignment is not None:
             with gui.add_folder("Compare", order=3):
@@ -172,6 +178,23 @@ class ReviewApp:
             self.jump = gui.add_button("Jump to event", icon=viser.Icon.ARROW_RIGHT)
             self.prev_ev = gui.add_button("Previous event", icon=viser.Icon.PLAYER_SKIP_BACK)
             self.next_ev = gui.add_button("Next event", icon=viser.Icon.PLAYER_SKIP_FORWARD)
+
+    def _clock_ratio(self) -> float:
+        """Station seconds per robot second over the recording (1 live; not 1 for a fast sim).
+
+        Playback speeds are in robot time, so that 1x shows a fast-mode simulation
+        (``sweep``) as the robot lived it.
+        """
+        first = self.review.frame_at(0.0)
+        last = self.review.frame_at(self.duration_s)
+        if not (first.found and last.found):
+            return 1.0
+        robot_s = last.values["t_mcu_s"] - first.values["t_mcu_s"]
+        station_s = last.t_s - first.t_s
+        if not (math.isfinite(robot_s) and robot_s > 1.0 and station_s > 0.0):
+            return 1.0
+        ratio = station_s / robot_s
+        return 1.0 if abs(ratio - 1.0) < 0.05 else min(max(ratio, 0.01), 100.0)
 
     def _tuning_at(self, t_s: float) -> KalmanTuning:
         """The Kalman tuning the robot ran at ``t_s`` (last applied set before it)."""
@@ -477,7 +500,8 @@ class ReviewApp:
     def _tick(self, now: float, elapsed_s: float) -> None:
         with self._lock:
             if self.playing:
-                self.t_s = min(self.t_s + elapsed_s * self.speed, self.duration_s)
+                step = elapsed_s * self.speed * self.clock_ratio
+                self.t_s = min(self.t_s + step, self.duration_s)
                 if self.t_s >= self.duration_s:
                     self.playing = False
             t = self.t_s
