@@ -408,6 +408,11 @@ class SimulatedRobot:
         """The pty slave itself (``/dev/pts/N``)."""
         return str(self.ready.get("pty", ""))
 
+    @property
+    def pid(self) -> int:
+        """Process id of the harness (for CPU measurements, e.g. ``/proc/PID/stat``)."""
+        return self._proc.pid
+
     def push(self, impulse_rad_s: float) -> float:
         """Change phi_dot at once by ``impulse_rad_s``; returns the new phi_dot (rad/s)."""
         return float(self.request(f"push {impulse_rad_s!r}")["phi_dot"])
