@@ -21,7 +21,6 @@ import re
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +41,7 @@ BENCHES = (
     Bench("protocol_decode.py", ("--frames", "100000", "--rounds", "3"), ("--frames", "40000", "--rounds", "3"), 300),
     Bench("record_overhead.py", ("--seconds", "6", "--repeat", "5"), ("--seconds", "3", "--repeat", "3"), 300),
     Bench("firmware_cycles.py", ("--seconds", "3",), ("--seconds", "2",), 400),
+    Bench("sim_speed.py", ("--seconds", "5",), ("--seconds", "3",), 300),
     Bench("link_latency.py", ("--target", "sim", "--seconds", "4", "--sets", "150"), ("--target", "sim", "--seconds", "3", "--sets", "80"), 300),
     Bench("review_speed.py", ("--hours", "1",), ("--hours", "1",), 900),
     Bench("station_cpu.py", ("--seconds", "10",), ("--seconds", "6",), 200),
@@ -64,8 +64,8 @@ ROWS = (
     Row("decode, StreamDecoder vs pymavlink (4 KiB)", "protocol_decode.py", "decode_ratio_vs_pymavlink", "x", 8.0, "higher"),
     Row("recorder vs bare mcap Writer (CPU)", "record_overhead.py", "record_ratio_vs_bare_writer", "x", 1.3, "lower"),
     Row("firmware loop, share of the 2 ms period", "firmware_cycles.py", "loop_share_of_period", "%", 50.0, "lower", 100.0),
-    Row("sim in real time, share of one core", "firmware_cycles.py", "sim_realtime_cpu", "%", 50.0, "lower", 100.0),
-    Row("sim free running, x real time", "firmware_cycles.py", "sim_free_rtf", "x", 2.0, "higher"),
+    Row("sim in real time, CPU s per simulated s", "sim_speed.py", "sim_realtime_cpu_share", "%", 50.0, "lower", 100.0),
+    Row("sim free running, x real time", "sim_speed.py", "free_running_factor", "x", 2.0, "higher"),
     Row("telemetry bytes vs 1 Mbaud line", "-", "telemetry_line_share", "%", 50.0, "lower", 100.0, "from the spec"),
     Row("frame -> session latency p99 (sim)", "link_latency.py", "sim_frame_to_session_ms_p99", "ms", 10.0, "lower", 1.0, "target: proof's"),
     Row("gain round trip PARAM_SET->ACK p99 (sim)", "link_latency.py", "sim_param_ack_rtt_ms_p99", "ms", 100.0, "lower", 1.0, "target: proof's"),
@@ -74,15 +74,6 @@ ROWS = (
     Row("review: overview plots", "review_speed.py", "overview_ms", "ms", 100.0, "lower"),
     Row("station CPU, ui at 500 Hz + 1 client", "station_cpu.py", "station_cpu_percent", "%", 30.0, "lower"),
 )  # fmt: skip
-
-# firmware_cycles.py prints the simulator's speed only in prose: parse it here.
-_PROSE: dict[str, tuple[re.Pattern[str], Callable[[str], float]]] = {
-    "sim_realtime_cpu": (
-        re.compile(r"harness in real time .*?: (\d+(?:\.\d+)?) % of one core"),
-        lambda s: float(s) / 100.0,
-    ),
-    "sim_free_rtf": (re.compile(r"= (\d+(?:\.\d+)?)x real time"), float),
-}
 
 
 def run_bench(bench: Bench, quick: bool) -> tuple[dict[str, float], str, float]:
@@ -105,10 +96,6 @@ def run_bench(bench: Bench, quick: bool) -> tuple[dict[str, float], str, float]:
     wall = time.monotonic() - t0
     out = done.stdout
     figures = {k: float(v) for k, v in _KV.findall(out)}
-    for key, (pattern, convert) in _PROSE.items():
-        m = pattern.search(out)
-        if m:
-            figures[key] = convert(m.group(1))
     if done.returncode != 0:
         tail = (done.stderr or out).strip().splitlines()
         return figures, f"exit {done.returncode}: {tail[-1] if tail else '?'}", wall
