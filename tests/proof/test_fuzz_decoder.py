@@ -11,6 +11,7 @@ firmware's receive path in ``tests/firmware/test_fuzz.py``; both run in CI.)
 
 from __future__ import annotations
 
+import os
 import random
 import struct
 
@@ -24,10 +25,11 @@ from .faults import feed_chunked, make_stream, oracle, seal_ref
 _BASE = make_stream(60, seed=3, first_seq=65520)
 
 SETTINGS = settings(
-    max_examples=400,
+    # CI: 400 each; the documented long run sets PROOF_FUZZ_EXAMPLES=200000.
+    max_examples=int(os.environ.get("PROOF_FUZZ_EXAMPLES", "400")),
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-    derandomize=True,
+    derandomize="PROOF_FUZZ_EXAMPLES" not in os.environ,
 )
 
 
