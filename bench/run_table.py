@@ -98,7 +98,8 @@ def run_bench(bench: Bench, quick: bool) -> tuple[dict[str, float], str, float]:
     figures = {k: float(v) for k, v in _KV.findall(out)}
     if done.returncode != 0:
         tail = (done.stderr or out).strip().splitlines()
-        return figures, f"exit {done.returncode}: {tail[-1] if tail else '?'}", wall
+        last = tail[-1] if tail else "?"
+        return figures, f"exit {done.returncode}: {last[:70]}", wall
     return figures, "", wall
 
 

@@ -26,7 +26,7 @@ from groundstation.errors import DesignError
 from groundstation.record import Recorder
 from groundstation.session import Session, SessionOptions
 from groundstation.sim import SimConfig, SimulatedRobot
-from protocol.frame import DELIMITER, build_body, build_frame, cobs_encode
+from protocol.frame import DELIMITER, build_body, build_frame, seal
 from protocol.messages import Hello, Params, ParamSet, params_hash
 from protocol.spec import PARAM_FIELDS, Command, Mode, MsgId, ParamStatus
 
@@ -305,7 +305,7 @@ def test_bad_parameters_are_refused_by_station_and_firmware_while_balancing(
         # the frame decoder drops them, nothing answers.
         good_set = param_set_payload(41001, {"k_phi": 80.0})
         for seq, payload in ((31001, good_set[:-1]), (31002, good_set + b"\x00")):
-            relay.inject(cobs_encode(build_body(MsgId.PARAM_SET, seq, payload)) + DELIMITER)
+            relay.inject(seal(build_body(MsgId.PARAM_SET, seq, payload)))
         whole = raw_param_set(41003, {"k_phi": 80.0}, 31003)
         relay.inject(whole[: len(whole) // 2] + DELIMITER)
         time.sleep(1.2)  # a heartbeat later

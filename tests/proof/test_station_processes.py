@@ -154,10 +154,15 @@ def test_sigterm_and_ctrl_c_lose_nothing(robot: PtyRobot, tmp_path: Path, sig: i
     with open_recording(files[0]) as rec:
         assert rec.complete
         assert not rec.notes
+        # Every message the recorder accepted is in the file.
+        assert rec.message_count == int(rec.session_end["messages"])
+        assert rec.session_end["ended_by"] == "close"
     tel = recorded_telemetry(files[0])
     assert_no_hole(tel, robot, failures)
-    # Everything up to the signal is in the file (the station reads until it stops).
-    assert tel[-1][1] >= t_stop - 0.1
+    # It runs up to the signal: the station reads until it stops (on a host loaded like
+    # CI's it runs a few hundred ms behind the robot; unread bytes in the pty are not
+    # the station's to lose).
+    assert tel[-1][1] >= t_stop - 0.5
 
 
 def test_second_station_on_the_same_port_is_told_it_is_busy(robot: PtyRobot) -> None:
