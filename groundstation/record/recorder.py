@@ -134,7 +134,7 @@ _COMMAND_STATUS: Final = _enum_names(CommandStatus)
 _PARAM_STATUS: Final = _enum_names(ParamStatus)
 _PARAM_SOURCE: Final = _enum_names(ParamSource)
 _RESET_CAUSE: Final = _enum_names(ResetCause)
-_PARAM_NAMES: Final = tuple(msgspec.structs.fields(Params))
+_PARAM_NAMES: Final = tuple(f.name for f in msgspec.structs.fields(Params))
 
 
 def _name(table: dict[int, str], value: int) -> str:
