@@ -120,9 +120,25 @@ def start_server(
         msg = f"HTTP port {port} is busy on {host} (viser moved to {actual}; stopped)"
         raise UiError(msg)
     server.gui.configure_theme(show_share_button=False, control_width="large")
+    _refuse_share_tunnels(server)
     address = ServerAddress(host, actual)
     logger.info("UI on %s", address.url)
     return server, address
+
+
+def _refuse_share_tunnels(server: viser.ViserServer) -> None:
+    """Drop viser's ShareUrlRequest handler: no client may publish this UI.
+
+    Hiding the share button is only cosmetic: viser 1.1.1 still answers a
+    ShareUrlRequest from any client (a read-only viewer included) by opening a
+    public tunnel through share.viser.studio, which would expose the controls
+    of a robot with motors. There is no public API to turn it off.
+    """
+    from viser import _messages
+
+    websock = server._websock_server
+    if _messages.ShareUrlRequest in websock._incoming_handlers:
+        websock.unregister_handler(_messages.ShareUrlRequest)
 
 
 def _port_is_free(host: str, port: int) -> bool:

@@ -246,13 +246,6 @@ class _TunnelAttempt(Exception):
     pass
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="any client can open a public share tunnel: viser 1.1.1 registers a ShareUrlRequest "
-    "handler that calls request_share_url() (share.viser.studio) for every client; "
-    "groundstation/ui/server.py only hides the share button (show_share_button=False) and "
-    "never unregisters the handler, so a read-only viewer can publish the control UI",
-)
 @pytest.mark.parametrize("read_only", [True, False])
 def test_no_client_can_open_a_share_tunnel(
     robot: PtyRobot, make_station: Any, monkeypatch: pytest.MonkeyPatch, read_only: bool
