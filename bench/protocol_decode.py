@@ -1,6 +1,6 @@
 """Decode throughput of the protocol codec against pymavlink, interleaved in one run.
 
-Records a byte stream of TELEMETRY frames (64 wire bytes each, values varying like a
+Records a byte stream of TELEMETRY frames (65 wire bytes each, values varying like a
 real log) and a MAVLink 2 stream of HIGHRES_IMU messages of similar size (63-byte
 payload, 75 wire bytes), then times, round after round:
 

@@ -2,22 +2,25 @@
 
 One row per intact TELEMETRY frame, in stream order; every other frame
 (other ids, CRC or framing errors) is skipped. The per-frame Python work is
-a COBS decode and a CRC check, both C calls mapped over the frame list; the
-field extraction is one numpy view over the joined bodies.
+a CRC check over the wire bytes and then a COBS decode, C calls mapped over
+the frame list; the field extraction is one numpy view over the joined bodies.
 """
 
 from __future__ import annotations
 
 from binascii import crc_hqx
+from functools import partial
 from itertools import compress, repeat
+from operator import itemgetter
 from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
 from cobs import cobs as _cobs
 
-from protocol.frame import CRC_INIT
+from protocol.frame import CRC3_VALUES, CRC_INIT
 from protocol.spec import (
+    CRC_SIZE,
     MESSAGES_BY_ID,
     PROTOCOL_VERSION,
     MsgId,
@@ -42,10 +45,15 @@ _FIELDS: Final = MESSAGES_BY_ID[MsgId.TELEMETRY].fields
 _BODY_DTYPE: Final = np.dtype(
     [("version", "u1"), ("msg_id", "u1"), ("seq", "<u2")]
     + [(f.name, _NUMPY_TYPES[f.wire_type]) for f in _FIELDS]
-    + [("crc", ">u2")]
 )
 _BODY_SIZE: Final = _BODY_DTYPE.itemsize
 _BODY_LENGTHS: Final = {_BODY_SIZE}
+# On the wire: one COBS code byte (bodies are < 254 bytes), then crc3.
+_WIRE_SIZE: Final = _BODY_SIZE + 1 + CRC_SIZE
+_ENCODED: Final = itemgetter(slice(None, -CRC_SIZE))
+_TRAILER: Final = itemgetter(slice(-CRC_SIZE, None))
+_CRC3: Final = CRC3_VALUES
+_FROM_LE: Final = partial(int.from_bytes, byteorder="little")
 _VERSION: Final = bytes([PROTOCOL_VERSION])
 _TELEMETRY_ID: Final = bytes([MsgId.TELEMETRY])
 _NAMES: Final = ("seq", *(f.name for f in _FIELDS))
@@ -62,7 +70,7 @@ TELEMETRY_DTYPE: Final = np.dtype(
 )
 """Row type of ``decode_telemetry``: ``seq`` then the Telemetry fields.
 
-The rows keep the wire layout (itemsize 62: the version, id and CRC bytes are
+The rows keep the body layout (itemsize 60: the version and id bytes are
 unnamed padding), so decoding copies no field;
 ``numpy.lib.recfunctions.repack_fields`` gives a packed copy.
 """
@@ -94,14 +102,25 @@ def decode_telemetry(buf: bytes) -> npt.NDArray[np.void]:
     parts = buf.split(b"\x00")
     parts.pop()  # after the last delimiter: incomplete
     # Fast cases first (C loops over the list); filter only when something is off.
+    if set(map(len, parts)) != {_WIRE_SIZE}:
+        parts = [p for p in parts if len(p) == _WIRE_SIZE]
+    encoded = list(map(_ENCODED, parts))
+    crc_ok = list(
+        map(
+            int.__eq__,
+            map(_CRC3.__getitem__, map(crc_hqx, encoded, repeat(CRC_INIT))),
+            map(_FROM_LE, map(_TRAILER, parts)),
+        )
+    )
+    if not all(crc_ok):
+        encoded = list(compress(encoded, crc_ok))
     try:
-        bodies = list(map(_cobs.decode, parts))
+        bodies = list(map(_cobs.decode, encoded))
     except _cobs.DecodeError:
-        bodies = list(map(_decode, parts))
+        bodies = list(map(_decode, encoded))
     if set(map(len, bodies)) != _BODY_LENGTHS:
         bodies = [b for b in bodies if len(b) == _BODY_SIZE]
-    crcs = list(map(crc_hqx, bodies, repeat(CRC_INIT)))
-    good = list(compress(bodies, [not c for c in crcs])) if any(crcs) else bodies
+    good = bodies
     joined = b"".join(good)
     k = len(good)
     rows = np.frombuffer(bytearray(joined), dtype=_BODY_DTYPE)  # bytearray: writable

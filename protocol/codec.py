@@ -5,8 +5,10 @@ layouts, built once from ``spec`` as precompiled ``struct.Struct`` objects).
 
 The stream decoder is the hot path (every received byte of the link goes
 through it), so its loop is written for speed: one ``bytes.split`` per chunk,
-the COBS C extension, one ``crc_hqx`` call, one ``unpack_from`` and one
-msgspec Struct construction per frame; errors are rare and cost a branch.
+then per frame one ``crc_hqx`` call over the wire bytes (the CRC covers the
+COBS encoding, so it is checked before decoding), the COBS C extension, one
+``unpack_from`` and one msgspec Struct construction; errors are rare and cost
+a branch.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from binascii import crc_hqx
 from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import repeat
+from operator import itemgetter
 from typing import Any, Final
 
 import msgspec
@@ -27,7 +30,15 @@ from protocol.errors import (
     UnknownMessageError,
     VersionError,
 )
-from protocol.frame import CRC_INIT, MIN_BODY, build_frame, open_frame
+from protocol.frame import (
+    CRC3_BYTES,
+    CRC3_VALUES,
+    CRC_INIT,
+    MIN_BODY,
+    MIN_WIRE,
+    build_frame,
+    open_frame,
+)
 from protocol.messages import (
     CommandAck,
     CommandMsg,
@@ -75,10 +86,10 @@ class DecoderStats:
     bytes : int
         Bytes fed.
     crc_errors : int
-        Frames with a CRC mismatch.
+        Frames with a CRC mismatch (a wrong top bit of crc3 included).
     framing_errors : int
-        Invalid COBS, oversize (no delimiter within a maximal frame), or a body
-        length that does not fit its message id.
+        Too short or oversize (no delimiter within a maximal frame), invalid
+        COBS behind a good CRC, or a body length that does not fit its message id.
     version_errors : int
         Good CRC, other protocol version.
     unknown_ids : int
@@ -204,9 +215,7 @@ _PACKERS: Final[dict[type[Message], tuple[MsgId, Packer]]] = {
     Event: (MsgId.EVENT, _pack_event),
 }
 
-_BODY_LENGTHS: Final[dict[int, int]] = {
-    i: HEADER_SIZE + s.size + CRC_SIZE for i, s in _STRUCTS.items()
-}
+_BODY_LENGTHS: Final[dict[int, int]] = {i: HEADER_SIZE + s.size for i, s in _STRUCTS.items()}
 
 # msg_id -> (body length, builder): one dict lookup per frame in the hot loop.
 _DISPATCH: Final[dict[int, tuple[int, Builder]]] = {
@@ -217,10 +226,17 @@ _DISPATCH: Final[dict[int, tuple[int, Builder]]] = {
 _TELEMETRY_UNPACK: Final = _STRUCTS[MsgId.TELEMETRY].unpack_from
 _TELEMETRY_BODY: Final = _BODY_LENGTHS[MsgId.TELEMETRY]
 _TELEMETRY_LENGTHS: Final = {_TELEMETRY_BODY}
-# The whole body at once: skip version and id, seq, the fields, skip the CRC.
-_TELEMETRY_BODY_STRUCT: Final = struct.Struct(
-    "<xxH" + _STRUCTS[MsgId.TELEMETRY].format.lstrip("<") + "xx"
-)
+# On the wire: one COBS code byte (bodies are < 254 bytes), then crc3.
+_TELEMETRY_WIRE: Final = _TELEMETRY_BODY + 1 + CRC_SIZE
+_TELEMETRY_WIRE_LENGTHS: Final = {_TELEMETRY_WIRE}
+# The whole body at once: skip version and id, seq, the fields.
+_TELEMETRY_BODY_STRUCT: Final = struct.Struct("<xxH" + _STRUCTS[MsgId.TELEMETRY].format.lstrip("<"))
+# Segment -> its COBS part (C-level slicing in map()).
+_ENCODED: Final = itemgetter(slice(None, -CRC_SIZE))
+_CRC3: Final = CRC3_VALUES
+_CRC3_LOOKUPS: Final = tuple(t.__getitem__ for t in CRC3_BYTES)
+# Offsets of the crc3 bytes in a TELEMETRY segment, for strided slices of a chunk.
+_CRC3_AT: Final = tuple(range(_TELEMETRY_WIRE - CRC_SIZE, _TELEMETRY_WIRE))
 _BULK_MIN: Final = 4
 _VERSION_BYTE: Final = bytes([PROTOCOL_VERSION])
 _TELEMETRY_ID_BYTE: Final = bytes([MsgId.TELEMETRY])
@@ -397,42 +413,40 @@ class StreamDecoder:
         if b"" in parts:
             # Back-to-back delimiters: empty frames, not errors.
             parts = [p for p in parts if p]
-        try:
-            bodies = list(map(_cobs.decode, parts))
-        except _cobs.DecodeError:
-            bodies = self._decode_each(parts)
         # The bulk checks pay off from a few frames on; a live link's small reads
         # (one frame or less) go frame by frame.
-        out = self._all_telemetry(bodies) if len(bodies) >= _BULK_MIN else None
+        out = self._all_telemetry(parts) if len(parts) >= _BULK_MIN else None
         if out is None:
-            out = self._each(bodies)
+            out = self._each(parts)
         self._frames += len(out)
         return out
 
-    def _decode_each(self, parts: list[bytes]) -> list[bytes]:
-        bodies: list[bytes] = []
-        for part in parts:
-            try:
-                bodies.append(_cobs.decode(part))
-            except _cobs.DecodeError:
-                self._framing_errors += 1
-        return bodies
-
-    def _all_telemetry(self, bodies: list[bytes]) -> list[Received] | None:
-        """The bulk path: every body an intact TELEMETRY frame (the usual chunk), else None.
+    def _all_telemetry(self, parts: list[bytes]) -> list[Received] | None:  # noqa: PLR0911
+        """The bulk path: every segment an intact TELEMETRY frame (the usual chunk), else None.
 
         The checks run as C loops over the whole chunk (``map``, strided
-        slices); only the unpacking and the Struct construction are per frame.
+        slices): CRC over the raw segments first, then COBS; only the
+        unpacking and the Struct construction are per frame.
         """
-        k = len(bodies)
+        k = len(parts)
+        if set(map(len, parts)) != _TELEMETRY_WIRE_LENGTHS:
+            return None
+        encoded = list(map(_ENCODED, parts))
+        crcs = list(map(crc_hqx, encoded, repeat(CRC_INIT)))
+        wire = b"".join(parts)
+        for at, lookup in zip(_CRC3_AT, _CRC3_LOOKUPS, strict=True):
+            if wire[at::_TELEMETRY_WIRE] != bytes(map(lookup, crcs)):
+                return None
+        try:
+            bodies = list(map(_cobs.decode, encoded))
+        except _cobs.DecodeError:
+            return None  # CRC-valid garbage: let the frame-by-frame path count it
         if set(map(len, bodies)) != _TELEMETRY_LENGTHS:
             return None
         joined = b"".join(bodies)
         if joined[0::_TELEMETRY_BODY] != _VERSION_BYTE * k:
             return None
         if joined[1::_TELEMETRY_BODY] != _TELEMETRY_ID_BYTE * k:
-            return None
-        if any(map(crc_hqx, bodies, repeat(CRC_INIT))):
             return None
         out: list[Received] = []
         append = out.append
@@ -446,28 +460,36 @@ class StreamDecoder:
         self._expected = expected
         return out
 
-    def _each(self, bodies: list[bytes]) -> list[Received]:
+    def _each(self, parts: list[bytes]) -> list[Received]:
         """Frame by frame: a fast branch for TELEMETRY, ``_slow`` for the rest."""
         out: list[Received] = []
         append = out.append
         telemetry = _TELEMETRY_UNPACK
         expected = self._expected
-        for body in bodies:
+        for seg in parts:
             if (
-                len(body) == _TELEMETRY_BODY
-                and body[1] == MsgId.TELEMETRY
-                and body[0] == PROTOCOL_VERSION
-                and not crc_hqx(body, CRC_INIT)
+                len(seg) == _TELEMETRY_WIRE
+                and int.from_bytes(seg[-CRC_SIZE:], "little")
+                == _CRC3[crc_hqx(seg[:-CRC_SIZE], CRC_INIT)]
             ):
-                seq = body[2] | body[3] << 8
-                if seq != expected:
-                    self._count_gap(seq, expected)
-                expected = (seq + 1) & 0xFFFF
-                append(Received(seq, Telemetry(*telemetry(body, HEADER_SIZE))))
-                continue
+                try:
+                    body = _cobs.decode(seg[:-CRC_SIZE])
+                except _cobs.DecodeError:
+                    body = b""
+                if (
+                    len(body) == _TELEMETRY_BODY
+                    and body[1] == MsgId.TELEMETRY
+                    and body[0] == PROTOCOL_VERSION
+                ):
+                    seq = body[2] | body[3] << 8
+                    if seq != expected:
+                        self._count_gap(seq, expected)
+                    expected = (seq + 1) & 0xFFFF
+                    append(Received(seq, Telemetry(*telemetry(body, HEADER_SIZE))))
+                    continue
             # Anything else applies the checks in the C decoder's order.
             self._expected = expected
-            received = self._slow(body)
+            received = self._slow(seg)
             expected = self._expected
             if received is not None:
                 append(received)
@@ -482,13 +504,23 @@ class StreamDecoder:
         if gap < 0x8000:
             self._lost_frames += gap
 
-    def _slow(self, body: bytes) -> Received | None:
+    def _slow(self, seg: bytes) -> Received | None:  # noqa: PLR0911 (one per check, in order)
+        n = len(seg)
+        if n > ENCODED_MAX or n < MIN_WIRE:
+            self._framing_errors += 1
+            return None
+        encoded = seg[:-CRC_SIZE]
+        if int.from_bytes(seg[-CRC_SIZE:], "little") != _CRC3[crc_hqx(encoded, CRC_INIT)]:
+            self._crc_errors += 1
+            return None
+        try:
+            body = _cobs.decode(encoded)
+        except _cobs.DecodeError:
+            self._framing_errors += 1
+            return None
         n = len(body)
         if n > BODY_MAX or n < MIN_BODY:
             self._framing_errors += 1
-            return None
-        if crc_hqx(body, CRC_INIT):
-            self._crc_errors += 1
             return None
         if body[0] != PROTOCOL_VERSION:
             self._version_errors += 1

@@ -100,7 +100,8 @@ def _header() -> str:
     out.append(f"#define PROTO_SPEC_HASH 0x{spec.SPEC_HASH:08X}UL")
     out.append(f"#define PROTO_HEADER_SIZE {spec.HEADER_SIZE}u")
     out.append(f"#define PROTO_CRC_SIZE {spec.CRC_SIZE}u")
-    out.append(f"#define PROTO_BODY_MAX {spec.BODY_MAX}u  /* header + payload + crc */")
+    out.append(f"#define PROTO_BODY_MAX {spec.BODY_MAX}u  /* header + payload */")
+    out.append(f"#define PROTO_ENCODED_MAX {spec.ENCODED_MAX}u  /* COBS(body) + crc3 */")
     out.append(f"#define PROTO_TEXT_SIZE {spec.TEXT_SIZE}u")
     out.append("#define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */\n")
 

@@ -42,20 +42,32 @@ _ENUM_NOTES: dict[str, str] = {
 _PROSE_FRAMING = f"""\
 ## Framing
 
-On the wire every frame is `COBS(body)` followed by one `0x00` delimiter:
+Protocol version {spec.PROTOCOL_VERSION}. On the wire every frame is `COBS(body) | crc3`
+followed by one `0x00` delimiter, with `body = header | payload`:
 
 | part | size | content |
 |---|---|---|
 | header | 4 | `version:u8` (= {spec.PROTOCOL_VERSION}), `msg_id:u8`, `seq:u16` little-endian |
 | payload | fixed per `msg_id` | the message fields below, little-endian, packed (no padding) |
-| crc | 2 | CRC-16/CCITT-FALSE over header and payload, **big-endian** |
 
-- COBS (Consistent Overhead Byte Stuffing) removes every `0x00` from the body, so the
-  delimiter marks frame ends unambiguously: after any corruption a receiver resynchronises
-  at the next `0x00`, losing at most the frame that was hit (and the next one when the
-  delimiter itself was hit). The overhead is 1 byte per frame here (bodies are < 254 bytes).
-- The body is at most {spec.BODY_MAX} bytes (COBS-encoded at most {spec.ENCODED_MAX}, plus the
-  delimiter). A receiver rejects longer input as a framing error and skips to the next `0x00`.
+| on the wire | size | content |
+|---|---|---|
+| `COBS(body)` | body + 1 | the body COBS-encoded (no `0x00` inside) |
+| crc3 | {spec.CRC_SIZE} | `crc` = CRC-16/CCITT-FALSE of the `COBS(body)` bytes, 7-bit groups |
+| delimiter | 1 | `0x00` |
+
+- `crc` covers exactly the wire bytes before crc3. crc3 is `0x80 | (crc & 0x7F)`,
+  `0x80 | ((crc >> 7) & 0x7F)`, `0x80 | (crc >> 14)`.
+- COBS (Consistent Overhead Byte Stuffing) removes every `0x00` from the body, and crc3
+  never holds one (every byte has its top bit set), so the delimiter marks frame ends
+  unambiguously: after any corruption a receiver resynchronises at the next `0x00`, losing
+  at most the frame that was hit (and the next one when the delimiter itself was hit). The
+  overhead is 1 COBS byte per frame here (bodies are < 254 bytes) plus crc3.
+- The top bits of crc3 are fixed (1, 1, and `100000xx` for the last byte): a receiver
+  compares all three bytes with crc3 of its own CRC, so a wrong top bit is a CRC error.
+- The body is at most {spec.BODY_MAX} bytes; a frame is then at most {spec.ENCODED_MAX}
+  wire bytes before its delimiter. A receiver rejects longer input as a framing error and
+  skips to the next `0x00`. The shortest frame (a bare header) is 8 wire bytes.
 - `seq` counts frames per sender and direction (all message types share the counter) and
   wraps from 65535 to 0.
 - Back-to-back delimiters are empty frames: skipped, not errors (a sender may send a `0x00`
@@ -64,26 +76,43 @@ On the wire every frame is `COBS(body)` followed by one `0x00` delimiter:
 ### CRC choice
 
 CRC-16/CCITT-FALSE: polynomial 0x1021, init 0xFFFF, no reflection, xorout 0
-(check value: `"123456789"` -> 0x29B1). Why this one:
+(check value: `"123456789"` -> 0x29B1), computed over the **COBS-encoded** body. Why:
 
 - avr-libc computes it with `_crc_xmodem_update` started from 0xFFFF (a few cycles per
-  byte, no table in RAM); the host C code has a bitwise version (`proto_crc16_update`).
-- Appended big-endian, the CRC over `header | payload | crc` of a good frame is 0, so Python
-  checks a frame with one C call: `binascii.crc_hqx(body, 0xFFFF) == 0`.
+  byte, no table in RAM); the C code has a shift/xor version (`proto_crc16_update`), and
+  Python one C call: `binascii.crc_hqx(wire[:-3], 0xFFFF)`.
 - Its Hamming distance is 4 for messages up to 32751 bits: every 1-, 2- and 3-bit error of
-  a body is detected.
+  the codeword it protects is detected.
+- CRC-32 would cost about 1 KiB of flash and many cycles per byte on the ATmega328P (the
+  firmware is within 600 bytes of its flash budget).
 
-Measured with the exhaustive program `make -C protocol/c bit-errors` on the golden
-TELEMETRY frame (64 wire bytes = 512 bit positions, every combination): all 1-bit (512) and
-2-bit (130,816) errors are detected, and so is every 3-bit error confined to data bytes
-(5.8 M). COBS weakens the guarantee for errors that hit a **code byte**: such a flip changes
-a block length, and when the new length still lands on a later code byte the swallowed code
-bytes turn zeros of the body into non-zero data -- a many-bit body error of unchanged length
-that a 16-bit CRC misses with probability about 2^-16. Of the 22,238,720 3-bit patterns, 24
-(1.1e-6) are accepted as a different valid frame, all of this kind (about 4.2 M patterns
-reach the CRC with a code-byte flip, and 4.2 M / 65536 = 64 would be expected of a random
-16-bit check). A stronger check (CRC-32 over the body, or a CRC over the encoded bytes) would
-close that gap; it is a contract change, so it is left to the protocol version 2 decision.
+The finding that led to version 2. Version 1 framed `COBS(header | payload | crc16 BE) 0x00`:
+the CRC protected the *decoded* body. The exhaustive program `make -C protocol/c bit-errors`
+(the golden TELEMETRY frame, every combination of 1, 2 and 3 flipped bits) found 24 of the
+22,238,720 3-bit patterns of its 64-byte frame accepted as a different valid frame: a
+flipped COBS **code byte** changes a block length, and when the new length still lands on a
+later code byte the swallowed code bytes turn zeros of the body into non-zero data -- a
+many-bit body error of unchanged length that a 16-bit CRC misses with probability 2^-16
+(about 4.2 M patterns reached the CRC that way; 4.2 M / 65536 = 64 expected).
+
+Version 2 closes the gap by computing the CRC over the bytes actually sent, and sending it
+outside COBS as crc3. Any 1-3 bit error inside a frame is then one of:
+
+- a <= 3-bit error of the CRC codeword (the COBS bytes plus the 16 CRC bits spread over
+  crc3): detected, Hamming distance 4. A flipped code byte is just such a bit error now:
+  the CRC is checked before COBS decoding;
+- a flip of a fixed top bit of crc3: a format error, detected by the same compare;
+- a flip that creates a `0x00`: the fragments each fail their length, crc3 format or CRC
+  check;
+- a flip of the delimiter: the frame merges with the next one and the merged run fails
+  the length check (or its CRC).
+
+Measured with the same program on the version 2 golden TELEMETRY frame (65 wire bytes =
+520 bit positions): **0 undetected** of 520 1-bit, 134,940 2-bit and 23,299,640 3-bit
+patterns, code bytes, crc3 and delimiter included, and the decoder recovers after every one
+(`tests/protocol/test_corruption.py` asserts this in its slow test; the Python
+`StreamDecoder` is checked exhaustively for 1 and 2 bits and on 60,000 sampled 3-bit
+patterns).
 """
 
 _PROSE_DECODER = """\
@@ -95,9 +124,9 @@ count the same way; a test feeds both the same random streams and compares):
 | check | C status | Python error (`decode`) | counter |
 |---|---|---|---|
 | over a maximal frame before `0x00` | `..._ERR_OVERFLOW` | `CobsError` | `framing_errors` |
+| under 8 bytes (a bare header) | `PROTO_FEED_ERR_LENGTH` | `LengthError` | `framing_errors` |
+| crc3 != crc3(CRC of the bytes before it) | `PROTO_FEED_ERR_CRC` | `CrcError` | `crc_errors` |
 | invalid COBS (block cut short) | `PROTO_FEED_ERR_COBS` | `CobsError` | `framing_errors` |
-| body shorter than header + CRC | `PROTO_FEED_ERR_LENGTH` | `LengthError` | `framing_errors` |
-| CRC residue not 0 | `PROTO_FEED_ERR_CRC` | `CrcError` | `crc_errors` |
 | `version` != PROTOCOL_VERSION | `PROTO_FEED_ERR_VERSION` | `VersionError` | `version_errors` |
 | `msg_id` unknown | `PROTO_FEED_ERR_UNKNOWN_ID` | `UnknownMessageError` | `unknown_ids` |
 | payload length wrong for `msg_id` | `PROTO_FEED_ERR_LENGTH` | `LengthError` | `framing_errors` |

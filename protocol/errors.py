@@ -20,7 +20,7 @@ class CrcError(ProtocolError):
     """The frame's CRC-16 does not match its contents."""
 
     def __init__(self, length: int) -> None:
-        super().__init__(f"CRC mismatch in a {length}-byte frame body")
+        super().__init__(f"CRC mismatch in a {length}-byte frame")
 
 
 class CobsError(ProtocolError):

@@ -1,8 +1,11 @@
-"""Framing: CRC-16/CCITT-FALSE, COBS and the wire frame around a body.
+"""Framing: COBS, CRC-16/CCITT-FALSE and the wire frame around a body.
 
-A frame on the wire is ``COBS(body) 0x00`` with ``body = header | payload |
-crc``. The CRC is appended big-endian, so the CRC over a whole good body is
-0: ``binascii.crc_hqx(body, 0xFFFF) == 0`` is the check (one C call).
+Protocol version 2: a frame on the wire is ``COBS(body) | crc3 | 0x00`` with
+``body = header | payload``. The CRC-16/CCITT-FALSE is computed over the
+COBS-encoded bytes (exactly the wire bytes before ``crc3``) and sent as three
+zero-free bytes of 7 bits each with the top bit set (see ``crc3``). Checking
+the CRC over the wire bytes, not over the decoded body, makes a flipped COBS
+code byte a plain bit error of the CRC codeword (see SPEC.md, "CRC choice").
 COBS is the ``cobs`` package's C extension: a Python COBS loop would cost
 more per frame than everything else in the decoder together.
 
@@ -13,6 +16,7 @@ from __future__ import annotations
 
 import binascii
 import struct
+from array import array
 from typing import Final
 
 from cobs import cobs as _cobs
@@ -21,28 +25,36 @@ from protocol.errors import CobsError, CrcError, LengthError
 from protocol.spec import BODY_MAX, CRC_SIZE, ENCODED_MAX, HEADER_SIZE, PROTOCOL_VERSION
 
 __all__ = [
+    "CRC3_BYTES",
+    "CRC3_VALUES",
     "CRC_INIT",
     "DELIMITER",
     "MIN_BODY",
+    "MIN_WIRE",
     "build_body",
     "build_frame",
     "cobs_decode",
     "cobs_encode",
+    "crc3",
+    "crc3_value",
     "crc16",
     "open_frame",
+    "seal",
 ]
 
 CRC_INIT: Final = 0xFFFF
 """Initial CRC register of CRC-16/CCITT-FALSE."""
 
 DELIMITER: Final = b"\x00"
-"""Ends every frame; never appears inside a COBS encoding."""
+"""Ends every frame; never appears inside a COBS encoding or in ``crc3``."""
 
-MIN_BODY: Final = HEADER_SIZE + CRC_SIZE
+MIN_BODY: Final = HEADER_SIZE
 """Shortest possible body (an empty payload)."""
 
+MIN_WIRE: Final = HEADER_SIZE + 1 + CRC_SIZE
+"""Shortest frame on the wire without its delimiter: COBS of a bare header, then crc3."""
+
 _HEADER: Final = struct.Struct("<BBH")
-_CRC: Final = struct.Struct(">H")
 
 
 def crc16(data: bytes) -> int:
@@ -51,15 +63,62 @@ def crc16(data: bytes) -> int:
     Parameters
     ----------
     data : bytes
-        Input.
+        Input (on the wire: the COBS-encoded body).
 
     Returns
     -------
     int
-        The CRC; 0 for a body with its CRC appended big-endian.
+        The CRC.
 
     """
     return binascii.crc_hqx(data, CRC_INIT)
+
+
+def crc3(crc: int) -> bytes:
+    """The three wire bytes of a CRC: 7 bits each, low bits first, top bit set.
+
+    Parameters
+    ----------
+    crc : int
+        A CRC-16, 0..65535.
+
+    Returns
+    -------
+    bytes
+        ``0x80 | crc & 0x7F, 0x80 | crc >> 7 & 0x7F, 0x80 | crc >> 14``: never
+        0x00, and the fixed top bits are a format check.
+
+    """
+    return bytes((0x80 | crc & 0x7F, 0x80 | crc >> 7 & 0x7F, 0x80 | crc >> 14))
+
+
+def crc3_value(crc: int) -> int:
+    """``crc3(crc)`` read as a little-endian 24-bit integer (one compare per frame).
+
+    Parameters
+    ----------
+    crc : int
+        A CRC-16, 0..65535.
+
+    Returns
+    -------
+    int
+        ``int.from_bytes(crc3(crc), "little")``.
+
+    """
+    return 0x808080 | crc & 0x7F | crc << 1 & 0x7F00 | crc << 2 & 0x30000
+
+
+CRC3_VALUES: Final = array("I", map(crc3_value, range(0x10000)))
+"""``CRC3_VALUES[crc] == crc3_value(crc)``: the per-frame trailer check is one lookup."""
+
+CRC3_BYTES: Final = (
+    bytes(range(0x80, 0x100)) * 512,
+    bytes(b for b in range(0x80, 0x100) for _ in range(128)) * 4,
+    b"".join(bytes([b]) * 0x4000 for b in range(0x80, 0x84)),
+)
+"""``CRC3_BYTES[i][crc] == crc3(crc)[i]``: bulk checks map ``bytes.__getitem__``
+over a chunk's CRCs and compare with strided slices of the joined frames."""
 
 
 def cobs_encode(data: bytes) -> bytes:
@@ -107,7 +166,7 @@ def cobs_decode(data: bytes) -> bytes:
 
 
 def build_body(msg_id: int, seq: int, payload: bytes) -> bytes:
-    """``header | payload | crc`` for one frame.
+    """``header | payload`` for one frame (what COBS encodes).
 
     Parameters
     ----------
@@ -121,15 +180,32 @@ def build_body(msg_id: int, seq: int, payload: bytes) -> bytes:
     Returns
     -------
     bytes
-        The body, CRC appended big-endian.
+        The body (no CRC: that is computed over the encoding, see ``seal``).
 
     """
-    head = _HEADER.pack(PROTOCOL_VERSION, msg_id, seq) + payload
-    return head + _CRC.pack(binascii.crc_hqx(head, CRC_INIT))
+    return _HEADER.pack(PROTOCOL_VERSION, msg_id, seq) + payload
+
+
+def seal(body: bytes) -> bytes:
+    """One complete wire frame around any body: ``COBS(body) | crc3 | 0x00``.
+
+    Parameters
+    ----------
+    body : bytes
+        The body (any bytes: tests frame invalid headers with it too).
+
+    Returns
+    -------
+    bytes
+        The frame, delimiter included.
+
+    """
+    encoded: bytes = _cobs.encode(body)
+    return encoded + crc3(binascii.crc_hqx(encoded, CRC_INIT)) + DELIMITER
 
 
 def build_frame(msg_id: int, seq: int, payload: bytes) -> bytes:
-    """One complete wire frame: ``COBS(body) 0x00``.
+    """One complete wire frame: ``COBS(header | payload) | crc3 | 0x00``.
 
     Parameters
     ----------
@@ -146,34 +222,34 @@ def build_frame(msg_id: int, seq: int, payload: bytes) -> bytes:
         The frame, delimiter included.
 
     """
-    encoded: bytes = _cobs.encode(build_body(msg_id, seq, payload))
-    return encoded + DELIMITER
+    return seal(_HEADER.pack(PROTOCOL_VERSION, msg_id, seq) + payload)
 
 
 def open_frame(frame: bytes) -> bytes:
     """Check the framing of one frame and return its body.
 
-    Checks, in the order the C decoder applies them: COBS validity and size,
-    minimum length, CRC. Version, id and payload length are the codec's.
+    Checks, in the order the C decoder applies them: size, CRC (over the
+    encoded bytes, against ``crc3``), COBS validity, minimum body length.
+    Version, id and payload length are the codec's.
 
     Parameters
     ----------
     frame : bytes
-        One COBS-encoded frame, with or without its trailing 0x00.
+        One frame, with or without its trailing 0x00.
 
     Returns
     -------
     bytes
-        The body (header, payload, CRC).
+        The body (header and payload).
 
     Raises
     ------
     CobsError
-        Empty, a 0x00 inside, longer than a body can encode, or invalid COBS.
+        Empty, a 0x00 inside, longer than a frame of a maximal body, or invalid COBS.
     LengthError
-        Body shorter than a header and CRC.
+        Shorter than a frame of a bare header, or a body shorter than a header.
     CrcError
-        CRC mismatch.
+        CRC mismatch (a wrong top bit of crc3 included).
 
     """
     if frame.endswith(DELIMITER):
@@ -184,11 +260,16 @@ def open_frame(frame: bytes) -> bytes:
         raise CobsError("0x00 inside a frame (more than one frame?)")
     if len(frame) > ENCODED_MAX:
         raise CobsError(
-            f"{len(frame)} encoded bytes, at most {ENCODED_MAX} fit a {BODY_MAX}-byte body"
+            f"{len(frame)} wire bytes, at most {ENCODED_MAX} fit a {BODY_MAX}-byte body"
         )
-    body = cobs_decode(frame)
+    if len(frame) < MIN_WIRE:
+        raise LengthError(f"{len(frame)} wire bytes, a header and CRC need {MIN_WIRE}")
+    encoded = frame[:-CRC_SIZE]
+    if int.from_bytes(frame[-CRC_SIZE:], "little") != crc3_value(
+        binascii.crc_hqx(encoded, CRC_INIT)
+    ):
+        raise CrcError(len(frame))
+    body = cobs_decode(encoded)
     if len(body) < MIN_BODY:
-        raise LengthError(f"{len(body)}-byte body, a header and CRC need {MIN_BODY}")
-    if binascii.crc_hqx(body, CRC_INIT):
-        raise CrcError(len(body))
+        raise LengthError(f"{len(body)}-byte body, a header needs {MIN_BODY}")
     return body

@@ -6,10 +6,10 @@ Structs (``protocol.messages``), the codec's ``struct`` layouts
 ``protocol/c/proto_gen.h``/``.c``) and the byte tables of ``SPEC.md`` (a
 test checks that it names every field).
 
-Framing (see ``SPEC.md``): on the wire a frame is ``COBS(body) 0x00`` with
-``body = header | payload | crc``; the header is ``version:u8, msg_id:u8,
+Framing (see ``SPEC.md``): on the wire a frame is ``COBS(body) | crc3 | 0x00``
+with ``body = header | payload``; the header is ``version:u8, msg_id:u8,
 seq:u16 LE``; payloads are fixed-length, packed, little-endian; the CRC is
-CRC-16/CCITT-FALSE over header and payload, appended big-endian.
+CRC-16/CCITT-FALSE over the COBS-encoded body, sent as three zero-free bytes.
 """
 
 from __future__ import annotations
@@ -55,20 +55,21 @@ __all__ = [
     "payload_size",
 ]
 
-PROTOCOL_VERSION: Final = 1
+PROTOCOL_VERSION: Final = 2
 """Header byte 0. A receiver rejects frames of any other version."""
 
 HEADER_SIZE: Final = 4
 """``version:u8, msg_id:u8, seq:u16 LE``."""
 
-CRC_SIZE: Final = 2
-"""CRC-16/CCITT-FALSE, appended big-endian."""
+CRC_SIZE: Final = 3
+"""crc3: the CRC-16 of the encoded body as three 7-bit bytes with the top bit set."""
 
-BODY_MAX: Final = 96
-"""Longest body (header + payload + CRC) a receiver accepts."""
+BODY_MAX: Final = 94
+"""Longest body (header + payload) a receiver accepts (as in version 1: 96 with its CRC)."""
 
-ENCODED_MAX: Final = BODY_MAX + 1
-"""Longest COBS encoding of a body (one code byte per 254 bytes, so +1 here)."""
+ENCODED_MAX: Final = BODY_MAX + 1 + CRC_SIZE
+"""Longest frame on the wire without its delimiter: COBS of a maximal body (one code
+byte per 254 bytes, so +1 here), then crc3."""
 
 TEXT_SIZE: Final = 24
 """Bytes of the NUL-padded ASCII text of an EVENT."""
@@ -547,7 +548,7 @@ SPEC_HASH: Final = _spec_hash()
 def _check() -> None:
     # Fail at import, not on the wire, when an edit breaks an invariant.
     for m in MESSAGES:
-        if HEADER_SIZE + payload_size(m) + CRC_SIZE > BODY_MAX:
+        if HEADER_SIZE + payload_size(m) > BODY_MAX:
             raise AssertionError(f"{m.name} does not fit in BODY_MAX")
     if len(MESSAGES_BY_ID) != len(MESSAGES) or set(MESSAGES_BY_ID) != set(MsgId):
         raise AssertionError("every MsgId needs exactly one MessageSpec")

@@ -30,8 +30,9 @@ void link_init(link_t *l, link_write_fn write, void *ctx)
     do {                                                                                      \
         uint8_t x_ = (uint8_t)((hi) ^ (byte));                                                \
         x_ ^= (uint8_t)(x_ >> 4);                                                             \
-        (hi) = (uint8_t)((lo) ^ (uint8_t)(x_ << 4) ^ (uint8_t)(x_ >> 3));                     \
-        (lo) = (uint8_t)((uint8_t)(x_ << 5) ^ x_);                                            \
+        const uint8_t x4_ = (uint8_t)(x_ << 4); /* x << 5 is this << 1: one swap, not two */ \
+        (hi) = (uint8_t)((lo) ^ x4_ ^ (uint8_t)(x_ >> 3));                                    \
+        (lo) = (uint8_t)((uint8_t)(x4_ << 1) ^ x_);                                           \
     } while (0)
 
 uint16_t link_crc16_update(uint16_t crc, uint8_t byte)
@@ -58,36 +59,42 @@ uint16_t link_crc16_update(uint16_t crc, uint8_t byte)
 uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len)
 {
     /*
-     * The same bytes as proto_frame_encode (the host tests compare them), in
-     * one pass with the state in registers: the CRC runs alongside a
-     * single-pass COBS encoder that patches each block's code byte when the
-     * block ends. A TELEMETRY frame costs ~1/4 of the generic encoder's cycles.
-     * A full COBS block (254 data bytes) cannot occur: bodies are <= 96 bytes.
+     * The same bytes as proto_frame_encode (the host tests compare them):
+     * COBS(header | payload) crc3 0x00, the CRC over the encoded bytes. One
+     * pass over the input with the state in registers: a single-pass COBS
+     * encoder that patches each block's code byte when the block ends, then
+     * the CRC over the finished encoding in a tight pointer loop (the code
+     * bytes are only known once their block ends, so the CRC cannot run
+     * alongside any more). A full COBS block (254 data bytes) cannot occur:
+     * bodies are <= 94 bytes.
      */
     uint8_t wire[LINK_TX_MAX];
     const uint16_t seq = l->tx_seq++;
-    if ((size_t)len + PROTO_HEADER_SIZE + PROTO_CRC_SIZE > PROTO_FRAME_MAX) {
+    if ((size_t)len + PROTO_HEADER_SIZE > PROTO_FRAME_MAX) {
         l->tx_dropped++;
         return 0;
     }
-    uint8_t *w = wire + 1;   /* next data byte */
+    /* version and msg_id are never 0: the first block starts with them. */
+    wire[1] = PROTO_VERSION;
+    wire[2] = msg_id;
+    uint8_t *w = wire + 3;   /* next data byte */
     uint8_t *code_at = wire; /* the current block's code byte */
-    uint8_t code = 1;        /* 1 + data bytes in the current block */
-    uint8_t hi = (uint8_t)(PROTO_CRC_INIT >> 8), lo = (uint8_t)PROTO_CRC_INIT;
-    const uint8_t header[PROTO_HEADER_SIZE] = {PROTO_VERSION, msg_id, (uint8_t)(seq & 0xFFu),
-                                               (uint8_t)(seq >> 8)};
-    for (uint8_t i = 0; i < PROTO_HEADER_SIZE; i++) {
-        LINK_CRC_STEP(hi, lo, header[i]);
-        LINK_COBS_PUT(header[i]);
-    }
+    uint8_t code = 3;        /* 1 + data bytes in the current block */
+    LINK_COBS_PUT((uint8_t)(seq & 0xFFu));
+    LINK_COBS_PUT((uint8_t)(seq >> 8));
     for (uint8_t i = 0; i < len; i++) {
-        const uint8_t b = payload[i];
-        LINK_CRC_STEP(hi, lo, b);
-        LINK_COBS_PUT(b);
+        LINK_COBS_PUT(payload[i]);
     }
-    LINK_COBS_PUT(hi); /* the CRC, big-endian, outside itself */
-    LINK_COBS_PUT(lo);
     *code_at = code;
+    uint8_t hi = (uint8_t)(PROTO_CRC_INIT >> 8), lo = (uint8_t)PROTO_CRC_INIT;
+    const uint8_t *p = wire;
+    for (uint8_t n = (uint8_t)(w - wire); n != 0u; n--) {
+        LINK_CRC_STEP(hi, lo, *p++);
+    }
+    /* crc3: 7 bits per byte, top bit set (never 0x00; a format check). */
+    *w++ = (uint8_t)(0x80u | lo);
+    *w++ = (uint8_t)(0x80u | (uint8_t)(lo >> 7) | (uint8_t)(hi << 1));
+    *w++ = (uint8_t)(0x80u | (hi >> 6));
     *w++ = 0x00u; /* frame delimiter */
     if (l->write(l->ctx, wire, (uint8_t)(w - wire))) {
         return 1;

@@ -34,7 +34,8 @@ uint16_t link_crc16_update(uint16_t crc, uint8_t byte);
 
 /*
  * Frame and queue one payload; returns 1 when queued, 0 when dropped. The
- * bytes are exactly proto_frame_encode's (one pass: CRC alongside COBS).
+ * bytes are exactly proto_frame_encode's (one pass of COBS, then the CRC over the
+ * encoded bytes; crc3 and 0x00 appended).
  */
 uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len);
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import msgspec
 
 from protocol import codec
-from protocol.frame import cobs_decode, cobs_encode, crc16
+from protocol.frame import cobs_decode, cobs_encode, seal
 from protocol.messages import (
     FIELD_NOT_APPLICABLE,
     CommandAck,
@@ -49,6 +49,7 @@ from protocol.messages import (
     params_hash,
 )
 from protocol.spec import (
+    CRC_SIZE,
     PROTOCOL_VERSION,
     SPEC_HASH,
     Command,
@@ -467,12 +468,16 @@ class PtyRobot:
 
 
 def _rewrite_body(frame: bytes, change: Callable[[bytearray], None], *, fix_crc: bool) -> bytes:
-    """Decode a frame, change its body, re-encode it (with or without a valid CRC)."""
-    body = bytearray(cobs_decode(frame[:-1]))
+    """Decode a frame, change its body, re-encode it (with or without a valid CRC).
+
+    The frame is ``COBS(body) | crc3 | 0x00``; without ``fix_crc`` the old crc3
+    is kept, so it no longer matches the changed encoding.
+    """
+    body = bytearray(cobs_decode(frame[: -1 - CRC_SIZE]))
     change(body)
     if fix_crc:
-        body[-2:] = crc16(bytes(body[:-2])).to_bytes(2, "big")
-    return cobs_encode(bytes(body)) + b"\x00"
+        return seal(bytes(body))
+    return cobs_encode(bytes(body)) + frame[-1 - CRC_SIZE :]
 
 
 def _flip_payload_bit(frame: bytes) -> bytes:

@@ -4,18 +4,27 @@
 #include <string.h>
 
 /* Decoder flag bits. */
-#define PROTO_DEC_IN_FRAME 0x01u     /* at least one byte of the current frame seen */
-#define PROTO_DEC_PENDING_ZERO 0x02u /* the last block ended in an implicit 0x00 (unless last) */
-#define PROTO_DEC_DISCARD 0x04u      /* error reported: skip to the next 0x00 */
+#define PROTO_DEC_DISCARD 0x04u /* error reported: skip to the next 0x00 */
 
 uint16_t proto_crc16_update(uint16_t crc, uint8_t byte) {
     /* The bit loop `crc ^= byte << 8; 8 x (crc = crc & 0x8000 ? crc << 1 ^ 0x1021 : crc << 1)`
      * unrolled algebraically: 0x1021 = x^12 + x^5 + 1, so the feedback of the top byte t
      * is t ^ t>>4 (the x^12 term folding back into the same byte) spread by << 12, << 5
-     * and << 0. Same result, no loop, no table. */
-    uint16_t x = (uint16_t)((crc >> 8) ^ byte);
-    x = (uint16_t)(x ^ (x >> 4));
-    return (uint16_t)((crc << 8) ^ (x << 12) ^ (x << 5) ^ x);
+     * and << 0: crc' = crc << 8 ^ x << 12 ^ x << 5 ^ x. Computed per result byte so an
+     * 8-bit CPU never shifts 16 bits (the decoder runs it on every received byte). */
+    uint8_t x = (uint8_t)((uint8_t)(crc >> 8) ^ byte);
+    uint8_t hi;
+    uint8_t lo;
+    x = (uint8_t)(x ^ (x >> 4));
+    hi = (uint8_t)((uint8_t)crc ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));
+    lo = (uint8_t)((uint8_t)(x << 5) ^ x);
+    return (uint16_t)((uint16_t)hi << 8 | lo);
+}
+
+void proto_crc3(uint16_t crc, uint8_t *out) {
+    out[0] = (uint8_t)(0x80u | (crc & 0x7Fu));
+    out[1] = (uint8_t)(0x80u | ((crc >> 7) & 0x7Fu));
+    out[2] = (uint8_t)(0x80u | (crc >> 14));
 }
 
 uint16_t proto_crc16(const uint8_t *data, size_t len) {
@@ -129,11 +138,10 @@ size_t proto_cobs_decode(const uint8_t *src, size_t len, uint8_t *dst, size_t ds
 size_t proto_frame_encode(uint8_t msg_id, uint16_t seq, const uint8_t *payload, size_t len,
                           uint8_t *out, size_t out_cap) {
     uint8_t header[PROTO_HEADER_SIZE];
-    uint16_t crc = PROTO_CRC_INIT;
     cobs_writer_t w;
     size_t i;
     size_t n;
-    if (len > (size_t)PROTO_FRAME_MAX - PROTO_HEADER_SIZE - PROTO_CRC_SIZE || out_cap < 2u ||
+    if (len > (size_t)PROTO_FRAME_MAX - PROTO_HEADER_SIZE || out_cap < PROTO_CRC_SIZE + 2u ||
         (payload == NULL && len > 0u)) {
         return 0;
     }
@@ -141,57 +149,59 @@ size_t proto_frame_encode(uint8_t msg_id, uint16_t seq, const uint8_t *payload, 
     header[1] = msg_id;
     header[2] = (uint8_t)(seq & 0xFFu);
     header[3] = (uint8_t)(seq >> 8);
-    for (i = 0; i < PROTO_HEADER_SIZE; ++i) {
-        crc = proto_crc16_update(crc, header[i]);
-    }
-    for (i = 0; i < len; ++i) {
-        crc = proto_crc16_update(crc, payload[i]);
-    }
-    /* Leave one byte for the delimiter. */
-    cobs_begin(&w, out, out_cap - 1u);
+    /* Leave room for crc3 and the delimiter. */
+    cobs_begin(&w, out, out_cap - PROTO_CRC_SIZE - 1u);
     for (i = 0; i < PROTO_HEADER_SIZE; ++i) {
         cobs_put(&w, header[i]);
     }
     for (i = 0; i < len; ++i) {
         cobs_put(&w, payload[i]);
     }
-    cobs_put(&w, (uint8_t)(crc >> 8)); /* big-endian, so the CRC over body+crc is 0 */
-    cobs_put(&w, (uint8_t)(crc & 0xFFu));
     n = cobs_end(&w);
     if (n == 0u) {
         return 0;
     }
-    out[n] = 0u;
-    return n + 1u;
+    /* The CRC covers the encoded bytes: a flipped code byte is then an ordinary bit error. */
+    proto_crc3(proto_crc16(out, n), out + n);
+    out[n + PROTO_CRC_SIZE] = 0u;
+    return n + PROTO_CRC_SIZE + 1u;
 }
 
 void proto_decoder_init(proto_decoder_t *dec) { memset(dec, 0, sizeof *dec); }
 
-static void decoder_restart(proto_decoder_t *dec) {
-    dec->len = 0;
-    dec->block_left = 0;
-    dec->flags = 0;
-}
-
 static proto_feed_status_t decoder_fail(proto_decoder_t *dec, proto_feed_status_t status,
                                         uint16_t *counter) {
     (*counter)++;
-    decoder_restart(dec);
+    dec->len = 0;
+    dec->flags = 0;
     return status;
 }
 
-/* A 0x00 ended the frame in dec->buf[0..len): validate it. */
+/* A 0x00 ended the frame held raw in dec->buf[0..len): COBS(body) then crc3. Validate
+ * in the order of protocol/SPEC.md: the CRC over the wire bytes before crc3 first, then
+ * COBS, decoded in place (the body starts at buf[0]). */
 static proto_feed_status_t decoder_finish(proto_decoder_t *dec, proto_frame_t *out_frame) {
     int plen;
     uint8_t n = dec->len;
-    if (dec->block_left != 0u) {
-        return decoder_fail(dec, PROTO_FEED_ERR_COBS, &dec->framing_errors);
-    }
-    if (n < PROTO_HEADER_SIZE + PROTO_CRC_SIZE) {
+    uint8_t enc;
+    size_t body;
+    uint16_t crc;
+    if (n < PROTO_HEADER_SIZE + 1u + PROTO_CRC_SIZE) {
         return decoder_fail(dec, PROTO_FEED_ERR_LENGTH, &dec->framing_errors);
     }
-    if (proto_crc16(dec->buf, n) != 0u) {
+    enc = (uint8_t)(n - PROTO_CRC_SIZE);
+    crc = proto_crc16(dec->buf, enc);
+    if (dec->buf[enc] != (uint8_t)(0x80u | (crc & 0x7Fu)) ||
+        dec->buf[enc + 1u] != (uint8_t)(0x80u | ((crc >> 7) & 0x7Fu)) ||
+        dec->buf[enc + 2u] != (uint8_t)(0x80u | (crc >> 14))) {
         return decoder_fail(dec, PROTO_FEED_ERR_CRC, &dec->crc_errors);
+    }
+    body = proto_cobs_decode(dec->buf, enc, dec->buf, enc);
+    if (body == (size_t)-1) {
+        return decoder_fail(dec, PROTO_FEED_ERR_COBS, &dec->framing_errors);
+    }
+    if (body < PROTO_HEADER_SIZE) {
+        return decoder_fail(dec, PROTO_FEED_ERR_LENGTH, &dec->framing_errors);
     }
     if (dec->buf[0] != PROTO_VERSION) {
         return decoder_fail(dec, PROTO_FEED_ERR_VERSION, &dec->version_errors);
@@ -200,7 +210,7 @@ static proto_feed_status_t decoder_finish(proto_decoder_t *dec, proto_frame_t *o
     if (plen < 0) {
         return decoder_fail(dec, PROTO_FEED_ERR_UNKNOWN_ID, &dec->unknown_ids);
     }
-    if ((size_t)n != (size_t)plen + PROTO_HEADER_SIZE + PROTO_CRC_SIZE) {
+    if (body != (size_t)plen + PROTO_HEADER_SIZE) {
         return decoder_fail(dec, PROTO_FEED_ERR_LENGTH, &dec->framing_errors);
     }
     out_frame->msg_id = dec->buf[1];
@@ -208,26 +218,19 @@ static proto_feed_status_t decoder_finish(proto_decoder_t *dec, proto_frame_t *o
     out_frame->len = (uint8_t)plen;
     out_frame->payload = dec->buf + PROTO_HEADER_SIZE;
     dec->frames++;
-    decoder_restart(dec);
+    dec->len = 0;
+    dec->flags = 0;
     return PROTO_FEED_FRAME;
-}
-
-static int decoder_append(proto_decoder_t *dec, uint8_t byte) {
-    if (dec->len >= PROTO_FRAME_MAX) {
-        return -1;
-    }
-    dec->buf[dec->len++] = byte;
-    return 0;
 }
 
 proto_feed_status_t proto_decoder_feed(proto_decoder_t *dec, uint8_t byte,
                                        proto_frame_t *out_frame) {
     if (byte == 0u) {
         if (dec->flags & PROTO_DEC_DISCARD) {
-            decoder_restart(dec); /* resynchronised; the error was reported already */
+            dec->flags = 0; /* resynchronised; the error was reported already */
             return PROTO_FEED_NEED_MORE;
         }
-        if (!(dec->flags & PROTO_DEC_IN_FRAME)) {
+        if (dec->len == 0u) {
             return PROTO_FEED_NEED_MORE; /* empty frame: back-to-back delimiters */
         }
         return decoder_finish(dec, out_frame);
@@ -235,27 +238,12 @@ proto_feed_status_t proto_decoder_feed(proto_decoder_t *dec, uint8_t byte,
     if (dec->flags & PROTO_DEC_DISCARD) {
         return PROTO_FEED_NEED_MORE;
     }
-    dec->flags |= PROTO_DEC_IN_FRAME;
-    if (dec->block_left == 0u) {
-        /* A code byte: the previous block's implicit zero is real now that data follows. */
-        if ((dec->flags & PROTO_DEC_PENDING_ZERO) && decoder_append(dec, 0u) != 0) {
-            dec->framing_errors++;
-            dec->flags = PROTO_DEC_DISCARD;
-            return PROTO_FEED_ERR_OVERFLOW;
-        }
-        dec->block_left = (uint8_t)(byte - 1u);
-        if (byte == 0xFFu) {
-            dec->flags &= (uint8_t)~PROTO_DEC_PENDING_ZERO;
-        } else {
-            dec->flags |= PROTO_DEC_PENDING_ZERO;
-        }
-        return PROTO_FEED_NEED_MORE;
-    }
-    if (decoder_append(dec, byte) != 0) {
+    if (dec->len >= PROTO_ENCODED_MAX) {
         dec->framing_errors++;
+        dec->len = 0;
         dec->flags = PROTO_DEC_DISCARD;
         return PROTO_FEED_ERR_OVERFLOW;
     }
-    dec->block_left--;
+    dec->buf[dec->len++] = byte;
     return PROTO_FEED_NEED_MORE;
 }

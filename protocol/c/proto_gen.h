@@ -11,11 +11,12 @@
 extern "C" {
 #endif
 
-#define PROTO_VERSION 1u
-#define PROTO_SPEC_HASH 0x2F128AC2UL
+#define PROTO_VERSION 2u
+#define PROTO_SPEC_HASH 0xA6BCD545UL
 #define PROTO_HEADER_SIZE 4u
-#define PROTO_CRC_SIZE 2u
-#define PROTO_BODY_MAX 96u  /* header + payload + crc */
+#define PROTO_CRC_SIZE 3u
+#define PROTO_BODY_MAX 94u  /* header + payload */
+#define PROTO_ENCODED_MAX 98u  /* COBS(body) + crc3 */
 #define PROTO_TEXT_SIZE 24u
 #define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */
 

@@ -21,7 +21,9 @@ def test_a_matching_robot_passes() -> None:
 
 
 def test_version_and_spec_hash_mismatches_say_what_differs() -> None:
-    with pytest.raises(IncompatibleRobotError, match=r"protocol version 9, this station speaks 1"):
+    with pytest.raises(
+        IncompatibleRobotError, match=rf"protocol version 9, this station speaks {PROTOCOL_VERSION}"
+    ):
         check_hello(hello(proto_version=9), "/dev/ttyACM0")
     with pytest.raises(IncompatibleRobotError, match=r"spec hash 0x[0-9a-f]{8}, station 0x"):
         check_hello(hello(spec_hash=SPEC_HASH ^ 0xFF), "/dev/ttyACM0")

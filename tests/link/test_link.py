@@ -81,7 +81,7 @@ def test_open_is_fast_when_the_robot_answers_ping_with_hello(port_path: Path) ->
     ("kwargs", "words"),
     [
         ({"spec_hash": SPEC_HASH ^ 0x1}, "another protocol spec"),
-        ({"proto_version": 2}, "protocol version 2"),
+        ({"proto_version": 3}, "protocol version 3"),  # not this station's (2)
     ],
 )
 def test_incompatible_robot_is_refused_and_nothing_is_delivered(

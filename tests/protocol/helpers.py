@@ -6,6 +6,7 @@ import ctypes
 import json
 from typing import Any
 
+from protocol import spec
 from protocol.codegen import VECTORS_DIR
 
 
@@ -27,9 +28,8 @@ class CDecoder(ctypes.Structure):
     """``proto_decoder_t`` (layout of protocol/c/proto_frame.h)."""
 
     _fields_ = [
-        ("buf", ctypes.c_uint8 * 96),
+        ("buf", ctypes.c_uint8 * spec.ENCODED_MAX),
         ("len", ctypes.c_uint8),
-        ("block_left", ctypes.c_uint8),
         ("flags", ctypes.c_uint8),
         ("frames", ctypes.c_uint16),
         ("crc_errors", ctypes.c_uint16),

@@ -230,24 +230,31 @@ def frame_payload(frame: bytes) -> bytes:
     from protocol.frame import open_frame
 
     body = open_frame(frame)
-    return body[spec.HEADER_SIZE : -spec.CRC_SIZE]
+    return body[spec.HEADER_SIZE :]
 
 
 def invalid_vectors() -> list[dict[str, Any]]:
     """Frames every decoder must reject, with the expected error (Python class, C status)."""
-    from protocol.frame import build_body, cobs_encode, crc16
+    from protocol.frame import build_body, cobs_encode, crc3, crc16, seal
 
     good = codec.encode(ParamGet(3), 2)
     tel_payload = frame_payload(codec.encode(cases()["telemetry"][0][2], 1))
 
     def wire(body: bytes) -> str:
-        return (cobs_encode(body) + b"\x00").hex()
+        return seal(body).hex()
 
-    def with_crc(head: bytes) -> bytes:
-        return head + struct.pack(">H", crc16(head))
+    def head(version: int, msg_id: int) -> bytes:
+        return struct.pack("<BBH", version, msg_id, 5)
 
     flipped = bytearray(good)
     flipped[3] ^= 0x10
+    top_clear = bytearray(good)
+    top_clear[-2] ^= 0x80  # the last crc3 byte: its fixed top bit
+    # A CRC-good frame whose first COBS block claims 15 data bytes but has 5.
+    truncated = bytes([0x10, 2, MsgId.PARAM_GET, 5, 1, 3])
+    # The same message framed as protocol version 1 did: COBS(body | crc16 BE) 0x00.
+    v1_body = head(1, MsgId.PARAM_GET) + b"\x03\x00"
+    v1_frame = cobs_encode(v1_body + struct.pack(">H", crc16(v1_body))) + b"\x00"
     return [
         {
             "name": "crc_bit_flip",
@@ -256,34 +263,44 @@ def invalid_vectors() -> list[dict[str, Any]]:
             "c_status": "ERR_CRC",
         },
         {
+            "name": "crc3_top_bit_clear",
+            "frame_hex": bytes(top_clear).hex(),
+            "error": "CrcError",
+            "c_status": "ERR_CRC",
+        },
+        {
             "name": "truncated_cobs_block",
-            "frame_hex": good[:2].hex() + "00",
+            "frame_hex": (truncated + crc3(crc16(truncated)) + b"\x00").hex(),
             "error": "CobsError",
             "c_status": "ERR_COBS",
         },
         {
-            "name": "short_body",
-            "frame_hex": wire(b"\x01\x11\x00"),
+            "name": "short_frame",
+            "frame_hex": wire(b"\x02\x11\x00"),
             "error": "LengthError",
             "c_status": "ERR_LENGTH",
         },
         {
             "name": "wrong_length_for_id",
-            "frame_hex": wire(
-                with_crc(struct.pack("<BBH", 1, MsgId.PARAM_GET, 5) + b"\x03\x00\x00")
-            ),
+            "frame_hex": wire(head(2, MsgId.PARAM_GET) + b"\x03\x00\x00"),
             "error": "LengthError",
             "c_status": "ERR_LENGTH",
         },
         {
-            "name": "version_2",
-            "frame_hex": wire(with_crc(struct.pack("<BBH", 2, MsgId.PARAM_GET, 5) + b"\x03\x00")),
+            "name": "version_1_header",
+            "frame_hex": wire(head(1, MsgId.PARAM_GET) + b"\x03\x00"),
             "error": "VersionError",
             "c_status": "ERR_VERSION",
         },
         {
+            "name": "version_1_framing",
+            "frame_hex": v1_frame.hex(),
+            "error": "CrcError",
+            "c_status": "ERR_CRC",
+        },
+        {
             "name": "unknown_id_0x7f",
-            "frame_hex": wire(with_crc(struct.pack("<BBH", 1, 0x7F, 5) + b"\x03\x00")),
+            "frame_hex": wire(head(2, 0x7F) + b"\x03\x00"),
             "error": "UnknownMessageError",
             "c_status": "ERR_UNKNOWN_ID",
         },

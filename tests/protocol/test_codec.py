@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from protocol import codec, errors, messages, spec
 from protocol.codec import Received, decode, encode
+from protocol.frame import crc3, crc16
 from protocol.messages import Event, Params, ParamSet, Telemetry
 from protocol.spec import MESSAGES, MsgId
 from tests.protocol import make_vectors
@@ -66,9 +67,11 @@ def ref_payload(m: spec.MessageSpec, fields: dict[str, Any]) -> bytes:
 
 
 def ref_frame(msg_id: int, seq: int, payload: bytes) -> bytes:
-    head = bytes([1, msg_id, seq & 0xFF, seq >> 8]) + payload
-    crc = ref_crc16(head)
-    return ref_cobs(head + bytes([crc >> 8, crc & 0xFF])) + b"\x00"
+    # Protocol version 2: COBS(header | payload) | crc3 | 0x00, the CRC over the encoding.
+    encoded = ref_cobs(bytes([2, msg_id, seq & 0xFF, seq >> 8]) + payload)
+    crc = ref_crc16(encoded)
+    crc3 = bytes([0x80 | crc & 0x7F, 0x80 | (crc >> 7) & 0x7F, 0x80 | crc >> 14])
+    return encoded + crc3 + b"\x00"
 
 
 def test_reference_crc_matches_the_catalogue_check_value() -> None:
@@ -193,15 +196,20 @@ def test_encode_rejects_a_non_message() -> None:
         encode(Params.defaults(), 0)  # type: ignore[arg-type]
 
 
+_TRUNCATED = b"\x09\x02\x11\x05\x01\x03"
+
+
 @pytest.mark.parametrize(
     ("frame", "cls", "match"),
     [
         (b"", errors.CobsError, "empty"),
         (b"\x00", errors.CobsError, "empty"),
         (b"\x02\x01\x00\x02\x01\x00", errors.CobsError, "0x00 inside"),
-        (b"\x05\x01\x02", errors.CobsError, "bad COBS"),
-        (b"\x01" * 120, errors.CobsError, "120 encoded bytes"),
-        (b"\x03\x01\x02", errors.LengthError, "2-byte body"),
+        # A good CRC over a COBS block that claims 8 data bytes and has 5.
+        (_TRUNCATED + crc3(crc16(_TRUNCATED)), errors.CobsError, "bad COBS"),
+        (_TRUNCATED + b"\x81\x82\x83", errors.CrcError, "CRC mismatch in a 9-byte frame"),
+        (b"\x01" * 120, errors.CobsError, "120 wire bytes"),
+        (b"\x03\x01\x02", errors.LengthError, "3 wire bytes"),
     ],
 )
 def test_decode_errors_are_one_line(frame: bytes, cls: type[Exception], match: str) -> None:
@@ -212,7 +220,7 @@ def test_decode_errors_are_one_line(frame: bytes, cls: type[Exception], match: s
 def test_decode_names_the_message_on_a_length_error() -> None:
     from protocol.frame import build_frame
 
-    with pytest.raises(errors.LengthError, match="TELEMETRY body is 10 bytes, expected 62"):
+    with pytest.raises(errors.LengthError, match="TELEMETRY body is 8 bytes, expected 60"):
         decode(build_frame(MsgId.TELEMETRY, 3, b"\x00" * 4))
     with pytest.raises(errors.UnknownMessageError, match="0x42"):
         decode(build_frame(0x42, 3, b""))

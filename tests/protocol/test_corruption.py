@@ -1,11 +1,11 @@
 """Bit errors in a frame: every 1- and 2-bit error is rejected (exhaustive, Python), 3-bit
 errors sampled in Python and exhaustive in C (``make -C protocol/c bit-errors``).
 
-Why the 3-bit C run bounds rather than forbids undetected patterns: CRC-16/CCITT-FALSE
-detects every error of up to 3 bits *in the body* (Hamming distance 4), which covers every
-error confined to data bytes. A flip of a COBS code byte can turn zeros of the body into
-non-zero data (a many-bit body error of the same length), which a 16-bit CRC misses with
-probability ~2^-16; SPEC.md ("CRC choice") has the measured numbers.
+Protocol version 2 computes the CRC over the COBS-encoded bytes and sends it as crc3, so
+a flipped code byte is a plain bit error of the CRC codeword: CRC-16/CCITT-FALSE (Hamming
+distance 4) detects every 1-3 bit error, code bytes, crc3 and delimiter included, and the
+exhaustive C run must find none undetected. (Version 1, with the CRC inside the COBS
+encoding, let 24 of 22,238,720 3-bit patterns through; SPEC.md, "CRC choice".)
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import pytest
 
 from protocol.codec import StreamDecoder, encode
 from protocol.messages import CommandMsg, Telemetry
+from protocol.spec import CRC_SIZE
 from tests.protocol.helpers import load_vectors
 
 FRAME = bytes.fromhex(
@@ -33,7 +34,7 @@ EXPECTED = StreamDecoder().feed(AFTER + NEXT)
 def code_byte_positions(frame: bytes) -> set[int]:
     """Indices of the COBS code bytes and the delimiter of an intact frame."""
     out, i = set(), 0
-    while i < len(frame) - 1:
+    while i < len(frame) - 1 - CRC_SIZE:  # the COBS part ends where crc3 starts
         out.add(i)
         i += frame[i]
     return out | {len(frame) - 1}
@@ -64,7 +65,7 @@ def test_the_frame_under_test_is_intact() -> None:
     dec = StreamDecoder()
     (r,) = dec.feed(FRAME)
     assert isinstance(r.message, Telemetry) and r.seq == 1234
-    assert len(FRAME) == 64 and len(CODE_BYTES) > 5
+    assert len(FRAME) == 65 and len(CODE_BYTES) > 5
 
 
 def test_every_1_bit_error_is_rejected() -> None:
@@ -83,11 +84,11 @@ def test_every_2_bit_error_is_rejected() -> None:
         if not recovered:
             not_recovered.append(pair)
     assert undetected == [] and not_recovered == []
-    assert len(list(itertools.combinations(range(BITS), 2))) == 130816
+    assert len(list(itertools.combinations(range(BITS), 2))) == 134940
 
 
 def test_sampled_3_bit_errors_in_data_bytes_are_rejected() -> None:
-    # 30,000 of the C(len(DATA_BITS), 3) ~ 5.8 M data-byte patterns (all are checked by the
+    # 30,000 of the C(len(DATA_BITS), 3) ~ 6.3 M data-byte patterns (all are checked by the
     # C program); fixed seed, so the sample is the same every run.
     rng = random.Random(3)
     for _ in range(30_000):
@@ -101,7 +102,6 @@ def test_sampled_3_bit_errors_anywhere_are_rejected() -> None:
         bits = tuple(rng.sample(range(BITS), 3))
         rejected, recovered = verdict(flip(FRAME, bits))
         assert recovered, bits
-        # The C run shows 24 undetected patterns in 22 M (1e-6): none is expected in 30 k.
         assert rejected, bits
 
 
@@ -120,11 +120,13 @@ def test_exhaustive_3_bit_errors_in_c() -> None:
         if "bits" in fields:
             rows[int(fields["bits"])] = {k: int(v) for k, v in fields.items()}
     assert set(rows) == {1, 2, 3}
-    assert rows[1]["patterns"] == 512 and rows[2]["patterns"] == 130816
-    assert rows[3]["patterns"] == 22238720  # C(512, 3): every combination
+    bits = len(FRAME) * 8
+    assert rows[1]["patterns"] == bits == 520
+    assert rows[2]["patterns"] == bits * (bits - 1) // 2 == 134940
+    assert rows[3]["patterns"] == bits * (bits - 1) * (bits - 2) // 6 == 23299640
     for k in (1, 2, 3):
-        assert rows[k]["undetected_data_only"] == 0
+        # Zero undetected, code bytes, crc3 and delimiter included, and always recovered.
+        assert rows[k]["undetected"] == 0
         assert rows[k]["not_recovered"] == 0
-    assert rows[1]["undetected"] == rows[2]["undetected"] == 0
-    # Code-byte patterns that reach the CRC pass it no more often than a random 16-bit check.
-    assert rows[3]["undetected"] <= 2 * rows[3]["reached_crc_code"] / 65536
+        # Most code-byte patterns do reach the CRC check (and fail it): the case v1 missed.
+        assert rows[k]["reached_crc_code"] > 0

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol.codec import DecoderStats, Received, StreamDecoder, encode
-from protocol.frame import build_frame, cobs_encode, crc16
+from protocol.frame import build_frame, seal
 from protocol.messages import CommandMsg, Hello, Params, ParamSet, Telemetry
 from protocol.spec import MsgId
 from tests.protocol.helpers import c_decode_stream
@@ -73,18 +73,18 @@ def test_counters_are_exact() -> None:
     good = frames(10)  # seq 0..9
     bad_crc = bytearray(good[3])
     bad_crc[10] ^= 0x04
-    head = bytes([2, MsgId.PARAM_GET, 3, 0, 1, 0])  # version 2, good CRC
-    version2 = cobs_encode(head + crc16(head).to_bytes(2, "big")) + b"\x00"
+    head = bytes([1, MsgId.PARAM_GET, 3, 0, 1, 0])  # version 1 header, good CRC
+    version1 = seal(head)
     unknown = build_frame(0x7E, 5, b"")  # seq 5: counted in the sequence, not a frame
     short_telemetry = build_frame(MsgId.TELEMETRY, 6, b"\x00" * 10)  # seq 6: length error
     stream = (
         good[0] + good[1] + good[2]
         + bytes(bad_crc)                 # seq 3 lost: CRC error
-        + version2                       # version error, not in the sequence
+        + version1                       # version error, not in the sequence
         + good[4]
         + unknown + short_telemetry      # seq 5, 6: good CRC, counted by the sequence
         + b"\x00\x00"                    # empty frames: nothing
-        + b"\x07\x11\x22\x00"            # COBS block cut short: framing error
+        + b"\x07\x11\x22\x00"            # too short for a frame: framing error
         + good[9]                        # seq 7, 8 missing: one gap of 2
     )  # fmt: skip
     dec = StreamDecoder()
@@ -227,7 +227,7 @@ def test_same_verdicts_as_the_c_decoder(clib: ctypes.CDLL, seed: int) -> None:
 def _payload(r: Received) -> bytes:
     from protocol.frame import open_frame
 
-    return open_frame(encode(r.message, r.seq))[4:-2]
+    return open_frame(encode(r.message, r.seq))[4:]
 
 
 def _id(r: Received) -> int:

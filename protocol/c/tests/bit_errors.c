@@ -1,24 +1,22 @@
 /* Exhaustive bit-error test of the framing (run by `make -C protocol/c bit-errors`).
  *
- * Takes the golden TELEMETRY frame "telemetry_typical" (64 bytes with its delimiter, so
- * 512 bit positions) and, for k = 1, 2, 3, flips every combination of k bits of it
- * (C(512,3) = 22,238,720 patterns for k = 3). Each corrupted frame is fed to a decoder
- * that has just decoded an intact frame, followed by two intact frames B and C. A pattern
- * passes when no frame comes out of the corrupted region (the error is detected) and C
- * decodes (the decoder recovered; B may be lost when the flipped bits destroyed the
+ * Takes the golden TELEMETRY frame "telemetry_typical" (65 bytes with crc3 and its
+ * delimiter, so 520 bit positions) and, for k = 1, 2, 3, flips every combination of k bits
+ * of it (C(520,3) = 23,299,640 patterns for k = 3). Each corrupted frame is fed to a
+ * decoder that has just decoded an intact frame, followed by two intact frames B and C. A
+ * pattern passes when no frame comes out of the corrupted region (the error is detected)
+ * and C decodes (the decoder recovered; B may be lost when the flipped bits destroyed the
  * delimiter that ends the corrupted frame, merging it with B).
  *
- * CRC-16/CCITT-FALSE has Hamming distance 4 up to 32751 bits, so every 1-3 bit error of
- * the *body* is detected by the CRC alone. Flips confined to data bytes are exactly that.
- * A flip of a COBS code byte (or of the delimiter) is not: it changes the block structure,
- * and when the new block length still lands on a later code byte, the code bytes it
- * swallows turn implicit zeros of the body into non-zero data -- a multi-bit body error
- * of the same length, which the CRC misses with probability ~2^-16. So the program
- * reports, per k: all patterns, the data-only ones, how many reached the CRC check with a
- * changed body (ERR_CRC), and the undetected ones split by kind.
- * Exit status 1 when any 1- or 2-bit pattern, any data-only pattern, or any pattern at
- * all without a code-byte flip goes undetected, or the decoder does not recover;
- * undetected code-byte patterns are reported (and bounded by the caller). */
+ * Protocol version 2 computes the CRC over the COBS-encoded bytes and sends it as crc3
+ * (three 7-bit bytes with the top bit set), so a flipped COBS code byte is an ordinary
+ * bit error of the CRC codeword, which CRC-16/CCITT-FALSE (Hamming distance 4 below 32751
+ * bits) always detects. (Version 1 had the CRC inside the COBS encoding: a flipped code
+ * byte moved zeros and turned a 1-3 bit wire error into a many-bit body error; this test
+ * found 24 undetected 3-bit patterns there.) The program reports, per k: all patterns,
+ * those without a code-byte or delimiter flip, how many reached the CRC check and failed
+ * it, and the undetected ones. Exit status 1 when any pattern goes undetected or the
+ * decoder does not recover. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -138,8 +136,8 @@ int main(int argc, char **argv) {
     bits = n * 8u;
     memcpy(frame, v->frame, n);
     proto_decoder_init(&start);
-    /* Walk the COBS chain of the intact frame to mark its code bytes. */
-    for (i = 0; i < n - 1u; i += frame[i]) {
+    /* Walk the COBS chain of the intact frame (before crc3) to mark its code bytes. */
+    for (i = 0; i < n - 1u - PROTO_CRC_SIZE; i += frame[i]) {
         is_code[i] = 1u;
     }
     is_code[n - 1u] = 1u;
@@ -183,8 +181,7 @@ int main(int argc, char **argv) {
                "undetected=%lu undetected_data_only=%lu not_recovered=%lu b_lost=%lu\n",
                k_bits, r.patterns, r.data_only, r.reached_crc, r.reached_crc_code, r.undetected,
                r.undetected_data_only, r.not_recovered, r.b_lost);
-        if (r.undetected_data_only != 0u || r.not_recovered != 0u ||
-            (k_bits < 3 && r.undetected != 0u)) {
+        if (r.undetected != 0u || r.not_recovered != 0u) {
             failed = 1;
         }
     }

@@ -107,7 +107,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     proto_decoder_init(&dec);
     for (i = 0; i < size; ++i) {
         proto_feed_status_t st = proto_decoder_feed(&dec, data[i], &frame);
-        REQUIRE(dec.len <= PROTO_FRAME_MAX);
+        REQUIRE(dec.len <= PROTO_ENCODED_MAX);
         if (data[i] == 0u) {
             ++zeros;
         }

@@ -123,9 +123,17 @@ static void test_vectors(void) {
                                  v->frame_len - 1u) == 0u, "%s: short cap", v->name);
         CHECK(proto_payload_len(v->msg_id) == (int)v->payload_len, "%s: length", v->name);
 
-        k = proto_cobs_decode(u8(v->frame), v->frame_len - 1u, body, sizeof body);
-        CHECK(k == v->payload_len + PROTO_HEADER_SIZE + PROTO_CRC_SIZE, "%s: body length", v->name);
-        CHECK(k != (size_t)-1 && proto_crc16(body, k) == 0u, "%s: CRC residue", v->name);
+        /* COBS(body) crc3 0x00, the CRC over the encoded bytes. */
+        k = proto_cobs_decode(u8(v->frame), v->frame_len - 1u - PROTO_CRC_SIZE, body, sizeof body);
+        CHECK(k == v->payload_len + PROTO_HEADER_SIZE, "%s: body length", v->name);
+        {
+            uint8_t crc3[PROTO_CRC_SIZE];
+            proto_crc3(proto_crc16(u8(v->frame), v->frame_len - 1u - PROTO_CRC_SIZE), crc3);
+            CHECK(memcmp(crc3, u8(v->frame) + v->frame_len - 1u - PROTO_CRC_SIZE,
+                         PROTO_CRC_SIZE) == 0, "%s: crc3", v->name);
+            CHECK((crc3[0] & crc3[1] & crc3[2] & 0x80u) != 0u && crc3[2] <= 0x83u,
+                  "%s: crc3 format", v->name);
+        }
 
         proto_decoder_init(&dec);
         for (k = 0; k + 1u < v->frame_len; ++k) {
@@ -193,8 +201,8 @@ static void test_stream_with_garbage(void) {
         CHECK(frames == (int)i + 1, "frame %zu after garbage", i);
     }
     CHECK(dec.frames == PROTO_VECTOR_COUNT, "frames %u", dec.frames);
-    /* Per noise block: "13 37 00" is a 2-byte frame (COBS error: the 0x13 block is cut),
-     * "00" empty, "FF 80 02 00" is a COBS error too (the 0xFF block is cut). The run of
+    /* Per noise block: "13 37 00" is a 2-byte frame (too short for crc3 and a header),
+     * "00" empty, "FF 80 02 00" is too short too. The run of
      * 300 0x42 bytes overflows once, and its tail is skipped up to the first noise 0x00,
      * which swallows that block's first COBS error: 1 + 2 * count - 1. */
     CHECK(dec.framing_errors == 2u * PROTO_VECTOR_COUNT, "framing %u", dec.framing_errors);
@@ -204,7 +212,7 @@ static void test_stream_with_garbage(void) {
 static void test_encode_limits(void) {
     uint8_t payload[PROTO_BODY_MAX];
     uint8_t out[PROTO_WIRE_MAX(PROTO_BODY_MAX)];
-    size_t max_payload = PROTO_BODY_MAX - PROTO_HEADER_SIZE - PROTO_CRC_SIZE;
+    size_t max_payload = PROTO_BODY_MAX - PROTO_HEADER_SIZE;
     proto_decoder_t dec;
     proto_frame_t frame;
     memset(payload, 0, sizeof payload);
