@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import re
 import time
 from collections.abc import Callable, Iterator
@@ -67,12 +68,22 @@ def station(station_factory: Callable[..., Any]) -> Any:
     return station_factory()
 
 
-def open_page(browser: Any, url: str, *, controls: bool = True, new_context: bool = False) -> Any:
-    page = (
-        browser.new_context(viewport=VIEWPORT).new_page()
-        if new_context
-        else browser.new_page(viewport=VIEWPORT)
-    )
+_OPEN_CONTEXTS: list[Any] = []
+
+
+@pytest.fixture(autouse=True)
+def _close_pages() -> Iterator[None]:
+    """A failed test must not leave a streaming page behind to load the next ones."""
+    yield
+    while _OPEN_CONTEXTS:
+        with contextlib.suppress(Exception):  # the browser may be gone already
+            _OPEN_CONTEXTS.pop().close()
+
+
+def open_page(browser: Any, url: str, *, controls: bool = True) -> Any:
+    context = browser.new_context(viewport=VIEWPORT)
+    _OPEN_CONTEXTS.append(context)
+    page = context.new_page()
     page.set_default_timeout(CONTROLS_TIMEOUT_MS)
     page.goto(url)
     try:
