@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 from cobs import cobs as _cobs
 
-from protocol.frame import CRC3_VALUES, CRC_INIT
+from protocol.frame import CRC3_BYTES, CRC3_VALUES, CRC_INIT
 from protocol.spec import (
     CRC_SIZE,
     MESSAGES_BY_ID,
@@ -53,6 +53,8 @@ _WIRE_SIZE: Final = _BODY_SIZE + 1 + CRC_SIZE
 _ENCODED: Final = itemgetter(slice(None, -CRC_SIZE))
 _TRAILER: Final = itemgetter(slice(-CRC_SIZE, None))
 _CRC3: Final = CRC3_VALUES
+_CRC3_LOOKUPS: Final = tuple(t.__getitem__ for t in CRC3_BYTES)
+_CRC3_AT: Final = tuple(range(_WIRE_SIZE - CRC_SIZE, _WIRE_SIZE))
 _FROM_LE: Final = partial(int.from_bytes, byteorder="little")
 _VERSION: Final = bytes([PROTOCOL_VERSION])
 _TELEMETRY_ID: Final = bytes([MsgId.TELEMETRY])
@@ -105,14 +107,16 @@ def decode_telemetry(buf: bytes) -> npt.NDArray[np.void]:
     if set(map(len, parts)) != {_WIRE_SIZE}:
         parts = [p for p in parts if len(p) == _WIRE_SIZE]
     encoded = list(map(_ENCODED, parts))
-    crc_ok = list(
-        map(
-            int.__eq__,
-            map(_CRC3.__getitem__, map(crc_hqx, encoded, repeat(CRC_INIT))),
-            map(_FROM_LE, map(_TRAILER, parts)),
+    crcs = list(map(crc_hqx, encoded, repeat(CRC_INIT)))
+    wire = b"".join(parts)
+    # All good (the usual log): three strided compares; else find the bad ones.
+    if any(
+        wire[at::_WIRE_SIZE] != bytes(map(lookup, crcs))
+        for at, lookup in zip(_CRC3_AT, _CRC3_LOOKUPS, strict=True)
+    ):
+        crc_ok = list(
+            map(int.__eq__, map(_CRC3.__getitem__, crcs), map(_FROM_LE, map(_TRAILER, parts)))
         )
-    )
-    if not all(crc_ok):
         encoded = list(compress(encoded, crc_ok))
     try:
         bodies = list(map(_cobs.decode, encoded))
