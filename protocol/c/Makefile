@@ -2,7 +2,7 @@
 #   make -C protocol/c test         golden vectors + known answers, ASan/UBSan, and the AVR check
 #   make -C protocol/c avr-check    compile for the ATmega328P with -Werror, print sizes
 #   make -C protocol/c fuzz         libFuzzer on the decoder (FUZZ_ARGS=-runs=200000 by default)
-#   make -C protocol/c bit-errors   every 1-, 2- and 3-bit error of a TELEMETRY frame (~22M)
+#   make -C protocol/c bit-errors   every 1-, 2- and 3-bit error of a TELEMETRY frame (~23M)
 # Generated files (proto_gen.*, tests/vectors_gen.h) come from `python -m protocol.codegen`.
 
 HOST_CC ?= gcc
@@ -38,7 +38,7 @@ fuzz: $(BUILD)/fuzz_decoder $(BUILD)/test_proto
 	$(BUILD)/test_proto --write-corpus $(BUILD)/corpus
 	$(BUILD)/fuzz_decoder $(FUZZ_ARGS) $(BUILD)/corpus
 
-# Optimised, no sanitizers: 22 million patterns (the sanitized host tests cover the code).
+# Optimised, no sanitizers: 23 million patterns (the sanitized host tests cover the code).
 $(BUILD)/bit_errors: tests/bit_errors.c tests/vectors_gen.h $(SRC) $(HDR) | $(BUILD)
 	$(HOST_CC) $(WARN) -O2 -I. -Itests -o $@ tests/bit_errors.c $(SRC)
 
