@@ -174,8 +174,10 @@ void robot_eeprom_done(robot_t *r, uint8_t ok)
 
 static uint8_t command(robot_t *r, uint8_t cmd, robot_out_t *out)
 {
-    /* PING changes nothing, so it is answered in every mode (liveness probe). */
+    /* PING changes nothing, so it is answered in every mode (liveness probe); the heartbeat
+     * is due at once, so a station that reopened its port gets a HELLO within an iteration. */
     if (cmd == PROTO_CMD_PING) {
+        r->hello_ticks = 0;
         return PROTO_CMD_STATUS_OK;
     }
     if (r->ctrl.mode == PROTO_MODE_FAULT && cmd != PROTO_CMD_DISARM) {

@@ -773,6 +773,30 @@ static void test_hello_heartbeat_and_uptime(void)
     }
     CHECK_EQ_INT(hellos, 3);
     CHECK_EQ_INT(h.r.uptime_ms, 4000);
+    /* A PING, right after a heartbeat, is acknowledged and then answered with a HELLO in the
+     * same iteration (a reopened port must not wait a second), and the beat restarts there. */
+    send_command(&h, 40, PROTO_CMD_PING);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(count(&h, PROTO_MSG_HELLO), 1);
+    int ack_at = -1;
+    int hello_at = -1;
+    for (int i = 0; i < h.n_msgs; i++) {
+        if (h.msgs[i].msg_id == PROTO_MSG_COMMAND_ACK) {
+            ack_at = i;
+        } else if (h.msgs[i].msg_id == PROTO_MSG_HELLO) {
+            hello_at = i;
+        }
+    }
+    CHECK(ack_at >= 0 && ack_at < hello_at);
+    hellos = 0;
+    for (int i = 0; i < 499; i++) {
+        step(&h, &in);
+        hellos += count(&h, PROTO_MSG_HELLO);
+    }
+    CHECK_EQ_INT(hellos, 0);
+    step(&h, &in);
+    CHECK_EQ_INT(count(&h, PROTO_MSG_HELLO), 1);
 }
 
 static void test_garbage_in_never_breaks_the_loop(void)

@@ -86,8 +86,8 @@ def test_unplug_replug_reconnects_verifies_and_keeps_recording(
         keeper.wait_for("reconnected", 2.0, after=mark)
         up = time.monotonic()
         # The station's part: connected at most 0.25 s after the robot's first HELLO since
-        # the port returned. Before that it waits for the heartbeat (see the xfail below;
-        # a loaded host also runs the simulated second slower than a wall second).
+        # the port returned (the firmware answers the link's PING with one; a loaded host
+        # also runs the simulated second slower than a wall second).
         first_hello = relay.robot_sent_after(back, Hello)[0][0]
         assert up - first_hello < 0.25
         verified = keeper.wait_for("params_verified", 2.0, after=mark)
@@ -119,13 +119,6 @@ def test_unplug_replug_reconnects_verifies_and_keeps_recording(
     assert tel_t[gap_at - 1] <= t_down <= t_up <= tel_t[gap_at]  # the gap is the unplug
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="reconnect waits for the firmware's next 1 s heartbeat: the link solicits a HELLO "
-    "with PING on ptys, but robot.c answers PING with a COMMAND_ACK only, so replugged right "
-    "after a heartbeat the reconnect takes ~1.0 s + processing (1.46 s measured on a loaded "
-    "host), over the 1 s target",
-)
 def test_reconnect_does_not_wait_for_the_heartbeat(relay: PtyRelay) -> None:
     keeper = Keeper()
     session = start_session(relay, keeper)
