@@ -64,16 +64,27 @@ REBOOT_SLACK_MS = 250.0
 REBOOT_MIN_RATE = 0.5
 
 
-def reboot_reason(previous: Hello, hello: Hello, *, elapsed_ms: float | None = None) -> str | None:
+def reboot_reason(
+    previous: Hello,
+    hello: Hello,
+    *,
+    elapsed_ms: float | None = None,
+    seq: int | None = None,
+) -> str | None:
     """Why ``hello`` shows a reboot since ``previous``, or ``None`` when it does not.
 
     The robot's uptime only grows (the u32 ms counter would wrap only after 49
     days), so a HELLO younger than the previous one is a new boot. While connected
-    that is the whole test: every boot starts with a HELLO at uptime ~0, and one
-    arrives every second. Across a reconnect (``elapsed_ms`` given: station time
-    since ``previous`` arrived) the robot may have rebooted early in the gap, e.g.
-    through the DTR reset of reopening an Arduino, so its uptime must also have
-    grown by at least ``REBOOT_MIN_RATE`` of the time that passed, less a slack.
+    that is nearly the whole test: every boot starts with a HELLO at uptime ~0, and
+    one arrives every second. A reboot before the first heartbeat gives two boot
+    HELLOs at the same uptime, so a HELLO that restarts the sequence (``seq`` 0:
+    the first frame of a boot) without a younger-than-before uptime is a new boot
+    too; a later HELLO never repeats an uptime (each iteration adds >= 1 ms), and a
+    wrapped seq of 0 comes with a grown uptime. Across a reconnect (``elapsed_ms``
+    given: station time since ``previous`` arrived) the robot may have rebooted
+    early in the gap, e.g. through the DTR reset of reopening an Arduino, so its
+    uptime must also have grown by at least ``REBOOT_MIN_RATE`` of the time that
+    passed, less a slack.
 
     Parameters
     ----------
@@ -83,12 +94,15 @@ def reboot_reason(previous: Hello, hello: Hello, *, elapsed_ms: float | None = N
         The new HELLO.
     elapsed_ms
         Station time between receiving the two (ms), after a reconnect only.
+    seq
+        The frame sequence number ``hello`` arrived with, when known.
 
     """
     expected_ms: float = previous.uptime_ms
     if elapsed_ms is not None:
         expected_ms += elapsed_ms * REBOOT_MIN_RATE - REBOOT_SLACK_MS
-    if hello.uptime_ms < previous.uptime_ms or hello.uptime_ms < expected_ms:
+    restarted = seq == 0 and hello.uptime_ms <= previous.uptime_ms
+    if restarted or hello.uptime_ms < previous.uptime_ms or hello.uptime_ms < expected_ms:
         return (
             f"robot rebooted (uptime {hello.uptime_ms / 1000:.1f} s after "
             f"{previous.uptime_ms / 1000:.1f} s; reset cause "

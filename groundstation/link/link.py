@@ -14,8 +14,9 @@ Supervision:
 - A vanished port (``SerialException``, ``OSError`` EIO, ``termios.error``)
   is closed and polled for every ``reconnect_poll_s`` until it opens again;
   then the handshake runs again and a ``LinkUp(reconnect=True)`` follows.
-- A HELLO whose uptime went back is a reboot (``RobotRebooted``, or the
-  ``reboot_reason`` of the ``LinkUp`` after a reconnect).
+- A HELLO whose uptime went back, or a boot's first HELLO (seq 0) whose uptime
+  did not grow, is a reboot (``RobotRebooted``, or the ``reboot_reason`` of the
+  ``LinkUp`` after a reconnect).
 - Opening a real Arduino resets it through DTR: ``hello_timeout_s`` covers
   the ~2 s bootloader plus one 1 s heartbeat.
 """
@@ -460,7 +461,9 @@ class Link:
         deliver: list[codec.Received] = []
         for received in frames:
             message = received.message
-            if isinstance(message, Hello) and not self._on_hello(message, t_ns, deliver):
+            if isinstance(message, Hello) and not self._on_hello(
+                message, received.seq, t_ns, deliver
+            ):
                 if self._stop.is_set():
                     return
                 continue
@@ -478,7 +481,7 @@ class Link:
             self._sink(FramesReceived(t_ns, list(deliver)))
             deliver.clear()
 
-    def _on_hello(self, hello: Hello, t_ns: int, deliver: list[codec.Received]) -> bool:
+    def _on_hello(self, hello: Hello, seq: int, t_ns: int, deliver: list[codec.Received]) -> bool:
         """Handshake and reboot checks; False when the HELLO is refused."""
         try:
             check_hello(hello, self.url)
@@ -501,7 +504,7 @@ class Link:
             elapsed_ms = (
                 (now_ns - self._hello_mono_ns) * 1e-6 if self._state == "handshake" else None
             )
-            reason = reboot_reason(previous, hello, elapsed_ms=elapsed_ms)
+            reason = reboot_reason(previous, hello, elapsed_ms=elapsed_ms, seq=seq)
         if reason is not None:
             self._meter.on_reboot()
         self._hello = hello

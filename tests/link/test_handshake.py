@@ -51,3 +51,19 @@ def test_across_a_reconnect_the_time_that_passed_counts() -> None:
     young = hello(uptime_ms=1_000)
     assert reboot_reason(young, hello(uptime_ms=2_000)) is None
     assert reboot_reason(young, hello(uptime_ms=2_000), elapsed_ms=10_000) is not None
+
+
+def test_a_reboot_before_the_first_heartbeat_is_a_reboot() -> None:
+    # Two boot HELLOs, both at uptime 0: the second restarts the sequence (seq 0).
+    boot = hello(uptime_ms=0, reset_cause=int(ResetCause.POWER_ON))
+    again = hello(uptime_ms=0, reset_cause=int(ResetCause.SOFTWARE))
+    reason = reboot_reason(boot, again, seq=0)
+    assert reason is not None
+    assert "SOFTWARE" in reason
+    assert reboot_reason(boot, again, seq=0, elapsed_ms=500.0) is not None
+    # The heartbeat that follows a boot is older and later in the sequence ...
+    assert reboot_reason(boot, hello(uptime_ms=1_000), seq=520) is None
+    # ... and a seq that wrapped to 0 comes with a grown uptime: no reboot.
+    assert reboot_reason(HELLO, hello(uptime_ms=11_000), seq=0) is None
+    # Without the seq only the uptime tells (equal uptime alone is not a new boot).
+    assert reboot_reason(boot, again) is None

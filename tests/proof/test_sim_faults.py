@@ -144,7 +144,7 @@ def test_reboot_is_reported_and_gains_wait_for_the_user(
     keeper = Keeper()
     session = start_session(relay, keeper, auto_reapply=auto_reapply)
     try:
-        # An uptime to go back from (see the xfail below for a reboot before that).
+        # An uptime to go back from (a reboot before that: see the test below).
         wait_until(lambda: keeper.last_hello_uptime_ms() >= 1000, 10.0, "a heartbeat")
         wanted = msgspec.structs.replace(Params.defaults(), k_phi=33.0)
         assert session.set_params(wanted).ok
@@ -171,17 +171,13 @@ def test_reboot_is_reported_and_gains_wait_for_the_user(
         session.close()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a reboot before the robot's first heartbeat is not reported: both HELLOs carry "
-    "uptime 0 and handshake.reboot_reason needs the uptime to go back (strict <); the seq "
-    "restart, reset_cause SOFTWARE and the robot's BOOT event are not used",
-)
 def test_reboot_before_the_first_heartbeat_is_reported(relay: PtyRelay) -> None:
     keeper = Keeper()
     session = start_session(relay, keeper)
     try:
-        assert keeper.last_hello_uptime_ms() == 0  # only the boot HELLO so far
+        # Before the first heartbeat: the boot HELLO (uptime 0) and, on a pty, the one
+        # that answers the link's PING (a few ms); handshake tests cover equal uptimes.
+        assert keeper.last_hello_uptime_ms() < 1000
         mark = len(keeper.events)
         assert session.command(Command.REBOOT).ok
         wait_until(lambda: keeper.codes()[mark:].count("boot") >= 1, 5.0, "the robot's BOOT")
