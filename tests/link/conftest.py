@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -10,54 +9,22 @@ from pathlib import Path
 import pytest
 
 from groundstation.link.pty_robot import PtyRobot
-from groundstation.link.stats import LinkStats
-from groundstation.listener import SimTruth, StationEvent
 from groundstation.session import Session, SessionOptions
 from protocol.codec import Received
+from tests.keeper import KeepingListener
 
 
-class Recorder:
-    """A SessionListener that keeps everything it is given."""
+class Recorder(KeepingListener):
+    """A SessionListener that keeps everything it is given, with station arrival times."""
 
     def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.frames: list[tuple[int, Received]] = []
-        self.events: list[tuple[int, StationEvent]] = []
-        self.stats: list[LinkStats] = []
-        self.truth: list[SimTruth] = []
+        super().__init__()
         self.frame_times_ns: list[int] = []
 
     def on_received(self, t_ns: int, received: Received) -> None:
         with self.lock:
             self.frames.append((t_ns, received))
             self.frame_times_ns.append(time.monotonic_ns())
-
-    def on_event(self, t_ns: int, event: StationEvent) -> None:
-        with self.lock:
-            self.events.append((t_ns, event))
-
-    def on_link_stats(self, t_ns: int, stats: LinkStats) -> None:
-        with self.lock:
-            self.stats.append(stats)
-
-    def on_truth(self, t_ns: int, truth: SimTruth) -> None:
-        with self.lock:
-            self.truth.append(truth)
-
-    def codes(self) -> list[str]:
-        with self.lock:
-            return [e.code for _, e in self.events]
-
-    def wait_for(self, code: str, timeout_s: float = 3.0, *, after: int = 0) -> StationEvent:
-        """The first event with ``code`` among events[after:], waiting up to ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self.lock:
-                for _, event in self.events[after:]:
-                    if event.code == code:
-                        return event
-            time.sleep(0.005)
-        raise AssertionError(f"no {code!r} event within {timeout_s} s; got {self.codes()}")
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 3.0) -> float:

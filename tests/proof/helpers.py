@@ -2,51 +2,23 @@
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from groundstation.link.stats import LinkStats
-from groundstation.listener import SimTruth, StationEvent
 from groundstation.record import open_recording
-from protocol.codec import Received
 from protocol.messages import Hello, ParamAck, Telemetry
+from tests.keeper import KeepingListener
 
 ROOT = Path(__file__).resolve().parents[2]
 PYTHON = ROOT / ".venv" / "bin" / "python"
 
 
-class Keeper:
-    """A SessionListener that keeps every call."""
+class Keeper(KeepingListener):
+    """A SessionListener that keeps every call, with views by message type."""
 
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.frames: list[tuple[int, Received]] = []
-        self.events: list[tuple[int, StationEvent]] = []
-        self.stats: list[LinkStats] = []
-        self.truth: list[SimTruth] = []
-
-    def on_received(self, t_ns: int, received: Received) -> None:
-        with self.lock:
-            self.frames.append((t_ns, received))
-
-    def on_event(self, t_ns: int, event: StationEvent) -> None:
-        with self.lock:
-            self.events.append((t_ns, event))
-
-    def on_link_stats(self, t_ns: int, stats: LinkStats) -> None:
-        with self.lock:
-            self.stats.append(stats)
-
-    def on_truth(self, t_ns: int, truth: SimTruth) -> None:
-        with self.lock:
-            self.truth.append(truth)
-
-    def codes(self) -> list[str]:
-        with self.lock:
-            return [e.code for _, e in self.events]
+    wait_timeout_s = 5.0
 
     def telemetry(self) -> list[tuple[int, Telemetry]]:
         with self.lock:
@@ -60,16 +32,6 @@ class Keeper:
     def acks(self) -> list[ParamAck]:
         with self.lock:
             return [r.message for _, r in self.frames if isinstance(r.message, ParamAck)]
-
-    def wait_for(self, code: str, timeout_s: float = 5.0, *, after: int = 0) -> StationEvent:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            with self.lock:
-                for _, event in self.events[after:]:
-                    if event.code == code:
-                        return event
-            time.sleep(0.005)
-        raise AssertionError(f"no {code!r} event within {timeout_s} s; got {self.codes()}")
 
 
 def wait_until(predicate: Callable[[], Any], timeout_s: float = 5.0, what: str = "") -> Any:
