@@ -26,6 +26,7 @@ import pytest
 from groundstation.ui.run import LiveStation, StationOptions
 from protocol.codec import Received
 from protocol.messages import ParamAck, Telemetry
+from tests.ui.conftest import CHROMIUM_ARGS
 
 from .helpers import read_recording, seq_runs, wait_until
 
@@ -33,13 +34,6 @@ pytestmark = [pytest.mark.slow, pytest.mark.sim, pytest.mark.browser]
 
 SOAK_S = float(os.environ.get("PROOF_SOAK_S", "100"))
 PUSH_EVERY_S = 3.0
-CHROMIUM_ARGS = [
-    "--headless=new",
-    "--no-sandbox",
-    "--use-gl=angle",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-]
 
 
 class SeqLog:

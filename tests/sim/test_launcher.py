@@ -108,3 +108,43 @@ def test_real_time_pacing_follows_the_wall_clock(probe_elf: Path) -> None:
     # (the harness needs ~40 % of a core in real time: bench/firmware_cycles.py)
     assert sim_s <= wall_s * 1.02 + 0.005
     assert sim_s > 0.3 * wall_s
+
+
+def _alive(pid: int) -> bool:
+    """Running, not merely a zombie nobody has reaped yet."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+def test_the_harness_exits_when_its_station_is_killed(probe_elf: Path) -> None:
+    """kill -9 of the station must not leave a simulator burning a core forever."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, time\n"
+        "from pathlib import Path\n"
+        "from groundstation.sim import SimulatedRobot\n"
+        "robot = SimulatedRobot(Path(sys.argv[1]))\n"
+        "print(robot.pid, flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    with subprocess.Popen(
+        [sys.executable, "-c", code, str(probe_elf)], stdout=subprocess.PIPE, text=True
+    ) as station:
+        assert station.stdout is not None
+        harness = int(station.stdout.readline())
+        try:
+            assert _alive(harness)
+            station.kill()
+            station.wait(10)
+            deadline = time.monotonic() + 5.0
+            while _alive(harness) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert not _alive(harness), "the orphaned harness kept running"
+        finally:
+            if _alive(harness):
+                os.kill(harness, signal.SIGKILL)

@@ -18,6 +18,7 @@ CHROMIUM_ARGS = [
     "--use-gl=angle",
     "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader",
+    "--disable-accelerated-2d-canvas",
 ]
 VIEWPORT = {"width": 1400, "height": 900}
 CONTROLS_TIMEOUT_MS = 120_000  # controls appear after ~4 s on a quiet machine; CI is not quiet

@@ -84,6 +84,7 @@ typedef struct sim_t {
 	avr_cycle_count_t start_cycle;
 	double max_lag_s;
 	unsigned resets;          /* AVR resets (watchdog) since start */
+	pid_t parent;             /* who started us; a change means we were orphaned */
 } sim_t;
 
 static volatile int g_stop;
@@ -239,6 +240,11 @@ static void poll_control(void *ctx)
 
 static void service(sim_t *s)
 {
+	/* A station killed with -9 cannot stop us, and nobody would read the
+	 * pty again: without this check an orphan runs at a third of a core
+	 * until the machine reboots. */
+	if (getppid() != s->parent)
+		g_stop = 1;
 	pty_bridge_service(&s->pty, &g_stop);
 	control_poll(&s->ctl, handle, s);
 	pace(s);
@@ -498,6 +504,7 @@ static int parse(int argc, char **argv, options_t *o)
 int main(int argc, char **argv)
 {
 	sim_t *s = &g_sim;
+	s->parent = getppid();
 	if (parse(argc, argv, &s->o))
 		return 2;
 	avr_global_logger_set(logger);
