@@ -2,7 +2,8 @@
 
 One thread, :meth:`LiveApp._run`, sends everything the browsers see, in
 ``server.atomic()`` batches at a fixed tick (30 Hz for the 3D pose, plots at
-the rate the slowest browser keeps up with, text at 4 Hz), never per
+the rate the slowest browser keeps up with, as the pages report it
+(:mod:`groundstation.ui.client_health`), text at 4 Hz), never per
 telemetry frame. Controls are built per client in ``on_client_connect``; a
 read-only station builds none, so its clients hold no handle that could
 change anything.
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from groundstation.ui.client_health import ClientHealth
 from groundstation.ui.controller import Controller, Designer
 from groundstation.ui.live_model import LiveModel
 from groundstation.ui.panels import ClientPanel, KalmanPreviewer, RecorderControl
@@ -86,6 +88,7 @@ class LiveApp:
         self._thread: threading.Thread | None = None
         self.governor = RateGovernor(max_hz=25.0, min_hz=2.0)
         self._lag = ClientLag(server)
+        self.health = ClientHealth()
         self._p_cache: tuple[tuple[float, float, float], np.ndarray | None] | None = None
         self.ticks = 0
 
@@ -106,6 +109,7 @@ class LiveApp:
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         RobotScene.set_camera(client)
+        self.health.attach(client)
         if self.controller is None:
             return
         panel = ClientPanel(
@@ -120,6 +124,7 @@ class LiveApp:
         logger.info("client %d connected (controls built)", client.client_id)
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        self.health.forget(client.client_id)
         with self._panels_lock:
             self._panels.pop(client.client_id, None)
 
@@ -156,7 +161,7 @@ class LiveApp:
             except Exception:  # keep the page alive; the bug is logged
                 logger.exception("UI update failed")
             if now >= next_plot:
-                lag_s = self._lag.lag_s(now)
+                lag_s = max(self._lag.lag_s(now), self.health.lag_s(now))
                 rate = self.governor.observe(now, lag_s)
                 next_plot = now + 1.0 / rate
             if now >= next_scene:

@@ -21,6 +21,7 @@ from protocol.messages import params_hash
 from protocol.spec import Command, Mode
 from tests.ui.conftest import (
     number_box,
+    only_client,
     open_page,
     panel_of,
     screenshot,
@@ -98,6 +99,29 @@ def test_page_loads_with_the_robot_and_plots_update_in_place(browser, station):
     # here may hold it lower, which is the point of the rate adaptation.
     assert rate_hz >= 2.0
     screenshot(page, "live-view.png")
+    page.close()
+
+
+def test_a_page_that_falls_behind_slows_the_plots_down(browser, station):
+    """The page reports its own main-thread lag; the server backs off, then recovers."""
+    page = open_page(browser, station.address.url)
+    client = only_client(station)
+    first = wait_for(
+        lambda: station.app.health.reports().get(client.client_id), 30, "the page's first report"
+    )
+    assert first.fps > 0 and not first.hidden
+    # A page whose main thread is blocked 400 ms of every 420 (a saturated laptop).
+    page.evaluate(
+        "window.__busy = setInterval(() => {"
+        " const t = performance.now(); while (performance.now() - t < 400) {} }, 20)"
+    )
+    wait_for(lambda: station.app.health.lag_s(time.monotonic()) > 0.25, 30, "the lag report")
+    slowed = wait_for(
+        lambda: (r := station.app.governor.rate_hz) < 10.0 and r, 30, "the plot rate backing off"
+    )
+    assert slowed >= 2.0  # never below the floor
+    page.evaluate("clearInterval(window.__busy)")
+    wait_for(lambda: station.app.governor.rate_hz > 20.0, 60, "the plot rate recovering")
     page.close()
 
 
