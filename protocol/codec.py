@@ -17,7 +17,7 @@ import struct
 from binascii import crc_hqx
 from collections.abc import Callable
 from dataclasses import dataclass
-from itertools import repeat
+from itertools import repeat, starmap
 from operator import itemgetter
 from typing import Any, Final
 
@@ -238,6 +238,13 @@ _CRC3_LOOKUPS: Final = tuple(t.__getitem__ for t in CRC3_BYTES)
 # Offsets of the crc3 bytes in a TELEMETRY segment, for strided slices of a chunk.
 _CRC3_AT: Final = tuple(range(_TELEMETRY_WIRE - CRC_SIZE, _TELEMETRY_WIRE))
 _BULK_MIN: Final = 4
+# Sequence numbers as two byte planes, so a chunk whose frames are all in order
+# is checked with two C comparisons and built without a Python loop.
+_SEQ_LO: Final = bytes(range(256)) * 256
+_SEQ_HI: Final = b"".join(bytes([hi]) * 256 for hi in range(256))
+_TELEMETRY_FIELDS_STRUCT: Final = struct.Struct(
+    "<4x" + _STRUCTS[MsgId.TELEMETRY].format.lstrip("<")
+)
 _VERSION_BYTE: Final = bytes([PROTOCOL_VERSION])
 _TELEMETRY_ID_BYTE: Final = bytes([MsgId.TELEMETRY])
 
@@ -448,9 +455,19 @@ class StreamDecoder:
             return None
         if joined[1::_TELEMETRY_BODY] != _TELEMETRY_ID_BYTE * k:
             return None
+        expected = self._expected
+        if (
+            expected is not None
+            and expected + k <= 0x10000
+            and joined[2::_TELEMETRY_BODY] == _SEQ_LO[expected : expected + k]
+            and joined[3::_TELEMETRY_BODY] == _SEQ_HI[expected : expected + k]
+        ):
+            # No frame lost: the usual case of a healthy link.
+            self._expected = (expected + k) & 0xFFFF
+            telemetry = starmap(Telemetry, _TELEMETRY_FIELDS_STRUCT.iter_unpack(joined))
+            return list(map(Received, range(expected, expected + k), telemetry))
         out: list[Received] = []
         append = out.append
-        expected = self._expected
         for v in _TELEMETRY_BODY_STRUCT.iter_unpack(joined):
             seq = v[0]
             if seq != expected:

@@ -118,6 +118,27 @@ def test_sequence_wraps_without_a_gap_and_counts_losses_across_the_wrap() -> Non
     assert (dec2.stats.seq_gaps, dec2.stats.lost_frames) == (1, 3)
 
 
+@pytest.mark.parametrize("start", [0, 1000, 65536 - 70, 65536 - 64, 65536 - 10])
+def test_whole_chunks_in_order_decode_like_frame_by_frame(start: int) -> None:
+    """The in-order bulk path (two byte-plane compares, no Python loop) against the
+    frame-by-frame path, for chunks that end before, at and across the wrap."""
+    data = frames(64 * 3, start=start)
+    bulk = StreamDecoder()
+    got = [r for i in range(0, len(data), 64) for r in bulk.feed(b"".join(data[i : i + 64]))]
+    single = StreamDecoder()
+    want = [r for f in data for r in single.feed(f)]
+    assert got == want
+    assert [r.seq for r in got] == [(start + i) & 0xFFFF for i in range(len(data))]
+    assert bulk.stats == single.stats
+    assert bulk.stats.seq_gaps == 0
+    # A frame missing in the middle of the next whole chunk: one gap, one lost.
+    nxt = frames(64, start=start + len(data))
+    del nxt[30]
+    bulk.feed(b"".join(nxt))
+    assert (bulk.stats.seq_gaps, bulk.stats.lost_frames) == (1, 1)
+    assert bulk.stats.frames == len(data) + 63
+
+
 def test_backward_jump_is_a_gap_without_losses_and_reset_forgets_the_sequence() -> None:
     dec = StreamDecoder()
     dec.feed(b"".join(frames(5, start=100)))  # 100..104
