@@ -8,8 +8,9 @@ design checks: a refused value never leaves the station, and the reason is
 kept for the page to show.
 
 Parameter cycle: Apply sends the whole PARAMS set (the applied one with the
-edited fields replaced) -> *pending* until the PARAM_ACK with the same
-request id -> *applied* (the values the robot echoed) or *rejected* (the
+edited fields replaced: every gain and weight of the chosen control mode, so
+a 2-state Apply also zeroes k_x, k_xdot, q_x, q_xdot) -> *pending* until the
+PARAM_ACK with the same request id -> *applied* (the values the robot echoed) or *rejected* (the
 robot's status and field, or the station's design reason). Live mode sends
 the newest candidate at most every ``live_period_s`` and never while a set
 is still pending, so pushes wait for acks.
@@ -32,9 +33,10 @@ import msgspec
 
 from groundstation.errors import DesignError
 from groundstation.ui import rules
+from groundstation.ui.control_mode import MODE_LABELS, PAPER, POSITION_HOLD, ControlMode, mode_of
 from groundstation.ui.rules import Refused
 from protocol.messages import CommandAck, ParamAck, Params, Telemetry
-from protocol.spec import PARAM_FIELDS, Command, ParamStatus
+from protocol.spec import PARAM_FIELDS, Command, Mode, ParamStatus
 
 if TYPE_CHECKING:
     from groundstation.session_types import CommandResult, ParamResult
@@ -67,7 +69,11 @@ class SimControls(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class GainPreview:
-    """A candidate gain set as the design checks see it, before anything is sent."""
+    """A candidate gain set as the design checks see it, before anything is sent.
+
+    ``k1``/``k2`` are K_phi/K_phidot; a position-hold preview (``mode``) also
+    carries K_x, K_xdot and its weights q_x, q_xdot (all 0 in the paper's mode).
+    """
 
     q11: float | None
     q22: float | None
@@ -80,6 +86,11 @@ class GainPreview:
     cost_x0: float | None
     p_matrix: tuple[tuple[float, ...], ...] | None
     reason: str | None  # why it cannot be sent, None when it can
+    k_x: float = 0.0
+    k_xdot: float = 0.0
+    q_x: float = 0.0
+    q_xdot: float = 0.0
+    mode: ControlMode = PAPER
 
 
 class Designer(Protocol):
@@ -90,6 +101,12 @@ class Designer(Protocol):
 
     def check_k(self, k1: float, k2: float) -> GainPreview:
         """Check expert gains."""
+
+    def lqr4(self, q_x: float, q_xdot: float, q11: float, q22: float, r: float) -> GainPreview:
+        """Design the 4-state K (position hold) for ``diag(q_x, q_xdot, Q11, Q22)``, R."""
+
+    def check_k4(self, k_x: float, k_xdot: float, k1: float, k2: float) -> GainPreview:
+        """Check expert position-hold gains on the 4-state model."""
 
 
 ParamOutcome = Literal["idle", "pending", "applied", "rejected"]
@@ -246,10 +263,15 @@ class Controller:
             p = result.applied
             rtt = f" in {result.round_trip_s * 1e3:.0f} ms" if result.round_trip_s else ""
             self._outcome = "applied"
+            pos = (
+                f"K_x = {p.k_x:.4f}, K_xdot = {p.k_xdot:.4f}, "
+                if mode_of(p) == POSITION_HOLD
+                else ""
+            )
             self._text = (
-                f"{pending.what} applied{rtt}: robot echoed K1 = {p.k_phi:.4f}, "
+                f"{pending.what} applied{rtt}: robot echoed {pos}K1 = {p.k_phi:.4f}, "
                 f"K2 = {p.k_phidot:.4f}, Q_angle = {p.kf_q_angle:g}, Q_bias = {p.kf_q_bias:g}, "
-                f"R_measure = {p.kf_r:g}"
+                f"R_measure = {p.kf_r:g}; runs {MODE_LABELS[mode_of(p)]}"
             )
         else:
             who = "station" if result.station_side else "robot"
@@ -323,39 +345,67 @@ class Controller:
         try:
             a, b, c = rules.Q11.check(q11), rules.Q22.check(q22), rules.R.check(r)
         except Refused as exc:
-            return GainPreview(None, None, None, None, None, (), False, None, None, None, str(exc))
+            return _refused_preview(str(exc), PAPER)
         return self._designer.lqr(a, b, c)
+
+    def preview_lqr4(
+        self, q_x: object, q_xdot: object, q11: object, q22: object, r: object
+    ) -> GainPreview:
+        """The position-hold design (4 states) for the widget values."""
+        try:
+            qx, qv = rules.Q_X.check(q_x), rules.Q_XDOT.check(q_xdot)
+            a, b, c = rules.Q11.check(q11), rules.Q22.check(q22), rules.R.check(r)
+        except Refused as exc:
+            return _refused_preview(str(exc), POSITION_HOLD)
+        return self._designer.lqr4(qx, qv, a, b, c)
 
     def preview_k(self, k1: object, k2: object) -> GainPreview:
         """Check expert gains."""
         try:
             a, b = rules.K1.check(k1), rules.K2.check(k2)
         except Refused as exc:
-            return GainPreview(None, None, None, None, None, (), False, None, None, None, str(exc))
+            return _refused_preview(str(exc), PAPER)
         return self._designer.check_k(a, b)
+
+    def preview_k4(self, k_x: object, k_xdot: object, k1: object, k2: object) -> GainPreview:
+        """Check expert position-hold gains (K_x, K_xdot, K1, K2) on the 4-state model."""
+        try:
+            kx, kv = rules.K_X.check(k_x), rules.K_XDOT.check(k_xdot)
+            a, b = rules.K1.check(k1), rules.K2.check(k2)
+        except Refused as exc:
+            return _refused_preview(str(exc), POSITION_HOLD)
+        return self._designer.check_k4(kx, kv, a, b)
 
     # -- parameter actions -----------------------------------------------------------
 
     def _base(self) -> Params:
         return self._applied if self._applied is not None else Params.defaults()
 
-    def _candidate_lqr(self, q11: object, q22: object, r: object) -> Params:
-        preview = self.preview_lqr(q11, q22, r)
+    def _candidate(self, preview: GainPreview) -> Params:
+        """The applied set with the preview's gains and weights (every field of its mode)."""
         if preview.reason is not None:
             raise Refused(preview.reason)
         assert preview.k1 is not None and preview.k2 is not None
-        assert preview.q11 is not None and preview.q22 is not None and preview.r is not None
-        return replace_params(
-            self._base(),
-            q_phi=preview.q11,
-            q_phidot=preview.q22,
-            r=preview.r,
-            k_phi=preview.k1,
-            k_phidot=preview.k2,
+        fields: dict[str, float] = {"k_phi": preview.k1, "k_phidot": preview.k2}
+        if preview.q11 is not None and preview.q22 is not None and preview.r is not None:
+            fields.update(q_phi=preview.q11, q_phidot=preview.q22, r=preview.r)
+        # Both modes write all four position fields: 0 in the paper's mode, so a
+        # switch back to 2-state leaves nothing of position hold on the robot.
+        fields.update(
+            k_x=preview.k_x, k_xdot=preview.k_xdot, q_x=preview.q_x, q_xdot=preview.q_xdot
         )
+        return replace_params(self._base(), **fields)
+
+    def _candidate_lqr(self, q11: object, q22: object, r: object) -> Params:
+        return self._candidate(self.preview_lqr(q11, q22, r))
+
+    def _candidate_lqr4(
+        self, q_x: object, q_xdot: object, q11: object, q22: object, r: object
+    ) -> Params:
+        return self._candidate(self.preview_lqr4(q_x, q_xdot, q11, q22, r))
 
     def apply_lqr(self, q11: object, q22: object, r: object) -> str:
-        """Apply the design (Q11, Q22, R) -> K; returns what happened (one line)."""
+        """Apply the paper's design (Q11, Q22, R) -> K, position gains 0; returns the outcome."""
         with self._lock:
             self._drain()
             try:
@@ -364,16 +414,46 @@ class Controller:
                 return self._reject(f"station refused: {exc}")
             return self._send(params, "LQR design")
 
-    def apply_k(self, k1: object, k2: object) -> str:
-        """Apply expert gains K1, K2 (checked for stability first)."""
+    def apply_lqr4(self, q_x: object, q_xdot: object, q11: object, q22: object, r: object) -> str:
+        """Apply the position-hold design: k_x, k_xdot, k_phi, k_phidot with q_x .. r."""
         with self._lock:
             self._drain()
-            preview = self.preview_k(k1, k2)
-            if preview.reason is not None:
-                return self._reject(f"station refused: {preview.reason}")
-            assert preview.k1 is not None and preview.k2 is not None
-            params = replace_params(self._base(), k_phi=preview.k1, k_phidot=preview.k2)
+            try:
+                params = self._candidate_lqr4(q_x, q_xdot, q11, q22, r)
+            except Refused as exc:
+                return self._reject(f"station refused: {exc}")
+            return self._send(params, "position-hold design")
+
+    def apply_k(self, k1: object, k2: object) -> str:
+        """Apply expert gains K1, K2 (checked for stability first) in the paper's mode."""
+        with self._lock:
+            self._drain()
+            try:
+                params = self._candidate(self.preview_k(k1, k2))
+            except Refused as exc:
+                return self._reject(f"station refused: {exc}")
             return self._send(params, "K entry")
+
+    def apply_k4(
+        self,
+        k_x: object,
+        k_xdot: object,
+        k1: object,
+        k2: object,
+        *,
+        q_x: object = 0.0,
+        q_xdot: object = 0.0,
+    ) -> str:
+        """Apply expert position-hold gains; ``q_x``, ``q_xdot`` weight x in the robot's J."""
+        with self._lock:
+            self._drain()
+            try:
+                weights = {"q_x": rules.Q_X.check(q_x), "q_xdot": rules.Q_XDOT.check(q_xdot)}
+                preview = self.preview_k4(k_x, k_xdot, k1, k2)
+                params = replace_params(self._candidate(preview), **weights)
+            except Refused as exc:
+                return self._reject(f"station refused: {exc}")
+            return self._send(params, "K entry (position hold)")
 
     def apply_kalman(self, q_angle: object, q_bias: object, r_measure: object) -> str:
         """Apply the Kalman tuning."""
@@ -418,6 +498,18 @@ class Controller:
                 self._live_candidate = None
                 self._reject(f"station refused: {exc}")
 
+    def live_lqr4(self, q_x: object, q_xdot: object, q11: object, q22: object, r: object) -> None:
+        """A slider moved in live mode with position hold chosen."""
+        with self._lock:
+            if not self._live:
+                return
+            try:
+                cand = self._candidate_lqr4(q_x, q_xdot, q11, q22, r)
+                self._live_candidate = ("live position hold", cand)
+            except Refused as exc:
+                self._live_candidate = None
+                self._reject(f"station refused: {exc}")
+
     def tick(self) -> None:
         """Results, timeouts and live pushes (called by the UI loop, ~30 Hz)."""
         with self._lock:
@@ -448,12 +540,36 @@ class Controller:
         pending = _Pending(params, what, future, remember)
         self._pending = pending
         self._outcome = "pending"
-        self._text = f"{what} pending: K1 = {params.k_phi:.4f}, K2 = {params.k_phidot:.4f}"
+        self._text = f"{what} pending: {_gains_text(params)}"
+        switch = self._mode_switch_text(params)
+        if switch:
+            self._text += f" ({switch})"
         self.revision += 1
         # Runs at once if already resolved, else on the session's thread: queue only.
         future.add_done_callback(lambda f: self._inbox.put(("param_result", (pending, f))))
         self._drain()
         return self._text
+
+    def _mode_switch_text(self, params: Params) -> str:
+        """Log a change of control law; '' when the law stays (caller holds the lock).
+
+        Allowed while ARMED: the firmware makes it bumpless (x is re-zeroed when
+        position hold turns on, so the robot holds where it is instead of
+        driving back to where it was armed).
+        """
+        before = mode_of(self._base())
+        after = mode_of(params)
+        if before == after:
+            return ""
+        armed = self._mode == Mode.ARMED
+        text = f"switch {MODE_LABELS[before]} -> {MODE_LABELS[after]}" + (
+            " while ARMED" if armed else ""
+        )
+        logger.info("control mode %s", text)
+        emit = getattr(self._link, "emit", None)
+        if callable(emit):  # the session's event log (and the recording)
+            emit("info", "ui", "control_mode", text)
+        return text
 
     def _reject(self, reason: str) -> str:
         self._outcome = "rejected"
@@ -532,6 +648,17 @@ class Controller:
             self._command_text = text
             self.revision += 1
         return text
+
+
+def _refused_preview(reason: str, mode: ControlMode) -> GainPreview:
+    return GainPreview(None, None, None, None, None, (), False, None, None, None, reason, mode=mode)
+
+
+def _gains_text(p: Params) -> str:
+    text = f"K1 = {p.k_phi:.4f}, K2 = {p.k_phidot:.4f}"
+    if mode_of(p) == POSITION_HOLD:
+        text = f"K_x = {p.k_x:.4f}, K_xdot = {p.k_xdot:.4f}, " + text
+    return text
 
 
 def _f32(x: float) -> float:

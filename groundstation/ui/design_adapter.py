@@ -8,12 +8,13 @@ anything can be sent.
 from __future__ import annotations
 
 from groundstation.design.lqr import design_lqr, validate_gains
+from groundstation.design.model import model_for_states
 from groundstation.errors import DesignError
 from groundstation.ui.controller import GainPreview
 
 
 class StationDesigner:
-    """Continuous LQR of the paper's reduced model (the paper's K; Tables 2 and 3)."""
+    """Continuous LQR of the paper's models: reduced (Tables 2 and 3) and full (position hold)."""
 
     def lqr(self, q11: float, q22: float, r: float) -> GainPreview:
         """Design and check; ``reason`` set when the station would refuse it."""
@@ -26,6 +27,22 @@ class StationDesigner:
             q11, q22, r, k1, k2, d.poles, d.stable, d.settling_time_s, d.cost_x0, d.P, None
         )
 
+    def lqr4(self, q_x: float, q_xdot: float, q11: float, q22: float, r: float) -> GainPreview:
+        """The 4-state design of the full model, ``Q = diag(q_x, q_xdot, Q11, Q22)``."""
+        try:
+            d = design_lqr((q_x, q_xdot, q11, q22), r)
+        except DesignError as exc:
+            return GainPreview(
+                q11, q22, r, None, None, (), False, None, None, None, str(exc),
+                q_x=q_x, q_xdot=q_xdot, mode="position_hold",
+            )  # fmt: skip
+        g = d.gains
+        return GainPreview(
+            q11, q22, r, g["k_phi"], g["k_phidot"], d.poles, d.stable, d.settling_time_s,
+            d.cost_x0, d.P, None,
+            k_x=g["k_x"], k_xdot=g["k_xdot"], q_x=q_x, q_xdot=q_xdot, mode="position_hold",
+        )  # fmt: skip
+
     def check_k(self, k1: float, k2: float) -> GainPreview:
         """Check expert gains on the nominal model (the paper's 2-state law)."""
         try:
@@ -35,3 +52,17 @@ class StationDesigner:
         return GainPreview(
             None, None, None, k1, k2, c.poles, c.stable, c.settling_time_s, None, None, None
         )
+
+    def check_k4(self, k_x: float, k_xdot: float, k1: float, k2: float) -> GainPreview:
+        """Check expert position-hold gains on the full model (all four states must settle)."""
+        try:
+            c = validate_gains((k_x, k_xdot, k1, k2), model=model_for_states(4))
+        except DesignError as exc:
+            return GainPreview(
+                None, None, None, k1, k2, (), False, None, None, None, str(exc),
+                k_x=k_x, k_xdot=k_xdot, mode="position_hold",
+            )  # fmt: skip
+        return GainPreview(
+            None, None, None, k1, k2, c.poles, c.stable, c.settling_time_s, None, None, None,
+            k_x=k_x, k_xdot=k_xdot, mode="position_hold",
+        )  # fmt: skip

@@ -44,9 +44,13 @@ COLUMNS = (
     "u",
     "J",
     "x_m",
+    "x_dot_mps",
 )
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 _U32 = 1 << 32
+#: x_dot is the slope of x over this many frames (20 ms at 500 Hz): one encoder
+#: count over one frame would be a 34 mm/s step, over ten it is 3.4 mm/s.
+XDOT_SPAN_FRAMES = 10
 #: A jump of the robot clock longer than this is a reboot, not a gap.
 _MAX_GAP_US = 5_000_000
 
@@ -89,6 +93,7 @@ class LiveStatus:
     last_command_ack: CommandAck | None
     truth: SimTruth | None
     x_m: float
+    x_dot_mps: float
     arm_state: tuple[float, float] | None  # (phi_rad, phi_dot_rad_s) when last armed
     events: tuple[tuple[float, str, str], ...]  # (t_s, level, text), newest last
     robot_events: tuple[Event, ...]
@@ -144,6 +149,7 @@ class LiveModel:
         self._command_ack: CommandAck | None = None
         self._truth_latest: SimTruth | None = None
         self._x_m = 0.0
+        self._x_dot_mps = 0.0
         self._arm_state: tuple[float, float] | None = None
         self._events: collections.deque[tuple[float, str, str]] = collections.deque(maxlen=200)
         self._robot_events: collections.deque[Event] = collections.deque(maxlen=50)
@@ -228,6 +234,7 @@ class LiveModel:
                 last_command_ack=self._command_ack,
                 truth=self._truth_latest,
                 x_m=self._x_m,
+                x_dot_mps=self._x_dot_mps,
                 arm_state=self._arm_state,
                 events=tuple(self._events),
                 robot_events=tuple(self._robot_events),
@@ -284,4 +291,12 @@ class LiveModel:
             d[5, i] = tm.u
             d[6, i] = tm.J
             d[7, i] = x_m
+            x_dot = 0.0
+            if ring.count >= XDOT_SPAN_FRAMES:
+                j = (ring.count - XDOT_SPAN_FRAMES) % ring.capacity
+                dt_s = self._t_s - d[0, j]
+                if dt_s > 0.0:
+                    x_dot = float((x_m - d[7, j]) / dt_s)
+            d[8, i] = x_dot
+            self._x_dot_mps = x_dot
             ring.count += 1

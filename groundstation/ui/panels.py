@@ -21,7 +21,16 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import viser
 
+from groundstation.design.lqr import POSITION_HOLD_WEIGHTS
 from groundstation.ui import rules
+from groundstation.ui.control_mode import (
+    MODE_LABELS,
+    POSITION_HOLD,
+    ControlMode,
+    describe,
+    mode_from_label,
+    mode_of,
+)
 from groundstation.ui.controller import Controller, GainPreview
 from groundstation.ui.kalman import KalmanPreviewResult
 from groundstation.ui.rules import Refused
@@ -62,7 +71,14 @@ def format_preview(p: GainPreview) -> str:
     if p.reason is not None:
         return f"**Refused:** {p.reason}"
     poles = ", ".join(_pole(z) for z in p.poles)
-    text = f"**K1** = {p.k1:.4f}, **K2** = {p.k2:.4f}  \n**poles:** {poles}  \n"
+    if p.mode == POSITION_HOLD:
+        text = (
+            f"**K_x** = {p.k_x:.4f}, **K_xdot** = {p.k_xdot:.4f}, "
+            f"**K_phi** = {p.k1:.4f}, **K_phidot** = {p.k2:.4f}  \n"
+        )
+    else:
+        text = f"**K1** = {p.k1:.4f}, **K2** = {p.k2:.4f}  \n"
+    text += f"**poles:** {poles}  \n"
     text += "**stable**" if p.stable else "**UNSTABLE**"
     if p.settling_time_s is not None:
         text += f", settles in ~{p.settling_time_s:.2f} s"
@@ -106,18 +122,34 @@ class ClientPanel:
         self._shown: dict[int, str] = {}
         gui = client.gui
         applied = controller.param_state().applied or Params.defaults()
+        # The switch starts at what the robot runs; it only decides the next Apply.
+        self.control: ControlMode = mode_of(applied)
         self._tabs = gui.add_tab_group(order=10)
         self._build_tune(applied)
         self._build_kalman(applied)
         self._build_robot()
         self._build_record()
         self._wire()
+        for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
+            g.handle.visible = self.control == POSITION_HOLD
         self._update_preview()
         self._update_k_preview()
 
     def _build_tune(self, applied: Params) -> None:
         gui = self._client.gui
+        hold = self.control == POSITION_HOLD
+        q_x, q_xdot = (
+            (applied.q_x, applied.q_xdot)
+            if hold
+            else (POSITION_HOLD_WEIGHTS[0], POSITION_HOLD_WEIGHTS[1])
+        )
         with self._tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+            self.robot_mode = gui.add_markdown("")
+            self.mode_switch: Any = gui.add_dropdown(
+                "Control", tuple(MODE_LABELS.values()), initial_value=MODE_LABELS[self.control]
+            )
+            self.q_x = self._slider(rules.Q_X, q_x)
+            self.q_xdot = self._slider(rules.Q_XDOT, q_xdot)
             self.q11 = self._slider(rules.Q11, applied.q_phi)
             self.q22 = self._slider(rules.Q22, applied.q_phidot)
             self.r = self._slider(rules.R, applied.r)
@@ -128,7 +160,9 @@ class ClientPanel:
             self.save = gui.add_button("Save to EEPROM", icon=viser.Icon.DEVICE_FLOPPY)
             self.param_text = gui.add_markdown("")
             self.notice = gui.add_markdown("")
-            with gui.add_folder("Expert: K1, K2", expand_by_default=False):
+            with gui.add_folder("Expert: K gains", expand_by_default=False):
+                self.k_x = self._number(rules.K_X, applied.k_x)
+                self.k_xdot = self._number(rules.K_XDOT, applied.k_xdot)
                 self.k1 = self._number(rules.K1, applied.k_phi)
                 self.k2 = self._number(rules.K2, applied.k_phidot)
                 self.k_preview = gui.add_markdown("")
@@ -229,15 +263,18 @@ class ClientPanel:
         c = self._c
         for g in (self.q11, self.q22, self.r):
             self._on_value(g, self._design_changed)
-        for g in (self.k1, self.k2):
+        for g in (self.q_x, self.q_xdot):
+            self._on_value(g, self._design_changed)
+        for g in (self.k_x, self.k_xdot, self.k1, self.k2):
             self._on_value(g, self._update_k_preview)
+        self.mode_switch.on_update(self._on_mode_switch)
         for g in (self.kf_q_angle, self.kf_q_bias, self.kf_r, self.kf_window):
             self._on_value(g, lambda: None)
         self.live.on_update(lambda e: c.set_live(self.live.value) if e.client is not None else None)
-        self._button(self.apply, lambda: c.apply_lqr(*self._lqr_values()))
+        self._button(self.apply, self._apply)
         self._button(self.revert, self._revert)
         self._button(self.save, lambda: c.command(Command.SAVE_PARAMS))
-        self._button(self.apply_k, lambda: c.apply_k(self.k1.good, self.k2.good))
+        self._button(self.apply_k, self._apply_k)
         self._button(
             self.apply_kf,
             lambda: self._set_kf_text(
@@ -262,15 +299,77 @@ class ClientPanel:
     def _lqr_values(self) -> tuple[float, float, float]:
         return (self.q11.good, self.q22.good, self.r.good)
 
+    def _hold_values(self) -> tuple[float, float, float, float, float]:
+        return (self.q_x.good, self.q_xdot.good, *self._lqr_values())
+
+    def _on_mode_switch(self, event: viser.GuiEvent[Any]) -> None:
+        if event.client is None:  # our own write-back
+            return
+        try:
+            mode = mode_from_label(self.mode_switch.value)
+        except Refused as exc:
+            self.mode_switch.value = MODE_LABELS[self.control]  # snap back
+            self.notice.content = f"**Refused:** {exc}"
+            logger.info("refused control mode %r from client %s", exc, event.client_id)
+            return
+        self.notice.content = ""
+        self.set_control(mode)
+
+    def set_control(self, mode: ControlMode) -> None:
+        """Show the widgets of ``mode``; the next Apply sends its design."""
+        self.control = mode
+        hold = mode == POSITION_HOLD
+        for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
+            g.handle.visible = hold
+        if hold and self.k_x.good == 0.0 and self.k_xdot.good == 0.0:
+            # Expert entry starts from the design, not from a K_x = 0 that cannot hold x.
+            p = self._c.preview_lqr4(*self._hold_values())
+            if p.reason is None:
+                for g, value in ((self.k_x, p.k_x), (self.k_xdot, p.k_xdot)):
+                    g.good = g.rng.clamp(value)
+                    g.handle.value = g.good
+        self._design_changed()
+        self._update_k_preview()
+
+    def _apply(self) -> None:
+        if self.control == POSITION_HOLD:
+            self._c.apply_lqr4(*self._hold_values())
+        else:
+            self._c.apply_lqr(*self._lqr_values())
+
+    def _apply_k(self) -> None:
+        if self.control == POSITION_HOLD:
+            self._c.apply_k4(
+                self.k_x.good,
+                self.k_xdot.good,
+                self.k1.good,
+                self.k2.good,
+                q_x=self.q_x.good,
+                q_xdot=self.q_xdot.good,
+            )
+        else:
+            self._c.apply_k(self.k1.good, self.k2.good)
+
     def _design_changed(self) -> None:
         self._update_preview()
-        self._c.live_lqr(*self._lqr_values())
+        if self.control == POSITION_HOLD:
+            self._c.live_lqr4(*self._hold_values())
+        else:
+            self._c.live_lqr(*self._lqr_values())
 
     def _update_preview(self) -> None:
-        self.preview.content = format_preview(self._c.preview_lqr(*self._lqr_values()))
+        if self.control == POSITION_HOLD:
+            p = self._c.preview_lqr4(*self._hold_values())
+        else:
+            p = self._c.preview_lqr(*self._lqr_values())
+        self.preview.content = format_preview(p)
 
     def _update_k_preview(self) -> None:
-        self.k_preview.content = format_preview(self._c.preview_k(self.k1.good, self.k2.good))
+        if self.control == POSITION_HOLD:
+            p = self._c.preview_k4(self.k_x.good, self.k_xdot.good, self.k1.good, self.k2.good)
+        else:
+            p = self._c.preview_k(self.k1.good, self.k2.good)
+        self.k_preview.content = format_preview(p)
 
     def _revert(self) -> None:
         self._c.revert()
@@ -278,7 +377,11 @@ class ClientPanel:
         if sent is None:
             return
         # The widgets show what is being reverted to (their callbacks ignore our writes).
+        mode = mode_of(sent)
+        self.mode_switch.value = MODE_LABELS[mode]
         for g, value in (
+            (self.k_x, sent.k_x),
+            (self.k_xdot, sent.k_xdot),
             (self.q11, sent.q_phi),
             (self.q22, sent.q_phidot),
             (self.r, sent.r),
@@ -290,6 +393,13 @@ class ClientPanel:
         ):
             g.good = g.rng.clamp(value)
             g.handle.value = g.good
+        if mode == POSITION_HOLD:
+            for g, value in ((self.q_x, sent.q_x), (self.q_xdot, sent.q_xdot)):
+                g.good = g.rng.clamp(value)
+                g.handle.value = g.good
+        self.control = mode
+        for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
+            g.handle.visible = mode == POSITION_HOLD
         self._update_preview()
         self._update_k_preview()
 
@@ -355,11 +465,13 @@ class ClientPanel:
         text = badge + st.text
         if st.applied is not None:
             a = st.applied
+            pos = f"Q_x = {a.q_x:g}, Q_xdot = {a.q_xdot:g}, " if mode_of(a) == POSITION_HOLD else ""
             text += (
-                f"  \n_robot now:_ K1 = {a.k_phi:.4f}, K2 = {a.k_phidot:.4f}, Q11 = {a.q_phi:g}, "
-                f"Q22 = {a.q_phidot:g}, R = {a.r:g}"
+                f"  \n_robot now:_ K1 = {a.k_phi:.4f}, K2 = {a.k_phidot:.4f}, {pos}"
+                f"Q11 = {a.q_phi:g}, Q22 = {a.q_phidot:g}, R = {a.r:g}"
             )
         self._show(self.param_text, text)
+        self._show(self.robot_mode, robot_mode_text(st.applied))
         self._show(self.kf_text, text if st.outcome != "idle" else "")
         self._show(self.command_text, self._c.command_text)
         if self._recorder is not None:
@@ -370,6 +482,11 @@ class ClientPanel:
                 rec = f"not recording; last file `{rs.last_file}`" if rs.last_file else ""
             if rec:
                 self._show(self.rec_text, rec)
+
+
+def robot_mode_text(applied: Params | None) -> str:
+    """The panel's line of what the robot runs (from the echoed parameters, not the switch)."""
+    return f"Robot runs: {describe(applied)}"
 
 
 def finite_or(value: float, default: float) -> float:

@@ -1,9 +1,11 @@
 """The live plots: 10 s rolling uPlot charts, decimated to their pixel width.
 
-Four charts in one panel of known width, so "no more points than pixels" is
+Five charts in one panel of known width, so "no more points than pixels" is
 a number, not a guess: tilt (accelerometer, Kalman, and the truth in
-simulation), gyro rate and estimated bias, the input u, and J(t) with the
-optimal cost x0'Px0 from the arming state for reference. Each chart is
+simulation), gyro rate and estimated bias, the input u, J(t) with the
+optimal cost x0'Px0 from the arming state for reference, and the wheel
+position x with its rate x_dot from the encoders (and the true x in
+simulation), what position hold holds. Each chart is
 created once and updated in place by assigning ``.data``.
 """
 
@@ -33,6 +35,8 @@ _COLORS = {
     "u": "#cc79a7",
     "J": "#0072b2",
     "Jopt": "#999999",
+    "x": "#0072b2",
+    "xdot": "#009e73",
 }
 
 
@@ -46,11 +50,15 @@ class _Chart:
 
 
 _TILT_SIM = _Chart("tilt", "Tilt", "deg", ("accel", "Kalman", "true"), ("acc", "kf", "truth"))
+_X_SIM = _Chart(
+    "x", "Position", "m, m/s", ("x (m)", "x_dot (m/s)", "true x (m)"), ("x", "xdot", "truth")
+)
 CHARTS = (
     _Chart("tilt", "Tilt", "deg", ("accel", "Kalman"), ("acc", "kf")),
     _Chart("gyro", "Gyro rate and bias", "deg/s", ("gyro", "bias"), ("gyro", "bias")),
     _Chart("u", "Input u", "N", ("u",), ("u",)),
     _Chart("J", "Cost J", "-", ("J", "x0'Px0 at arm"), ("J", "Jopt")),
+    _Chart("x", "Position", "m, m/s", ("x (m)", "x_dot (m/s)"), ("x", "xdot")),
 )
 
 
@@ -64,7 +72,7 @@ class LivePlots:
         self.updates = 0
         empty = np.zeros(2)
         with self._panel.add_tab("Plots", viser.Icon.CHART_LINE):
-            for chart in (_TILT_SIM, *CHARTS[1:]) if sim else CHARTS:
+            for chart in (_TILT_SIM, *CHARTS[1:-1], _X_SIM) if sim else CHARTS:
                 series: list[viser.uplot.Series] = [{"label": "t (s)"}]
                 series += [
                     {"label": lab, "stroke": _COLORS[c], "width": 1.25, "spanGaps": False}
@@ -86,7 +94,7 @@ class LivePlots:
 
     @property
     def handles(self) -> dict[str, viser.GuiUplotHandle]:
-        """The chart handles by key (``tilt``, ``gyro``, ``u``, ``J``)."""
+        """The chart handles by key (``tilt``, ``gyro``, ``u``, ``J``, ``x``)."""
         return self._handles
 
     def update(self, window: Window, j_opt: float | None) -> None:
@@ -97,8 +105,11 @@ class LivePlots:
         x = t - t[-1]
         kf = window.col("kf_angle_deg")
         tilt: tuple[FloatArray, ...] = (window.col("acc_angle_deg"), kf)
+        x_m = window.col("x_m")
+        position: tuple[FloatArray, ...] = (x_m, window.col("x_dot_mps"))
         if self._sim:
             tilt = (*tilt, _resample(window.truth_t_s, window.truth_phi_deg, t, kf))
+            position = (*position, _resample(window.truth_t_s, window.truth_x_m, t, x_m))
         # uPlot's auto range turns NaN into an empty chart: 0 until the first ARM.
         j_ref = np.full_like(t, 0.0 if j_opt is None else j_opt)
         series: dict[str, tuple[FloatArray, ...]] = {
@@ -106,6 +117,7 @@ class LivePlots:
             "gyro": (window.col("gyro_rate_dps"), window.col("kf_bias_dps")),
             "u": (window.col("u"),),
             "J": (window.col("J"), j_ref),
+            "x": position,
         }
         for key, ys in series.items():
             d = minmax_envelope(x, ys, MAX_POINTS, first_index=window.first_index)

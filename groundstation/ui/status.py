@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from groundstation.ui.control_mode import MODE_LABELS, MODE_SHORT, mode_of
 from groundstation.ui.live_model import LiveStatus
 from protocol.spec import Fault, Mode, ParamSource, ResetCause
 
@@ -53,6 +54,14 @@ def _enum_name(enum: type[ParamSource] | type[ResetCause], value: int) -> str:
         return str(value)
 
 
+def control_text(s: LiveStatus) -> str:
+    """The control law the robot echoed last: ``4-state (position hold)`` or ``2-state (paper)``."""
+    if s.applied is None:
+        return "unknown (no parameters echoed yet)"
+    mode = mode_of(s.applied)
+    return f"{MODE_SHORT[mode]} ({MODE_LABELS[mode].split(' (')[0].lower()})"
+
+
 def format_status(s: LiveStatus, rec: RecordingState, *, now_s: float, sim: bool) -> str:
     """The status panel's markdown."""
     lines: list[str] = []
@@ -67,10 +76,10 @@ def format_status(s: LiveStatus, rec: RecordingState, *, now_s: float, sim: bool
             text += f" (fault: {fault_name(tm.fault)})"
         if stale:
             text += f" (no telemetry for {now_s - s.t_received_s:.1f} s)"
-        lines.append(text)
+        lines.append(text + f", **control:** {control_text(s)}")
         lines.append(
             f"**Tilt:** {tm.kf_angle_deg:+.2f} deg, **u:** {tm.u:+.2f} N, **J:** {tm.J:.1f}, "
-            f"**x:** {s.x_m:+.3f} m"
+            f"**x:** {s.x_m:+.3f} m, **x_dot:** {s.x_dot_mps:+.3f} m/s"
         )
         period_us = 1e6 / s.hello.loop_hz if s.hello and s.hello.loop_hz else 2000.0
         lines.append(
