@@ -129,6 +129,7 @@ class _Pending:
     what: str
     future: Future[ParamResult]
     remember: bool = True  # False for a revert: the replaced set is not a revert target
+    note: str = ""  # a control-mode switch, kept in the outcome line
 
 
 def _field_name(index: int) -> str:
@@ -273,6 +274,8 @@ class Controller:
                 f"K2 = {p.k_phidot:.4f}, Q_angle = {p.kf_q_angle:g}, Q_bias = {p.kf_q_bias:g}, "
                 f"R_measure = {p.kf_r:g}; runs {MODE_LABELS[mode_of(p)]}"
             )
+            if pending.note:
+                self._text += f" ({pending.note})"
         else:
             who = "station" if result.station_side else "robot"
             field = f", field {result.field}" if result.field else ""
@@ -537,13 +540,11 @@ class Controller:
         except Exception as exc:  # the link's error: a line, never a traceback
             logger.warning("sending parameters failed: %s", exc)
             return self._reject(f"{what}: not sent: {exc}")
-        pending = _Pending(params, what, future, remember)
+        switch = self._mode_switch_text(params)
+        pending = _Pending(params, what, future, remember, switch)
         self._pending = pending
         self._outcome = "pending"
-        self._text = f"{what} pending: {_gains_text(params)}"
-        switch = self._mode_switch_text(params)
-        if switch:
-            self._text += f" ({switch})"
+        self._text = f"{what} pending: {_gains_text(params)}" + (f" ({switch})" if switch else "")
         self.revision += 1
         # Runs at once if already resolved, else on the session's thread: queue only.
         future.add_done_callback(lambda f: self._inbox.put(("param_result", (pending, f))))

@@ -40,6 +40,11 @@ class FakeRobot:
         self.ack_params = True
         self.force_status: ParamStatus | None = None
         self.param_futures: list[tuple[int, Params, Future[ParamResult]]] = []
+        self.events: list[tuple[str, str, str, str]] = []
+
+    def emit(self, level: str, source: str, code: str, text: str) -> None:
+        """The session's station event (``Session.emit``)."""
+        self.events.append((level, source, code, text))
 
     # -- StationLink (the Session's submit_* API) ----------------------------------
     def submit_params(self, params: Params) -> Future[ParamResult]:

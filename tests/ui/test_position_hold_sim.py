@@ -1,0 +1,92 @@
+"""Issue 9 end to end without a browser: the panel's mode switch on the real session and firmware.
+
+The station (web server, the firmware ELF in simavr, the session) with one raw
+websocket client as the "page": it sends what a page sends (a dropdown value, a
+button click), also values no widget offers, and the test reads what the robot
+echoed (``session.params_state().applied``) and what the panel shows.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from groundstation.design.lqr import POSITION_HOLD_WEIGHTS, design_lqr
+from groundstation.ui.control_mode import MODE_LABELS, mode_of
+from groundstation.ui.plots import MAX_POINTS
+from protocol.spec import Command, Mode
+from tests.ui.conftest import panel_of, wait_for
+from tests.ui.rawclient import RawClient
+
+pytestmark = [pytest.mark.sim, pytest.mark.timeout(180)]
+
+
+def test_switching_to_position_hold_while_armed_and_back(station):
+    raw = RawClient(station.address.url)
+    try:
+        panel = panel_of(station)
+        session = station.session
+        wait_for(lambda: session.snapshot().mode == Mode.READY, 60, "READY after calibration")
+        station.controller.command(Command.ARM)
+        wait_for(lambda: session.snapshot().mode == Mode.ARMED, 10, "ARMED")
+        wait_for(lambda: "Paper (2-state)" in panel.robot_mode.content, 10, "the paper mode shown")
+        switch = panel.mode_switch._impl.uuid
+
+        # A value the dropdown does not offer: refused on the server, visibly.
+        raw.send_update(switch, "Turbo (9-state)")
+        wait_for(lambda: "is not one of" in panel.notice.content, 10, "the junk mode refused")
+        assert panel.control == "paper"
+        assert panel.mode_switch.value == MODE_LABELS["paper"]
+
+        raw.send_update(switch, MODE_LABELS["position_hold"])
+        wait_for(lambda: panel.control == "position_hold", 10, "position hold chosen")
+        assert panel.q_x.handle.visible and panel.k_x.handle.visible
+        assert "**K_x** = " in panel.preview.content
+        assert mode_of(session.params_state().applied) == "paper"  # nothing sent yet
+
+        raw.click(panel.apply._impl.uuid)
+        applied = wait_for(
+            lambda: (a := session.params_state().applied) and a.k_x != 0.0 and a,
+            15,
+            "the robot's PARAM_ACK with k_x",
+        )
+        want = design_lqr(POSITION_HOLD_WEIGHTS, 3.0).gains
+        for name in ("k_x", "k_xdot", "k_phi", "k_phidot"):
+            assert getattr(applied, name) == pytest.approx(want[name], rel=1e-6)
+        assert (applied.q_x, applied.q_xdot) == pytest.approx(POSITION_HOLD_WEIGHTS[:2])
+        wait_for(
+            lambda: "Position hold (4-state)" in panel.robot_mode.content, 10, "the mode shown"
+        )
+        wait_for(lambda: "**control:** 4-state" in station.app.status_md.content, 10, "status")
+        events = [text for _, _, text in station.model.status().events]
+        assert any("-> Position hold (4-state) while ARMED" in t for t in events)
+
+        # Bumpless enough to keep balancing: still ARMED two seconds later, upright.
+        time.sleep(2.0)
+        snap = session.snapshot()
+        assert snap.mode == Mode.ARMED
+        assert abs(snap.telemetry.kf_angle_deg) < 10.0
+
+        # The position plot has the encoder x, x_dot and the true x, decimated.
+        data = station.app.plots.handles["x"].data
+        assert len(data) == 4
+        assert 2 < len(data[0]) <= MAX_POINTS
+        assert any(v != 0.0 for v in data[3])  # the plant moved
+
+        # Back to the paper: every position field goes to 0 on the robot.
+        raw.send_update(switch, MODE_LABELS["paper"])
+        wait_for(lambda: panel.control == "paper", 10, "paper chosen")
+        assert not panel.q_x.handle.visible
+        raw.click(panel.apply._impl.uuid)
+        back = wait_for(
+            lambda: (a := session.params_state().applied) and a.k_x == 0.0 and a,
+            15,
+            "the 2-state ack",
+        )
+        assert (back.k_xdot, back.q_x, back.q_xdot) == (0.0, 0.0, 0.0)
+        assert back.k_phi == pytest.approx(29.6942, abs=1e-3)
+        wait_for(lambda: "Paper (2-state)" in panel.robot_mode.content, 10, "paper shown again")
+        assert session.snapshot().mode == Mode.ARMED
+    finally:
+        raw.close()
