@@ -141,6 +141,20 @@ class PushRecovery(msgspec.Struct, kw_only=True):
     ended: str
 
 
+class Drift(msgspec.Struct, kw_only=True):
+    """How far the robot travelled during one armed stretch (wheel position from the encoders)."""
+
+    t_s: float
+    armed_s: float
+    start_x_m: float
+    end_x_m: float
+    drift_m: float
+    """End minus start: where it ended up relative to where it was released."""
+    max_away_m: float
+    """Largest |x - start| while armed (a push carries it away, position hold brings it back)."""
+    ended: str
+
+
 class OverviewSummary(msgspec.Struct, kw_only=True):
     """The session's key numbers (see the module docstring for definitions)."""
 
@@ -151,6 +165,7 @@ class OverviewSummary(msgspec.Struct, kw_only=True):
     settling_time_s: float | None = None
     releases: list[Release] = msgspec.field(default_factory=list)
     pushes: list[PushRecovery] = msgspec.field(default_factory=list)
+    drifts: list[Drift] = msgspec.field(default_factory=list)
     seq_lost: int = 0
     seq_resyncs: int = 0
     link_lost: int | None = None
@@ -258,6 +273,9 @@ class OverviewBuilder:
         self._window_max_deg = 0.0
         self._stretch_ns: int | None = None
         """Start of the current in-band stretch while armed (None: out of band)."""
+        self._x_start: float | None = None
+        self._x_last = 0.0
+        self._x_away = 0.0
 
     def _t(self, t_ns: int) -> float:
         if self._t0_ns is None:
@@ -304,8 +322,10 @@ class OverviewBuilder:
         self._bin_start_ns = self._t0_ns + k * self._bin_ns
         self._bin_end_ns = self._bin_start_ns + self._bin_ns
 
-    def telemetry(self, t_ns: int, angle_deg: float, u: float, j: float, mode: str) -> None:
-        """One control-loop frame."""
+    def telemetry(  # noqa: PLR0917 (the per-frame path: positional on purpose)
+        self, t_ns: int, angle_deg: float, u: float, j: float, mode: str, x_m: float = math.nan
+    ) -> None:
+        """One control-loop frame (``x_m``: wheel position, NaN when unknown)."""
         if t_ns >= self._bin_end_ns:
             self._next_bin(t_ns)
         self._angles.append(angle_deg)
@@ -323,6 +343,11 @@ class OverviewBuilder:
             self._stretch_ns = None
         elif self._stretch_ns is None:
             self._stretch_ns = t_ns
+        if not math.isnan(x_m):
+            if self._x_start is None:
+                self._x_start = x_m
+            self._x_away = max(self._x_away, abs(x_m - self._x_start))
+            self._x_last = x_m
 
     def _mode_change(self, t_ns: int, mode: str) -> None:
         self._mode = mode
@@ -333,11 +358,32 @@ class OverviewBuilder:
             self._armed = True
             self._armed_since_ns = t_ns
             self._stretch_ns = None
+            self._x_start = None
+            self._x_away = 0.0
             self._open_window("release", t_ns)
             return
         self._armed = False
         self._armed_ns += self._last_t_ns - self._armed_since_ns
-        self._close_window(self._last_t_ns, "fault" if mode == "fault" else "disarm")
+        ended = "fault" if mode == "fault" else "disarm"
+        self._close_window(self._last_t_ns, ended)
+        self._close_drift(self._last_t_ns, ended)
+
+    def _close_drift(self, end_ns: int, ended: str) -> None:
+        start = self._x_start
+        if start is None:
+            return
+        self._x_start = None
+        self._summary.drifts.append(
+            Drift(
+                t_s=self._t(self._armed_since_ns),
+                armed_s=round((end_ns - self._armed_since_ns) / _NS, 6),
+                start_x_m=start,
+                end_x_m=self._x_last,
+                drift_m=self._x_last - start,
+                max_away_m=self._x_away,
+                ended=ended,
+            )
+        )
 
     def _close_window(self, end_ns: int, ended: str) -> None:
         kind = self._window
@@ -486,6 +532,7 @@ class OverviewBuilder:
                 _number(data["u"]),
                 _number(data["J"]),
                 str(data["mode"]),
+                _number(data.get("x_m", math.nan)),
             )
         elif topic == "/link":
             self.link(
@@ -523,6 +570,7 @@ class OverviewBuilder:
         end_ns = self._last_t_ns
         if self._armed:
             self._armed_ns += end_ns - self._armed_since_ns
+            self._close_drift(end_ns, "end")
             self._armed_since_ns = end_ns
         self._close_window(end_ns, "end")
         self._t_end_ns = max(self._t_end_ns, end_ns)

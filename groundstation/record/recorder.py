@@ -539,7 +539,7 @@ class Recorder:
         add(self._ch_imu, t_ns, encode(imu), t_ns, seq)
         self.message_count += 2
         self._dirty = True
-        self._overview_telemetry(t_ns, angle_deg, u, j, mode)
+        self._overview_telemetry(t_ns, angle_deg, u, j, mode, x_m)
         last_tf = self._last_tf_us
         if last_tf is None or ((t_us - last_tf) & _U32) >= self._tf_period_us:
             self._last_tf_us = t_us

@@ -51,6 +51,7 @@ class SessionSummary:
     pushes_recovered: int
     push_recoveries: list[dict[str, Any]]
     releases: list[dict[str, Any]]
+    drifts: list[dict[str, Any]]
     overview_rebuilt: bool
     notes: list[str] = field(default_factory=list)
 
@@ -67,6 +68,10 @@ class SessionSummary:
             "push_recoveries": "the same, from each push event to the next push, disarm or end",
             "max_tilt_deg": "largest |kf_angle_deg| while armed",
             "J_end": "last J of a frame while armed",
+            "drifts": (
+                "per armed stretch: wheel position x (encoders) at its end minus at arming "
+                "(drift_m), and the largest |x - x at arming| (max_away_m)"
+            ),
         }
         return data
 
@@ -109,6 +114,11 @@ class SessionSummary:
             out.append(
                 f"  t={push['t_s']:9.3f} s  {state}, max tilt {push['max_tilt_deg']:.2f} deg"
             )
+        for d in self.drifts:
+            out.append(
+                f"drift         t={d['t_s']:9.3f} s  {d['drift_m'] * 100:+.1f} cm over "
+                f"{d['armed_s']:.1f} s armed, at most {d['max_away_m'] * 100:.1f} cm away"
+            )
         out += [f"note: {note}" for note in self.notes]
         return out
 
@@ -139,6 +149,7 @@ def summarize(recording: Recording) -> SessionSummary:
     params: list[dict[str, Any]] = []
     pushes: list[dict[str, Any]] = []
     releases: list[dict[str, Any]] = []
+    drifts: list[dict[str, Any]] = []
     j_end = settling = max_tilt = None
     if overview is not None:
         s = overview.summary
@@ -153,6 +164,7 @@ def summarize(recording: Recording) -> SessionSummary:
                 params.append(msgspec.structs.asdict(change))
         pushes = [msgspec.structs.asdict(p) for p in s.pushes]
         releases = [msgspec.structs.asdict(r) for r in s.releases]
+        drifts = [msgspec.structs.asdict(d) for d in s.drifts]
         j_end, settling, max_tilt = s.J_end, s.settling_time_s, s.max_tilt_deg
     start_utc = (
         datetime.fromtimestamp(recording.start_ns / 1e9, UTC).isoformat(timespec="milliseconds")
@@ -180,6 +192,7 @@ def summarize(recording: Recording) -> SessionSummary:
         pushes_recovered=sum(1 for p in pushes if p["recovered"]),
         push_recoveries=pushes,
         releases=releases,
+        drifts=drifts,
         overview_rebuilt=overview.rebuilt if overview is not None else False,
         notes=list(recording.notes),
     )

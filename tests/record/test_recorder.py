@@ -18,6 +18,7 @@ from groundstation.link.stats import LinkStats
 from groundstation.listener import SimTruth, StationEvent
 from groundstation.record import Recorder, open_recording
 from groundstation.record._schemas import TOPICS
+from groundstation.record.summary import summarize
 from groundstation.record.synthetic import SessionItem, SyntheticSession
 from protocol.codec import Received
 from protocol.messages import CommandAck, Event, Hello, ParamAck, Params, Telemetry
@@ -410,3 +411,33 @@ def test_nan_frames_do_not_break_the_overview(tmp_path: Path) -> None:
         values = [m.data for m in recording.messages(["/telemetry"])]
     assert values[600] is not None
     assert values[600]["u"] is None  # msgspec writes NaN as null
+
+
+def test_drift_per_armed_stretch_matches_the_encoders(
+    recorded: tuple[Path, list[SessionItem]],
+) -> None:
+    path, items = recorded
+    frames = [r.message for _, r in received(items, Telemetry)]
+    x = [(m.enc_left + m.enc_right) * 0.5 * WHEEL_M_PER_COUNT for m in frames]
+    armed_x = [xi for xi, m in zip(x, frames, strict=True) if m.mode == Mode.ARMED]
+    assert len(armed_x) > 100
+    expected_drift = armed_x[-1] - armed_x[0]
+    expected_away = max(abs(xi - armed_x[0]) for xi in armed_x)
+    assert abs(expected_drift) > 1e-3  # the synthetic robot does move
+    with open_recording(path) as recording:
+        live = recording.overview
+        assert live is not None
+        recording.overview = None  # as a file without the attachment: rebuilt from /telemetry
+        rebuilt = recording.load_overview()
+        assert rebuilt is not None and rebuilt.rebuilt
+    for overview in (live, rebuilt):
+        (drift,) = overview.summary.drifts
+        assert drift.start_x_m == pytest.approx(armed_x[0], abs=1e-9)
+        assert drift.drift_m == pytest.approx(expected_drift, abs=1e-9)
+        assert drift.max_away_m == pytest.approx(expected_away, abs=1e-9)
+        assert drift.ended == "end"
+    with open_recording(path) as recording:
+        lines = summarize(recording).lines()
+    assert any(
+        line.startswith("drift") and f"{expected_drift * 100:+.1f} cm" in line for line in lines
+    )
