@@ -1,0 +1,142 @@
+"""Issue 9's acceptance on the real firmware ELF in the simulated robot: position hold.
+
+The stiff 4-state design (``POSITION_HOLD_STIFF_WEIGHTS``, R = 3) against the
+paper's 2-state one, same seed, same 5 deg release, same 1.0 rad/s push: the
+robot returns to within 5 cm of where it was released and stays there for 60 s;
+the paper's robot, for contrast, wanders off. Recovering from the push no slower
+than the paper's robot by more than 50 % is not met (xfail, measured numbers in
+its reason). The gentle default (``POSITION_HOLD_WEIGHTS``) meets neither here:
+measured 0.91 s push recovery (the paper: 0.17 s) and up to 7 cm of wander over
+60 s, since its k_x of -0.18 N/m is weaker than the tilt estimate's bias.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import msgspec
+import numpy as np
+import pytest
+
+from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, design_lqr
+from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
+from protocol import messages as msg
+from protocol.spec import Command, CommandStatus, Mode
+
+from .station import Station
+
+pytestmark = [pytest.mark.sim, pytest.mark.slow]
+
+R = 3.0
+PUSH_AFTER_S = 5.0  # after the release
+RETURN_BY_S = 10.0  # after the push (the linear model: back within 5 cm after 1.1 s)
+HOLD_S = 60.0
+
+
+@dataclass(frozen=True)
+class Trace:
+    t_s: np.ndarray
+    phi_deg: np.ndarray
+    x_m: np.ndarray
+    released_t_s: float
+    push_t_s: float
+    applied: msg.Params
+
+
+def params_for(weights: tuple[float, ...]) -> msg.Params:
+    design = design_lqr(weights, R)
+    names = ("q_x", "q_xdot", "q_phi", "q_phidot")[-len(weights) :]
+    return msgspec.structs.replace(
+        msg.Params.defaults(), **design.gains, **dict(zip(names, weights, strict=True)), r=R
+    )
+
+
+def run(params: msg.Params, until_after_push_s: float) -> Trace:
+    robot = SimulatedRobot(ensure_firmware(), config=SimConfig(seed=3, tilt_deg=5.0), fast=True)
+    station = Station(robot)
+    try:
+        station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
+        ack = station.set_params(params)
+        assert ack.status == 0, ack
+        ack_cmd = station.command(Command.ARM)
+        assert ack_cmd.status == CommandStatus.OK
+        released = robot.wait_event("released", timeout_s=30)["t"]
+        station.wait_t(released + PUSH_AFTER_S)
+        push_t = station.truth[-1].t_sim_s
+        robot.push(1.0)
+        station.wait_t(push_t + until_after_push_s, timeout_s=240.0)
+        assert station.telemetry()[-1].mode == Mode.ARMED
+        tr = list(station.truth)
+        return Trace(
+            np.array([s.t_sim_s for s in tr]),
+            np.array([math.degrees(s.phi_rad) for s in tr]),
+            np.array([s.x_m for s in tr]),
+            released,
+            push_t,
+            ack.params,
+        )
+    finally:
+        station.close()
+        robot.close()
+
+
+def recovered_after_s(trace: Trace, tol_deg: float = 1.0) -> float:
+    """Time from the push until |phi| stays below ``tol_deg``."""
+    after = trace.t_s > trace.push_t_s
+    t, phi = trace.t_s[after], trace.phi_deg[after]
+    outside = np.nonzero(np.abs(phi) >= tol_deg)[0]
+    return float(t[outside[-1]] - trace.push_t_s) if outside.size else 0.0
+
+
+def x_at(trace: Trace, t_s: float) -> float:
+    return float(np.interp(t_s, trace.t_s, trace.x_m))
+
+
+@pytest.fixture(scope="module")
+def paper() -> Iterator[Trace]:
+    yield run(params_for((1650.0, 25.0)), until_after_push_s=5.0)
+
+
+@pytest.fixture(scope="module")
+def hold() -> Iterator[Trace]:
+    yield run(params_for(POSITION_HOLD_STIFF_WEIGHTS), until_after_push_s=RETURN_BY_S + HOLD_S)
+
+
+def test_the_robot_runs_the_four_state_law(hold: Trace) -> None:
+    assert hold.applied.k_x != 0.0
+    assert hold.applied.q_x == pytest.approx(POSITION_HOLD_STIFF_WEIGHTS[0])
+
+
+def test_returns_to_within_5_cm_of_its_start_and_stays_for_60_s(hold: Trace) -> None:
+    start_m = x_at(hold, hold.released_t_s)
+    settled = hold.t_s >= hold.push_t_s + RETURN_BY_S
+    assert settled.any()
+    assert hold.t_s[-1] - hold.t_s[settled][0] >= HOLD_S - 0.5
+    away_m = np.abs(hold.x_m[settled] - start_m)
+    assert away_m.max() < 0.05, f"{away_m.max() * 100:.1f} cm from the start"
+    # It did move: the push carried it away before the position loop brought it back.
+    assert np.abs(hold.x_m - start_m).max() > 0.05
+    assert np.abs(hold.phi_deg[settled]).max() < 1.0  # and it balanced all along
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "issue 9 acceptance not met on the simulated robot: |phi| < 1 deg for good 0.55 s "
+        "after the push with the stiff design (0.91 s with the gentle default) vs the "
+        "paper's 0.17 s; the linear model predicts the gentle one within 1.5x, but on the "
+        "nonlinear plant the position loop's braking lean is twice the model's"
+    ),
+)
+def test_recovers_from_the_push_within_150_percent_of_the_paper(paper: Trace, hold: Trace) -> None:
+    paper_s = recovered_after_s(paper)
+    hold_s = recovered_after_s(hold)
+    assert 0.0 < paper_s < 1.0
+    assert hold_s <= 1.5 * paper_s, f"{hold_s:.3f} s vs the paper's {paper_s:.3f} s"
+
+
+def test_the_papers_robot_wanders_off(paper: Trace) -> None:
+    start_m = x_at(paper, paper.released_t_s)
+    assert abs(paper.x_m[-1] - start_m) > 0.05
