@@ -154,7 +154,7 @@ def test_tuning_applies_on_the_firmware_and_refuses_bad_values(browser, station)
     assert station.session.params_state().applied == before  # nothing was sent
 
     # 3. Unstable expert gains: refused with the design's reason, nothing sent.
-    page.get_by_text("Expert: K1, K2").click()
+    page.get_by_text("Expert: K gains").click()
     k1 = number_box(page, "K1")
     k1.fill("1")
     k1.press("Tab")
@@ -196,6 +196,33 @@ def test_tuning_applies_on_the_firmware_and_refuses_bad_values(browser, station)
     screenshot(page, "tuning.png")
     page.close()
     other.close()
+
+
+def test_position_hold_chosen_in_the_page_reaches_the_robot(browser, station):
+    """Issue 9: the mode switch, Apply, the robot's echoed k_x, and the position plot."""
+    page = open_page(browser, station.address.url)
+    panel = panel_of(station)
+    before = wait_for(lambda: station.session.params_state().applied, 20, "the robot's parameters")
+    assert before.k_x == 0.0
+    page.get_by_role("combobox", name="Control").click()
+    page.get_by_role("option", name="Position hold (4-state)").click()
+    wait_for(lambda: panel.control == "position_hold", 20, "position hold on the server")
+    page.get_by_text("Q_xdot", exact=True).wait_for()  # the extra weights appear
+    click(page, "Apply")
+    applied = wait_for(
+        lambda: (a := station.session.params_state().applied) and a.k_x != 0.0 and a,
+        20,
+        "the PARAM_ACK with k_x",
+    )
+    assert applied.k_xdot != 0.0 and applied.q_x > 0.0
+    page.get_by_text("runs Position hold (4-state)", exact=False).first.wait_for()
+    uuid = station.app.plots.handles["x"]._impl.uuid
+    s = wait_for(lambda: (s := uplot_state(page, uuid)) and s["n"] > 2 and s, 30, "x data")
+    assert s["series"] == 4  # t, x, x_dot, true x
+    assert s["n"] <= MAX_POINTS
+    assert all(math.isfinite(v) for ys in s["ys"] for v in ys)
+    screenshot(page, "position-hold.png")
+    page.close()
 
 
 def test_commands_follow_the_rules_and_a_push_moves_the_tilt_plot(browser, station):
