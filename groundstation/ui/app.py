@@ -22,6 +22,7 @@ import numpy as np
 import viser
 
 from groundstation.ui.client_health import ClientHealth
+from groundstation.ui.control_mode import POSITION_HOLD, mode_of
 from groundstation.ui.controller import Controller, Designer
 from groundstation.ui.live_model import LiveModel
 from groundstation.ui.panels import ClientPanel, KalmanPreviewer, RecorderControl
@@ -89,7 +90,7 @@ class LiveApp:
         self.governor = RateGovernor(max_hz=25.0, min_hz=2.0)
         self._lag = ClientLag(server)
         self.health = ClientHealth()
-        self._p_cache: tuple[tuple[float, float, float], np.ndarray | None] | None = None
+        self._p_cache: tuple[tuple[float, ...], np.ndarray | None] | None = None
         self.ticks = 0
 
         server.gui.set_panel_label(options.title)
@@ -220,12 +221,18 @@ class LiveApp:
             if applied is not None
             else (1650.0, 25.0, 3.0)
         )
-        if self._p_cache is None or self._p_cache[0] != key:
-            pv = self._designer.lqr(*key)
+        # Position hold (issue 9): P of the 4-state design, x0 = (0, 0, phi, phi_dot)
+        # (x counts from where the robot was armed).
+        weights: tuple[float, ...] = key
+        if applied is not None and mode_of(applied) == POSITION_HOLD:
+            weights = (applied.q_x, applied.q_xdot, *key)
+        hold = len(weights) == 5
+        if self._p_cache is None or self._p_cache[0] != weights:
+            pv = self._designer.lqr4(*weights) if hold else self._designer.lqr(*key)
             p = np.array(pv.p_matrix) if pv.p_matrix is not None else None
-            self._p_cache = (key, p)
+            self._p_cache = (weights, p)
         p_matrix = self._p_cache[1]
         if p_matrix is None:
             return None
-        x0 = np.array(arm)
+        x0 = np.array((0.0, 0.0, *arm) if hold else arm)
         return float(x0 @ p_matrix @ x0)

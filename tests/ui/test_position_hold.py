@@ -226,3 +226,28 @@ def test_the_default_weights_design_on_the_full_model():
     assert Q_X > 0.0
     d = design_lqr(POSITION_HOLD_WEIGHTS, R, model=model_for_states(4))
     assert d.stable and len(d.K) == 4
+
+
+def test_the_optimal_cost_beside_j_uses_the_4_state_p_in_position_hold():
+    from types import SimpleNamespace
+
+    from groundstation.ui.app import LiveApp
+    from groundstation.ui.server import start_server
+
+    server, _ = start_server("127.0.0.1", 0)
+    try:
+        app = LiveApp(server, LiveModel(capacity=64), None, designer=StationDesigner())
+        arm = (math.radians(5.0), 0.1)
+        hold = replace_params(
+            Params.defaults(), k_x=-0.18, k_xdot=-1.08, q_x=Q_X, q_xdot=Q_XDOT, r=R
+        )
+        p4 = np.array(design_lqr(POSITION_HOLD_WEIGHTS, R).P)
+        x0 = np.array((0.0, 0.0, *arm))
+        got = app._j_opt(SimpleNamespace(arm_state=arm, applied=hold))
+        assert got == pytest.approx(float(x0 @ p4 @ x0), rel=1e-9)
+        p2 = np.array(design_lqr((1650.0, 25.0), 3.0).P)
+        paper = app._j_opt(SimpleNamespace(arm_state=arm, applied=Params.defaults()))
+        assert paper == pytest.approx(float(np.array(arm) @ p2 @ np.array(arm)), rel=1e-9)
+        assert got != pytest.approx(paper, rel=1e-3)
+    finally:
+        server.stop()
