@@ -38,7 +38,8 @@ TOOL_BIN  := $(patsubst tools/%.c,$(HOST)/%,$(TOOL_SRC))
 # ---- AVR --------------------------------------------------------------------
 AVR_CC     := avr-gcc
 SIMAVR_INC := $(shell pkg-config --cflags-only-I simavr-avr 2>/dev/null || echo -I/usr/include/simavr/avr)
-AVR_EXTRA ?= -flto -mcall-prologues
+# -mrelax: the linker turns calls/jumps within reach into rcall/rjmp (-300 B of flash, a cycle each).
+AVR_EXTRA ?= -flto -mcall-prologues -mrelax
 AVR_CFLAGS := $(AVR_EXTRA) $(WARN) -Os -mmcu=$(MCU) -DF_CPU=$(F_CPU) -ffunction-sections -fdata-sections \
               -fshort-enums -Icore -Ihal -I$(PROTO) $(SIMAVR_INC)
 # The .mmcu section tells simavr the MCU and clock; keep it although nothing references it.
@@ -57,7 +58,7 @@ $(BUILD)/robot.elf: $(AVR_OBJ)
 $(BUILD)/robot.hex: $(BUILD)/robot.elf
 	avr-objcopy -O ihex -R .eeprom -R .mmcu $< $@
 
-$(AVROBJ)/proto/%.o: $(PROTO)/%.c $(CORE_HDR)
+$(AVROBJ)/proto/%.o: $(PROTO)/%.c $(CORE_HDR) Makefile
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -c -o $@ $<
 
@@ -65,7 +66,8 @@ $(AVROBJ)/app/mmcu.o: app/mmcu.c
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(filter-out -flto,$(AVR_CFLAGS)) -fno-lto -c -o $@ $<
 
-$(AVROBJ)/%.o: %.c $(CORE_HDR) hal/hal.h
+# The flags live here: a changed Makefile rebuilds the image (an old -O/-m mix would not link the same).
+$(AVROBJ)/%.o: %.c $(CORE_HDR) hal/hal.h Makefile
 	@mkdir -p $(dir $@)
 	$(AVR_CC) $(AVR_CFLAGS) -c -o $@ $<
 

@@ -35,7 +35,14 @@ float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8
     float c = w->q_phi * s->phi_rad * s->phi_rad + w->q_phidot * s->phidot_radps * s->phidot_radps +
               w->r * u * u;
     if (with_x) {
-        c += w->q_x * s->x_m * s->x_m + w->q_xdot * s->xdot_mps * s->xdot_mps;
+        /* A zero weight (q_xdot in the default 4-state design) costs a bit test, not two
+         * multiplications and an addition (~330 AVR cycles). */
+        if (fm_bits(w->q_x) != 0u) {
+            c += w->q_x * s->x_m * s->x_m;
+        }
+        if (fm_bits(w->q_xdot) != 0u) {
+            c += w->q_xdot * s->xdot_mps * s->xdot_mps;
+        }
     }
     return c;
 }

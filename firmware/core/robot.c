@@ -4,6 +4,7 @@
 #include "robot.h"
 
 #include <stddef.h>
+#include <string.h>
 
 #include "fastmath.h"
 #include "lqr.h"
@@ -13,6 +14,23 @@
 extern uint16_t probe_t[8];
 #else
 #define ROBOT_PROBE(i) ((void)0)
+#endif
+
+/* The nine LQR floats of PARAMS (k_x .. r) in order, and the loop's gains + weights. */
+#define ROBOT_LQR_FLOATS 9u
+typedef char robot_lqr_layout_check[(offsetof(proto_params_t, r) - offsetof(proto_params_t, k_x) ==
+                                     (ROBOT_LQR_FLOATS - 1u) * sizeof(float) &&
+                                     sizeof(lqr_gains_t) + sizeof(lqr_weights_t) ==
+                                         ROBOT_LQR_FLOATS * sizeof(float))
+                                        ? 1
+                                        : -1];
+
+/* Keeps LTO from copying a cold function into every caller (flash is the AVR's scarce
+ * resource; -Os alone inlines derive() twice). */
+#ifdef __GNUC__
+#define ROBOT_COLD __attribute__((noinline))
+#else
+#define ROBOT_COLD
 #endif
 
 /*
@@ -28,6 +46,7 @@ static void event(robot_t *r, uint8_t code, uint8_t level, int32_t arg, float va
 static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
 {
     robot_t *r = (robot_t *)ctx;
+    r->enc_fallback = 0; /* an encoder fallback lasts until the robot leaves ARMED */
     event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f);
     if (mode == PROTO_MODE_FAULT) {
         event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f);
@@ -44,7 +63,7 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
  *   u = -(k_x m sum + k_xdot m/dt dsum + k_phi c deg + k_phidot c dps)
  *   J += (q_x m^2 dt sum^2 + q_xdot m^2/dt dsum^2 + q_phi c^2 dt deg^2 + ...)
  */
-static void derive_lqr(robot_t *r)
+static ROBOT_COLD void derive_lqr(robot_t *r)
 {
     const proto_params_t *p = &r->params;
     /* x = mean(left, right) / cpr * 2 pi R = (left + right) * pi R / cpr */
@@ -53,21 +72,23 @@ static void derive_lqr(robot_t *r)
     const float dt = r->dt_s;
     const float inv_dt = 1e6f / (float)r->period_us;
     const float mm = m * m, cc_dt = c * c * dt;
-    r->k_loop.k_x = p->k_x * m;
-    r->k_loop.k_xdot = p->k_xdot * m * inv_dt;
-    r->k_loop.k_phi = p->k_phi * c;
-    r->k_loop.k_phidot = p->k_phidot * c;
-    r->w_loop.q_x = p->q_x * mm * dt;
-    r->w_loop.q_xdot = p->q_xdot * mm * inv_dt;
-    r->w_loop.q_phi = p->q_phi * cc_dt;
-    r->w_loop.q_phidot = p->q_phidot * cc_dt;
-    r->w_loop.r = p->r * dt;
+    /* k_x .. k_phidot, q_x .. q_phidot, r: nine consecutive floats in PARAMS, scaled one by
+     * one in a loop (a third of the flash of nine written-out products). */
+    const float scale[ROBOT_LQR_FLOATS] = {m, m * inv_dt, c, c, mm * dt, mm * inv_dt,
+                                           cc_dt, cc_dt, dt};
+    float v[ROBOT_LQR_FLOATS];
+    memcpy(v, (const uint8_t *)p + offsetof(proto_params_t, k_x), sizeof v);
+    for (uint8_t i = 0; i < ROBOT_LQR_FLOATS; i++) {
+        v[i] *= scale[i];
+    }
+    memcpy(&r->k_loop, v, sizeof r->k_loop);
+    memcpy(&r->w_loop, v + 4, sizeof r->w_loop);
     r->use_x = p->k_x != 0.0f || p->k_xdot != 0.0f || p->q_x != 0.0f || p->q_xdot != 0.0f;
     accomp_set_scale(&r->accomp, m, inv_dt);
 }
 
 /* Constants derived from the parameters, so the loop multiplies instead of dividing. */
-static void derive(robot_t *r)
+static ROBOT_COLD void derive(robot_t *r)
 {
     kf_tune(&r->kf, r->params.kf_q_angle, r->params.kf_q_bias, r->params.kf_r);
     r->duty_per_n = 255.0f / r->params.u_max;
@@ -126,6 +147,8 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->u = 0.0f;
     r->J = 0.0f;
     r->enc_sum_prev = 0;
+    r->x_held = 0;
+    r->enc_fallback = 0;
     accomp_reset(&r->accomp);
     r->overruns = 0;
     r->tx_dropped_reported = 0;
@@ -312,6 +335,42 @@ static void apply_pending(robot_t *r, robot_out_t *out)
     r->param_stage = 1;
 }
 
+/*
+ * Encoder fault detection while the x terms drive the motors: a wheel that
+ * does not count through ROBOT_ENC_FAULT_S of hard drive is dead. Either
+ * wheel trips it (x and xdot are their mean: one dead wheel halves them);
+ * from the next iteration the law runs without the x terms. EVENT
+ * ENCODER_FALLBACK once: arg = the dead wheels (1 left, 2 right, 3 both),
+ * value = u_sat (N) of the iteration that tripped.
+ */
+static void watch_encoders(robot_t *r, const robot_in_t *in, float u_sat)
+{
+    /* |u_sat| >= u_max / 2 on the IEEE bits: halving a normal float is one off its exponent. */
+    const uint8_t hard = (fm_bits(u_sat) & 0x7FFFFFFFUL) >= fm_bits(r->params.u_max) - 0x00800000UL;
+    const uint8_t limit = (uint8_t)(r->params.loop_hz >> 2); /* 1/4 s of iterations, <= 250 */
+    /* The low byte of a count tells whether it changed: a wheel cannot move by a multiple of
+     * 256 counts in one period (that is ~100 m/s at 1496 counts per revolution). */
+    const uint8_t left = (uint8_t)in->enc_left, right = (uint8_t)in->enc_right;
+    if (left != r->enc_seen_left) {
+        r->enc_seen_left = left;
+        r->enc_stuck_left = 0;
+    } else {
+        r->enc_stuck_left += hard;
+    }
+    if (right != r->enc_seen_right) {
+        r->enc_seen_right = right;
+        r->enc_stuck_right = 0;
+    } else {
+        r->enc_stuck_right += hard;
+    }
+    const uint8_t dead = (uint8_t)((r->enc_stuck_left >= limit) |
+                                   ((r->enc_stuck_right >= limit) << 1));
+    if (dead) {
+        r->enc_fallback = dead;
+        event(r, PROTO_EVENT_ENCODER_FALLBACK, PROTO_LEVEL_WARNING, dead, u_sat);
+    }
+}
+
 void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
 {
     out->motors_on = 0;
@@ -380,21 +439,37 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     /* 5. the balance law, computed in every mode so the station sees what it would do */
     lqr_state_t st; /* loop units, see derive_lqr */
     const int32_t enc_sum = in->enc_left + in->enc_right;
+    /* Position hold, unless the encoders were found dead (then the paper's 2-state law). */
+    const uint8_t with_x = r->use_x && !r->enc_fallback;
+    if (!r->x_held) {
+        /* The x terms enter the law now (ARM, or position hold switched on while ARMED): x
+         * starts at 0 here, so u does not jump, and the encoder watch starts afresh. */
+        r->x_zero = enc_sum;
+        r->enc_seen_left = (uint8_t)in->enc_left;
+        r->enc_seen_right = (uint8_t)in->enc_right;
+        r->enc_stuck_left = 0;
+        r->enc_stuck_right = 0;
+    }
     st.x_m = 0.0f; /* without x gains and weights: the paper's reduced (phi, phi_dot) design */
     st.xdot_mps = 0.0f;
-    if (r->use_x) {
-        st.x_m = (float)enc_sum;
+    if (with_x) {
+        st.x_m = (float)(enc_sum - r->x_zero);
         st.xdot_mps = (float)(enc_sum - r->enc_sum_prev);
     }
     r->enc_sum_prev = enc_sum;
     st.phi_rad = r->kf.angle_deg;
     st.phidot_radps = gyro_rate_dps - r->kf.bias_dps;
-    r->u = lqr_u(&r->k_loop, &st, r->use_x);
+    r->u = lqr_u(&r->k_loop, &st, with_x);
     const float u_sat = lqr_saturate(r->u, r->params.u_max);
+    r->x_held = 0;
     if (ctrl_motors_on(&r->ctrl) && in->imu_status == ROBOT_IMU_OK) {
-        r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, r->use_x); /* weights carry dt */
+        r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, with_x); /* weights carry dt */
         out->duty = lqr_duty(u_sat, r->duty_per_n, &out->forward);
         out->motors_on = 1;
+        if (with_x) {
+            r->x_held = 1;
+            watch_encoders(r, in, u_sat);
+        }
     }
 
     ROBOT_PROBE(4);

@@ -35,10 +35,16 @@
 
 /* Sensor scales fixed by the hardware contract (ACCEL_CONFIG 0, GYRO_CONFIG 0). */
 #define ROBOT_GYRO_LSB_PER_DPS 131.0f
-/* Bytes of received data handled per iteration at most (bounds the loop's work). */
 /* Bytes of received data decoded per iteration at most: protocol/c's decoder costs ~230 AVR
  * cycles a byte, so this bounds it to ~350 us (a PARAM_SET frame arrives over 4 iterations). */
 #define ROBOT_RX_BUDGET 24u
+/*
+ * Encoder fault: in position hold, a wheel whose count did not change over
+ * 1/4 s (loop_hz / 4 iterations, not necessarily consecutive) of hard drive,
+ * |u_sat| >= u_max / 2, is dead: EVENT ENCODER_FALLBACK and the 2-state law
+ * (robot.c watch_encoders). A wheel on the ground moves a count within a
+ * few ms at that force, so healthy encoders never get near it.
+ */
 
 /* What the IMU read of this iteration gave. */
 enum robot_imu_status {
@@ -107,8 +113,25 @@ typedef struct {
      */
     lqr_gains_t k_loop;
     lqr_weights_t w_loop;
-    uint8_t use_x; /* any of k_x, k_xdot, q_x, q_xdot non-zero */
+    uint8_t use_x; /* any of k_x, k_xdot, q_x, q_xdot non-zero: position hold wanted */
     int32_t enc_sum_prev;
+    /*
+     * Position hold (see robot_step, step 5). x is measured from x_zero, the
+     * encoder sum where the x terms entered the law: set at ARM, and again
+     * when use_x turns on while ARMED, so the switch is bumpless.
+     * x_held: the last iteration drove the motors with the x terms.
+     */
+    int32_t x_zero;
+    uint8_t x_held;
+    /*
+     * Encoder watch while x_held: per wheel, the hard-driven iterations
+     * (|u_sat| >= u_max / 2) since its count last changed. enc_fallback: the
+     * wheels found dead (bit 0 left, bit 1 right); non-zero = the 2-state law
+     * until the robot leaves ARMED.
+     */
+    uint8_t enc_seen_left, enc_seen_right; /* low bytes of the counts last seen */
+    uint8_t enc_stuck_left, enc_stuck_right;
+    uint8_t enc_fallback;
     accomp_t accomp; /* wheel acceleration taken out of ax before the filter */
     float u, J;
     uint16_t period_us;

@@ -890,6 +890,276 @@ static void test_golden_station_frames(void)
     CHECK_EQ_INT(proto_vector_check(0), 0); /* (and the header's own check stays used) */
 }
 
+/* ---- position hold: encoder fault fallback and the bumpless x reference ---- */
+
+/* The discrete 4-state design for POSITION_HOLD_WEIGHTS (q = 0.1, 0, 1650, 25; R = 3; 500 Hz). */
+static proto_params_t position_hold_params(void)
+{
+    proto_params_t p;
+    proto_params_defaults(&p);
+    p.k_x = -0.17742789f;
+    p.k_xdot = -1.05734348f;
+    p.k_phi = 30.63717866f;
+    p.k_phidot = 4.35580933f;
+    p.q_x = 0.1f;
+    p.q_xdot = 0.0f;
+    return p;
+}
+
+static void apply_params(harness_t *h, const proto_params_t *p, const robot_in_t *in)
+{
+    send_param_set(h, 1000, p);
+    deliver(h, in);
+    CHECK_EQ_INT(param_ack(h).status, PROTO_PARAM_STATUS_OK);
+}
+
+static int count_event(const harness_t *h, uint8_t code)
+{
+    int n = 0;
+    for (int i = 0; i < h->n_msgs; i++) {
+        proto_event_t e;
+        n += h->msgs[i].msg_id == PROTO_MSG_EVENT &&
+             proto_unpack_event(h->msgs[i].payload, h->msgs[i].len, &e) == 0 && e.code == code;
+    }
+    return n;
+}
+
+static proto_event_t first_event(const harness_t *h, uint8_t code)
+{
+    proto_event_t e;
+    for (int i = 0; i < h->n_msgs; i++) {
+        if (h->msgs[i].msg_id == PROTO_MSG_EVENT &&
+            proto_unpack_event(h->msgs[i].payload, h->msgs[i].len, &e) == 0 && e.code == code) {
+            return e;
+        }
+    }
+    CHECK(0);
+    memset(&e, 0, sizeof e);
+    return e;
+}
+
+/* u of the paper's 2-state law (no x terms) for an iteration's telemetry, in N. */
+static double u_two_state(const proto_params_t *p, const proto_telemetry_t *t)
+{
+    const double c = 3.14159265358979 / 180.0;
+    return -(p->k_phi * c * t->kf_angle_deg +
+             p->k_phidot * c * (t->gyro_rate_dps - t->kf_bias_dps));
+}
+
+/* Calibrated and ARMED at angle_deg with the position-hold gains and u_max = 6 N, so hard drive
+ * is |u| >= 3 N, which a 9 deg lean gives (30.6 N/rad * 0.157 rad = 4.8 N). */
+static proto_params_t boot_armed_position_hold(harness_t *h, float angle_deg, robot_in_t *in)
+{
+    boot_ready(h, angle_deg);
+    *in = sample(angle_deg, 1.5f);
+    in->enc_left = in->enc_right = 5000; /* counted thousands since boot */
+    proto_params_t p = position_hold_params();
+    p.u_max = 6.0f;
+    apply_params(h, &p, in);
+    send_command(h, 1, PROTO_CMD_ARM);
+    step(h, in);
+    CHECK_EQ_INT(h->r.ctrl.mode, PROTO_MODE_ARMED);
+    return p;
+}
+
+static void test_encoder_fallback_after_quarter_second_of_hard_drive(void)
+{
+    harness_t h;
+    robot_in_t in;
+    const proto_params_t p = boot_armed_position_hold(&h, 9.0f, &in);
+    /* The ARM iteration was the first hard-driven one without a count. */
+    CHECK(fabsf(h.r.u) >= 0.5f * p.u_max);
+    CHECK_EQ_INT(count_event(&h, PROTO_EVENT_ENCODER_FALLBACK), 0);
+    const int limit = p.loop_hz / 4; /* 125 iterations = 0.25 s */
+    int tripped_at = 0;
+    for (int i = 2; i <= limit + 5 && tripped_at == 0; i++) {
+        step(&h, &in);
+        CHECK(h.out.motors_on);
+        if (count_event(&h, PROTO_EVENT_ENCODER_FALLBACK) > 0) {
+            tripped_at = i;
+        }
+    }
+    CHECK_EQ_INT(tripped_at, limit);
+    const proto_event_t e = first_event(&h, PROTO_EVENT_ENCODER_FALLBACK);
+    CHECK_EQ_INT(e.arg, 3); /* both wheels */
+    CHECK_EQ_INT(e.level, PROTO_LEVEL_WARNING);
+    CHECK_NEAR(e.value, lqr_saturate(h.r.u, p.u_max), 1e-6); /* the drive that got no counts */
+    CHECK_EQ_INT(count_event(&h, PROTO_EVENT_ENCODER_FALLBACK), 1);
+    CHECK_EQ_INT(h.r.enc_fallback, 3);
+    /* Still ARMED and driving; the event is sent once, however long it goes on. */
+    int more = 0;
+    for (int i = 0; i < 1000; i++) {
+        step(&h, &in);
+        more += count_event(&h, PROTO_EVENT_ENCODER_FALLBACK);
+        CHECK(h.out.motors_on);
+    }
+    CHECK_EQ_INT(more, 0);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    /* A PARAM_SET does not clear it (the encoders are still dead) ... */
+    apply_params(&h, &p, &in);
+    CHECK_EQ_INT(h.r.enc_fallback, 3);
+    /* ... leaving ARMED does: DISARM, calibrate, ARM runs position hold again. */
+    send_command(&h, 2, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.enc_fallback, 0);
+    send_command(&h, 3, PROTO_CMD_CALIBRATE);
+    for (int i = 0; i < 502; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+    send_command(&h, 4, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    CHECK_EQ_INT(h.r.enc_fallback, 0);
+    CHECK(h.r.x_held);
+}
+
+static void test_encoder_fallback_drops_the_x_terms(void)
+{
+    harness_t h;
+    robot_in_t in;
+    const proto_params_t p = boot_armed_position_hold(&h, 9.0f, &in);
+    const double c = 3.14159265358979 / 180.0;
+    const double m = 3.14159265358979 * p.wheel_radius_m / p.enc_cpr; /* m per count of the sum */
+    /* The wheels rolled 1000 counts each (x = 0.14 m) within one period, then stuck. */
+    in.enc_left = in.enc_right = 6000;
+    step(&h, &in);
+    proto_telemetry_t t = telemetry(&h);
+    const double x_m = 2000.0 * m;
+    CHECK_NEAR(t.u, u_two_state(&p, &t) - p.k_x * x_m - p.k_xdot * x_m * 500.0, 2e-3);
+    while (h.r.enc_fallback == 0 && h.r.ctrl.mode == PROTO_MODE_ARMED) {
+        step(&h, &in);
+    }
+    step(&h, &in); /* the iteration after the trip runs the 2-state law */
+    t = telemetry(&h);
+    CHECK(fabs(p.k_x * x_m) > 0.02); /* what the x term would still add */
+    CHECK_NEAR(t.u, u_two_state(&p, &t), 1e-4);
+    /* Counts that move again no longer enter u, nor J's x terms. */
+    in.enc_left = in.enc_right = 20000;
+    const float j0 = h.r.J;
+    step(&h, &in);
+    t = telemetry(&h);
+    CHECK_NEAR(t.u, u_two_state(&p, &t), 1e-4);
+    const double phi = c * t.kf_angle_deg, phidot = c * (t.gyro_rate_dps - t.kf_bias_dps);
+    const double u_sat = fmin(fabs(t.u), p.u_max);
+    const double dj =
+        (p.q_phi * phi * phi + p.q_phidot * phidot * phidot + p.r * u_sat * u_sat) * 0.002;
+    CHECK_NEAR(h.r.J - j0, dj, 1e-3 * dj);
+}
+
+static void test_no_false_trip_while_the_wheels_turn(void)
+{
+    harness_t h;
+    robot_in_t in;
+    boot_armed_position_hold(&h, 9.0f, &in);
+    /* Hard drive for 4 s; each wheel counts every few iterations, as a slow wheel would. */
+    for (int i = 0; i < 2000; i++) {
+        in.enc_left += (i % 3) == 0;
+        in.enc_right -= (i % 5) == 0;
+        step(&h, &in);
+        CHECK_EQ_INT(count_event(&h, PROTO_EVENT_ENCODER_FALLBACK), 0);
+    }
+    CHECK(fabsf(h.r.u) >= 3.0f);
+    CHECK_EQ_INT(h.r.enc_fallback, 0);
+    CHECK(h.r.x_held);
+    /* Soft drive does not count toward the fault: upright with still wheels for 10 s. */
+    boot_armed_position_hold(&h, 0.0f, &in);
+    for (int i = 0; i < 5000; i++) {
+        step(&h, &in);
+    }
+    CHECK(fabsf(h.r.u) < 1.0f);
+    CHECK_EQ_INT(h.r.enc_fallback, 0);
+
+    /* One dead wheel while the other counts: a fallback too (x is their mean), arg 1 = left. */
+    boot_armed_position_hold(&h, 9.0f, &in);
+    int events = 0;
+    for (int i = 0; i < 200; i++) {
+        in.enc_right += 2;
+        step(&h, &in);
+        if (count_event(&h, PROTO_EVENT_ENCODER_FALLBACK) > 0) {
+            events++;
+            CHECK_EQ_INT(first_event(&h, PROTO_EVENT_ENCODER_FALLBACK).arg, 1);
+        }
+    }
+    CHECK_EQ_INT(events, 1);
+    CHECK_EQ_INT(h.r.enc_fallback, 1);
+}
+
+static void test_no_encoder_trip_in_two_state_mode(void)
+{
+    harness_t h;
+    boot_ready(&h, 9.0f);
+    robot_in_t in = sample(9.0f, 1.5f);
+    in.enc_left = in.enc_right = 5000;
+    proto_params_t p = h.r.params; /* the paper's 2-state defaults */
+    p.u_max = 6.0f;
+    apply_params(&h, &p, &in);
+    send_command(&h, 1, PROTO_CMD_ARM);
+    for (int i = 0; i < 1000; i++) {
+        step(&h, &in);
+        CHECK_EQ_INT(count_event(&h, PROTO_EVENT_ENCODER_FALLBACK), 0);
+    }
+    CHECK(fabsf(h.r.u) >= 3.0f); /* driven hard all along */
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    CHECK_EQ_INT(h.r.enc_fallback, 0);
+}
+
+static void test_position_hold_switch_while_armed_is_bumpless(void)
+{
+    harness_t h;
+    boot_ready(&h, 1.0f);
+    robot_in_t in = sample(1.0f, 1.5f);
+    send_command(&h, 1, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    /* Paper mode: the robot drifts; the encoders count 30,000 each (4.1 m), then stand. */
+    for (int i = 1; i <= 300; i++) {
+        in.enc_left = in.enc_right = 100 * i;
+        step(&h, &in);
+    }
+    for (int i = 0; i < 3000; i++) { /* the stop's deceleration has left the filter */
+        step(&h, &in);
+    }
+    const proto_params_t p2 = h.r.params;
+    const proto_params_t p4 = position_hold_params();
+    proto_telemetry_t t = telemetry(&h);
+    const double u_before = t.u;
+    CHECK_NEAR(u_before, u_two_state(&p2, &t), 1e-4);
+    send_param_set(&h, 7, &p4);
+    step_until_pending(&h, &in);
+    step(&h, &in); /* applied at the start of this iteration */
+    CHECK_NEAR(h.r.params.k_x, p4.k_x, 0.0);
+    t = telemetry(&h);
+    /* x is 0 where the robot stands now: only the phi/phidot gains' change shows. */
+    const double du_gains = u_two_state(&p4, &t) - u_two_state(&p2, &t);
+    CHECK_NEAR(t.u - u_before, du_gains, 2e-4);
+    CHECK(fabs(t.u - u_before) < 0.05);
+    /* Measured from boot, x would have jumped u by |k_x| * 4.1 m = 0.73 N. */
+    const double m = 3.14159265358979 * p4.wheel_radius_m / p4.enc_cpr;
+    CHECK(fabs(p4.k_x * 60000.0 * m) > 0.7);
+    /* From here it holds this spot: rolling 200 counts forward (27 mm) is pushed back. */
+    deliver(&h, &in);
+    in.enc_left = in.enc_right = 30200;
+    step(&h, &in);
+    step(&h, &in);
+    t = telemetry(&h);
+    CHECK_NEAR(t.u - u_two_state(&p4, &t), -p4.k_x * 400.0 * m, 1e-4);
+
+    /* And ARM zeroes x: position hold armed after the robot was carried 1 m. */
+    send_command(&h, 8, PROTO_CMD_DISARM);
+    step(&h, &in);
+    in.enc_left = in.enc_right = 37500;
+    send_command(&h, 9, PROTO_CMD_CALIBRATE);
+    for (int i = 0; i < 502; i++) {
+        step(&h, &in);
+    }
+    send_command(&h, 10, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    t = telemetry(&h);
+    CHECK_NEAR(t.u, u_two_state(&p4, &t), 1e-4);
+}
+
 int main(void)
 {
     test_golden_station_frames();
@@ -908,5 +1178,10 @@ int main(void)
     test_tx_full_drops_and_counts();
     test_hello_heartbeat_and_uptime();
     test_garbage_in_never_breaks_the_loop();
+    test_encoder_fallback_after_quarter_second_of_hard_drive();
+    test_encoder_fallback_drops_the_x_terms();
+    test_no_false_trip_while_the_wheels_turn();
+    test_no_encoder_trip_in_two_state_mode();
+    test_position_hold_switch_while_armed_is_bumpless();
     return check_exit("test_robot");
 }
