@@ -29,6 +29,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
 def tick(app, t_s: float) -> None:
     app.stop()  # no race with the page's own update thread: the test drives the ticks
     app.seek(t_s)
+    app._next_plot = 0.0  # a loaded machine may have slowed the plot rate: plot now
     app._tick(time.monotonic(), 0.0)
 
 
