@@ -3,8 +3,8 @@
 ``SimulatedRobot`` starts ``firmware/sim/build/robot-sim`` (building it if
 needed) with a firmware ELF, exposes the UART as a pty path that pyserial
 opens exactly like ``/dev/ttyUSB0``, and talks to the harness's scenario
-socket: hold/release, push, reset, tilt, noise, IMU unplug, and the
-ground-truth stream (``groundstation.listener.SimTruth``).
+socket: hold/release, push, reset, tilt, noise, IMU unplug, encoders off/on
+(``set_encoders``), and the ground-truth stream (``groundstation.listener.SimTruth``).
 See ``firmware/sim/README.md`` for the harness and its socket protocol.
 """
 

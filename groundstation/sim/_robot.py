@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Self
+from typing import IO, Any, Literal, Self
 
 from groundstation.errors import SimError
 from groundstation.listener import SimTruth
@@ -440,6 +440,22 @@ class SimulatedRobot:
     def set_imu_connected(self, connected: bool) -> None:
         """Unplug (False) or plug back (True) the MPU6050: it stops answering on TWI."""
         self.request("imu on" if connected else "imu off")
+
+    def set_encoders(self, enabled: bool, wheel: Literal["both", "left", "right"] = "both") -> None:
+        """Kill (False) or revive (True) the wheel encoders, both or one (``wheel``).
+
+        A dead encoder emits no edges, so the firmware's count stops; revived, it
+        counts on from where it stopped (the motion it missed is not replayed).
+
+        Raises
+        ------
+        SimError
+            ``wheel`` is not ``both``, ``left`` or ``right``, or the harness is gone.
+
+        """
+        if wheel not in ("both", "left", "right"):
+            raise SimError(f"wheel must be both, left or right, not {wheel!r}")
+        self.request(f"encoders {'on' if enabled else 'off'} {wheel}")
 
     def status(self) -> dict[str, Any]:
         """Harness statistics: time, pty bytes, stalls, real-time factor, CPU share."""

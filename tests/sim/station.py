@@ -58,6 +58,11 @@ class Station:
             if self._stop.is_set():
                 return
 
+    def frames(self) -> list[Received]:
+        """Every frame received so far, in order (a copy)."""
+        with self._lock:
+            return list(self.received)
+
     def messages(self, kind: type[Any]) -> list[Any]:
         with self._lock:
             return [r.message for r in self.received if isinstance(r.message, kind)]

@@ -293,14 +293,17 @@ static int format_status(sim_t *s, char *out, int cap)
 		"\"pty_attached\":%d,\"bytes_out\":%llu,\"bytes_written\":%llu,\"bytes_dropped\":%llu,"
 		"\"bytes_in\":%llu,\"overflows\":%llu,\"stalls\":%llu,\"stall_s\":%.3f,"
 		"\"wall_s\":%.3f,\"realtime_factor\":%.4f,\"sim_mhz\":%.3f,\"cpu_share\":%.4f,"
-		"\"max_lag_s\":%.4f,\"mpu_reads\":%u,\"avr_resets\":%u",
+		"\"max_lag_s\":%.4f,\"mpu_reads\":%u,\"avr_resets\":%u,\"enc_left\":%lld,\"enc_right\":%lld,"
+		"\"enc_left_on\":%d,\"enc_right_on\":%d",
 		sim_time_s(s), (unsigned long long)s->avr->cycle, s->held, s->plant.fallen,
 		s->mpu.connected, s->pty.attached, (unsigned long long)s->pty.bytes_out,
 		(unsigned long long)s->pty.bytes_written, (unsigned long long)s->pty.bytes_dropped,
 		(unsigned long long)s->pty.bytes_in, (unsigned long long)s->pty.overflows,
 		(unsigned long long)s->pty.stalls, (double)s->pty.stall_ns * 1e-9, wall,
 		wall > 0 ? simt / wall : 0.0, wall > 0 ? simt * (double)s->avr->frequency / wall * 1e-6 : 0.0,
-		wall > 0 ? cpu_s() / wall : 0.0, s->max_lag_s, s->mpu.reads, s->resets);
+		wall > 0 ? cpu_s() / wall : 0.0, s->max_lag_s, s->mpu.reads, s->resets,
+		(long long)s->motors.enc[0].emitted, (long long)s->motors.enc[1].emitted,
+		s->motors.enc[0].enabled, s->motors.enc[1].enabled);
 }
 
 static void set_truth_rate(sim_t *s, double hz)
@@ -387,6 +390,23 @@ static void handle(void *ctx, int id, char *line)
 		int on = !strstr(line, "off");
 		mpu6050_set_connected(&s->mpu, on);
 		reply(s, id, "imu", on ? "\"connected\":1" : "\"connected\":0");
+	} else if (!strcmp(cmd, "encoders")) {
+		/* "encoders off|on [left|right]": kill or revive the wheel encoders (both by default). */
+		char state[8] = "", which[8] = "";
+		int k = sscanf(line, "%*s %7s %7s", state, which);
+		int on = !strcmp(state, "on");
+		int wl = k < 2 || !strcmp(which, "left") || !strcmp(which, "both");
+		int wr = k < 2 || !strcmp(which, "right") || !strcmp(which, "both");
+		if (k < 1 || (!on && strcmp(state, "off")) || (!wl && !wr)) {
+			reply_error(s, id, "usage: encoders off|on [left|right|both]");
+			return;
+		}
+		for (int w = 0; w < 2; w++)
+			if (w == 0 ? wl : wr)
+				motors_encoder_enable(&s->motors, w, on, s->plant.s.x_m, s->plant.s.phi_rad);
+		snprintf(extra, sizeof(extra), "\"left\":%d,\"right\":%d", s->motors.enc[0].enabled,
+			s->motors.enc[1].enabled);
+		reply(s, id, "encoders", extra);
 	} else if (!strcmp(cmd, "twi")) {
 		int k = twi_monitor_format(&s->twi, &s->twi.last_burst, extra, sizeof(extra) - 40);
 		snprintf(extra + k, sizeof(extra) - (size_t)k, ",\"expected\":%d",

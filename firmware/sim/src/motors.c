@@ -116,9 +116,9 @@ static avr_cycle_count_t edge_timer(struct avr_t *avr, avr_cycle_count_t when, v
 	return e->emitted == e->target ? 0 : when + e->spacing;
 }
 
-static double counts_of(const motors_t *m, double x_m, double phi_rad)
+static double counts_of(const motors_t *m, const encoder_t *e, double x_m, double phi_rad)
 {
-	return (x_m / m->wheel_radius_m + phi_rad) / (2.0 * M_PI) * m->enc_cpr + m->offset;
+	return (x_m / m->wheel_radius_m + phi_rad) / (2.0 * M_PI) * m->enc_cpr + e->offset;
 }
 
 void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
@@ -129,7 +129,6 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 	m->enc_cpr = enc_cpr;
 	m->wheel_radius_m = wheel_radius_m;
 	m->duty_left = m->duty_right = 0.0;
-	m->offset = 0.0;
 	m->vnl_mps = 0.0;
 	m->ext_c = m->ext_d = 0;
 	/* PD2/PD3 are also INT0/INT1. simavr 1.6 polls a low INT pin every
@@ -156,15 +155,19 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 		e->emitted = e->target = 0;
 		e->spacing = 1;
 		e->force = 1;
+		e->enabled = 1;
+		e->offset = 0.0;
 		put_pins(e, 0);
 	}
 }
 
 void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_count_t step_cycles)
 {
-	int64_t target = (int64_t)floor(counts_of(m, x_m, phi_rad));
 	for (int w = 0; w < 2; w++) {
 		encoder_t *e = &m->enc[w];
+		if (!e->enabled)
+			continue;
+		int64_t target = (int64_t)floor(counts_of(m, e, x_m, phi_rad));
 		int64_t n = target - e->emitted;
 		e->target = target;
 		if (n == 0)
@@ -181,11 +184,25 @@ void motors_encoders_jump(motors_t *m, double x_m, double phi_rad)
 {
 	/* Keep the pins where they are: shift the offset so that (x, phi) maps
 	 * to the count already emitted (the robot was lifted, not rolled). */
-	encoder_t *e = &m->enc[0];
-	m->offset = 0.0;
-	m->offset = (double)e->emitted + 0.5 - counts_of(m, x_m, phi_rad);
 	for (int w = 0; w < 2; w++) {
-		avr_cycle_timer_cancel(m->avr, edge_timer, &m->enc[w]);
-		m->enc[w].target = m->enc[w].emitted;
+		encoder_t *e = &m->enc[w];
+		e->offset = 0.0;
+		e->offset = (double)e->emitted + 0.5 - counts_of(m, e, x_m, phi_rad);
+		avr_cycle_timer_cancel(m->avr, edge_timer, e);
+		e->target = e->emitted;
 	}
+}
+
+void motors_encoder_enable(motors_t *m, int wheel, int enabled, double x_m, double phi_rad)
+{
+	encoder_t *e = &m->enc[wheel];
+	if (!enabled) {
+		/* Dead at once: the edges still pending for this step are not emitted. */
+		avr_cycle_timer_cancel(m->avr, edge_timer, e);
+		e->target = e->emitted;
+	} else if (!e->enabled) {
+		e->offset = 0.0;
+		e->offset = (double)e->emitted + 0.5 - counts_of(m, e, x_m, phi_rad);
+	}
+	e->enabled = enabled;
 }

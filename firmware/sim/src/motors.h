@@ -39,6 +39,8 @@ typedef struct encoder_t {
 	avr_cycle_count_t spacing;
 	uint8_t a, b;            /* pin levels now */
 	int force;               /* drive both pins on the next update */
+	int enabled;             /* 0: dead (unplugged): the pins stay where they are */
+	double offset;           /* counts: keeps the pins still across a reset or a re-plug */
 } encoder_t;
 
 typedef struct motors_t {
@@ -46,7 +48,6 @@ typedef struct motors_t {
 	double u_max_n;
 	double enc_cpr;
 	double wheel_radius_m;
-	double offset;           /* counts: keeps the pins still across a reset */
 	encoder_t enc[2];        /* left, right */
 	uint8_t ext_c, ext_d;    /* encoder levels driven on ports C and D */
 	double duty_left, duty_right;   /* signed, -1..1 */
@@ -69,5 +70,10 @@ void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_c
 
 /* Put the encoders at (x, phi) at once, without edges (reset). */
 void motors_encoders_jump(motors_t *m, double x_m, double phi_rad);
+
+/* Kill (enabled = 0) or revive an encoder (wheel 0 left, 1 right): a dead one
+ * emits no edges; revived, it counts on from where it stopped (no burst of
+ * edges for the motion it missed), as a re-plugged encoder would. */
+void motors_encoder_enable(motors_t *m, int wheel, int enabled, double x_m, double phi_rad);
 
 #endif

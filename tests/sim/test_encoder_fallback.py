@@ -1,0 +1,157 @@
+"""Position hold on the simulated robot without its encoders (issue 9), the real firmware ELF.
+
+The 4-state gains of ``groundstation.design`` for ``POSITION_HOLD_WEIGHTS`` (R = 3,
+500 Hz) are applied, the robot is armed and the harness kills both encoders
+(``SimulatedRobot.set_encoders(False)``): hard pushes then drive the motors
+without a count, the firmware reports ENCODER_FALLBACK (arg 3: both wheels)
+and balances on with the paper's 2-state law (u without the x terms).
+
+These runs use the gravity-only accelerometer (``accel_gravity_only``): with
+the real chip's specific-force model the encoders also feed the firmware's
+wheel-acceleration compensation (``firmware/core/accel_comp.c``), and without
+it the accelerating-lean mode of the uncompensated law (+0.7 /s) tips the
+robot within ~5 s whatever law runs (firmware/README.md, "Faults"); that is
+the compensation's limit, not the fallback's. The loop-CPU budget of the
+4-state law is measured on the real chip's model (seed 1, as firmware/README.md).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+import msgspec
+import pytest
+
+from groundstation.design import POSITION_HOLD_WEIGHTS, design_lqr
+from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
+from protocol import messages as msg
+from protocol.spec import Command, CommandStatus, EventCode, EventLevel, Mode, ParamStatus
+
+from .station import Station
+
+pytestmark = pytest.mark.sim
+
+LOOP_HZ = 500
+PUSH_RAD_S = 3.0
+PUSH_EVERY_S = 0.6
+MAX_PUSHES = 12
+
+
+def _position_hold_params() -> msg.Params:
+    design = design_lqr(POSITION_HOLD_WEIGHTS, 3.0, rate_hz=LOOP_HZ)
+    k_x, k_xdot, k_phi, k_phidot = design.K
+    q_x, q_xdot, q_phi, q_phidot = POSITION_HOLD_WEIGHTS
+    return msgspec.structs.replace(
+        msg.Params.defaults(),
+        k_x=k_x,
+        k_xdot=k_xdot,
+        k_phi=k_phi,
+        k_phidot=k_phidot,
+        q_x=q_x,
+        q_xdot=q_xdot,
+        q_phi=q_phi,
+        q_phidot=q_phidot,
+        r=3.0,
+    )
+
+
+def _arm_position_hold(robot: SimulatedRobot, station: Station) -> tuple[msg.Params, float]:
+    station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
+    ack = station.set_params(_position_hold_params())
+    assert ack.status == ParamStatus.OK
+    assert ack.params.k_x != 0.0
+    assert station.command(Command.ARM).status == CommandStatus.OK
+    released_t_s = float(robot.wait_event("released", timeout_s=30)["t"])
+    return ack.params, released_t_s
+
+
+def _u_two_state(p: msg.Params, t: msg.Telemetry) -> float:
+    c = math.pi / 180.0
+    return -(p.k_phi * c * t.kf_angle_deg + p.k_phidot * c * (t.gyro_rate_dps - t.kf_bias_dps))
+
+
+def _fallbacks(station: Station) -> list[msg.Event]:
+    return [e for e in station.messages(msg.Event) if e.code == EventCode.ENCODER_FALLBACK]
+
+
+def _event_time_s(station: Station, code: EventCode) -> float:
+    """Robot time of the TELEMETRY frame sent in the iteration of the first ``code`` EVENT."""
+    t_s = 0.0
+    for r in station.frames():
+        if isinstance(r.message, msg.Telemetry):
+            t_s = r.message.t_us * 1e-6
+        elif isinstance(r.message, msg.Event) and r.message.code == code:
+            return t_s + 1.0 / LOOP_HZ  # the event goes out before that iteration's TELEMETRY
+    raise AssertionError(f"no {code.name} event")
+
+
+def test_dead_encoders_fall_back_to_the_2_state_law_and_keep_balancing() -> None:
+    robot = SimulatedRobot(
+        ensure_firmware(), config=SimConfig(seed=3, accel_gravity_only=True), fast=True
+    )
+    station = Station(robot, truth_hz=200.0)
+    try:
+        params, released_t_s = _arm_position_hold(robot, station)
+        station.wait_t(released_t_s + 2.0)
+        assert not _fallbacks(station)  # healthy encoders: position hold runs
+        robot.set_encoders(False)
+        t_kill_s = station.t_s()
+        pushes = 0
+        while not _fallbacks(station) and pushes < MAX_PUSHES:
+            robot.push(PUSH_RAD_S if pushes % 2 == 0 else -PUSH_RAD_S)
+            pushes += 1
+            station.wait_t(station.t_s() + PUSH_EVERY_S)
+        events = _fallbacks(station)
+        assert events, f"no ENCODER_FALLBACK after {pushes} pushes of {PUSH_RAD_S} rad/s"
+        t_event_s = _event_time_s(station, EventCode.ENCODER_FALLBACK)
+        assert t_event_s > t_kill_s
+        station.wait_t(t_event_s + 5.0)
+        tel = station.telemetry()
+        truth = list(station.truth)
+        events = _fallbacks(station)
+    finally:
+        station.close()
+        robot.close()
+    assert len(events) == 1  # reported once
+    assert events[0].arg == 3  # both wheels
+    assert events[0].level == EventLevel.WARNING
+    assert abs(events[0].value) >= 0.5 * params.u_max  # the hard drive that got no counts
+    # From the iteration after the trip on (the trip's own iteration still had the x terms).
+    after = [t for t in tel if t_event_s < t.t_us * 1e-6 <= t_event_s + 5.0]
+    assert len(after) > 0.95 * 5.0 * LOOP_HZ
+    assert all(t.mode == Mode.ARMED for t in after)
+    # The law really dropped K_x and K_xdot: u is the 2-state law of the same gains.
+    assert max(abs(t.u - _u_two_state(params, t)) for t in after) < 1e-3
+    # Before the kill the x terms were in u (the robot stood off its ARM spot).
+    before = [t for t in tel if released_t_s + 1.0 < t.t_us * 1e-6 < t_kill_s]
+    assert max(abs(t.u - _u_two_state(params, t)) for t in before) > 1e-3
+    phi_deg = [
+        abs(math.degrees(s.phi_rad)) for s in truth if t_event_s <= s.t_sim_s <= t_event_s + 5.0
+    ]
+    assert len(phi_deg) > 0.9 * 5.0 * 200
+    assert max(phi_deg) < 10.0
+    assert not any(s.fallen for s in truth)
+
+
+def test_position_hold_loop_cpu_within_half_the_period() -> None:
+    """Mean ``loop_us`` ARMED with the 4-state law: <= 50 % of the 2 ms period (budget)."""
+    robot = SimulatedRobot(ensure_firmware(), config=SimConfig(seed=1), fast=True)
+    station = Station(robot, truth_hz=0.0)
+    try:
+        _, released_t_s = _arm_position_hold(robot, station)
+        station.wait_t(released_t_s + 5.0)
+        tel = station.telemetry()
+    finally:
+        station.close()
+        robot.close()
+    loops = [
+        t.loop_us
+        for t in tel
+        if t.mode == Mode.ARMED and released_t_s + 0.1 < t.t_us * 1e-6 <= released_t_s + 5.0
+    ]
+    assert len(loops) > 0.95 * 4.9 * LOOP_HZ
+    period_us = 1e6 / LOOP_HZ
+    mean_us = statistics.fmean(loops)
+    assert mean_us <= 0.5 * period_us, f"loop_us mean {mean_us:.1f} us > half of {period_us} us"
+    assert max(loops) < period_us  # no iteration overran
