@@ -42,31 +42,19 @@ uint16_t link_crc16_update(uint16_t crc, uint8_t byte)
     return (uint16_t)((uint16_t)hi << 8 | lo);
 }
 
-/* One byte into the single-pass COBS encoder (see link_send). */
-#define LINK_COBS_PUT(byte)                                                                   \
-    do {                                                                                      \
-        const uint8_t b_ = (byte);                                                            \
-        if (b_ == 0u) {                                                                       \
-            *code_at = code;                                                                  \
-            code_at = w++;                                                                    \
-            code = 1;                                                                         \
-        } else {                                                                              \
-            *w++ = b_;                                                                        \
-            code++;                                                                           \
-        }                                                                                     \
-    } while (0)
-
 uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len)
 {
     /*
      * The same bytes as proto_frame_encode (the host tests compare them):
      * COBS(header | payload) crc3 0x00, the CRC over the encoded bytes. One
-     * pass over the input with the state in registers: a single-pass COBS
-     * encoder that patches each block's code byte when the block ends, then
-     * the CRC over the finished encoding in a tight pointer loop (the code
-     * bytes are only known once their block ends, so the CRC cannot run
-     * alongside any more). A full COBS block (254 data bytes) cannot occur:
-     * bodies are <= 94 bytes.
+     * pass over the input: every byte is copied as it is, and a zero byte
+     * instead becomes the next block's code slot after the current block's
+     * code byte (the distance to it) has been patched in; the hot path for a
+     * non-zero byte is a load, a test and a store (~9 AVR cycles, ~22 when
+     * the code byte was counted along). Then the CRC over the finished
+     * encoding in a tight pointer loop (the code bytes are only known once
+     * their block ends, so the CRC cannot run alongside). A full COBS block
+     * (254 data bytes) cannot occur: bodies are <= 94 bytes.
      */
     uint8_t wire[LINK_TX_MAX];
     const uint16_t seq = l->tx_seq++;
@@ -77,15 +65,59 @@ uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len
     /* version and msg_id are never 0: the first block starts with them. */
     wire[1] = PROTO_VERSION;
     wire[2] = msg_id;
-    uint8_t *w = wire + 3;   /* next data byte */
     uint8_t *code_at = wire; /* the current block's code byte */
-    uint8_t code = 3;        /* 1 + data bytes in the current block */
-    LINK_COBS_PUT((uint8_t)(seq & 0xFFu));
-    LINK_COBS_PUT((uint8_t)(seq >> 8));
-    for (uint8_t i = 0; i < len; i++) {
-        LINK_COBS_PUT(payload[i]);
+    uint8_t *w = wire + 3;   /* next byte */
+    const uint8_t seq_lo = (uint8_t)(seq & 0xFFu), seq_hi = (uint8_t)(seq >> 8);
+    if (seq_lo == 0u) {
+        *code_at = (uint8_t)(w - code_at);
+        code_at = w;
     }
-    *code_at = code;
+    *w++ = seq_lo;
+    if (seq_hi == 0u) {
+        *code_at = (uint8_t)(w - code_at);
+        code_at = w;
+    }
+    *w++ = seq_hi;
+    const uint8_t *src = payload;
+#if defined(__AVR__)
+    /*
+     * The same loop in AVR assembler: avr-gcc shuffles the two pointers
+     * through Z for every byte (16 cycles); here src stays in X and w in Z,
+     * 10 cycles per non-zero byte (~400 cycles less per TELEMETRY frame).
+     * Block lengths fit a byte, so the code byte is ZL - the slot's low byte.
+     */
+    if (len != 0u) {
+        uint8_t n = len, b, d;
+        uint8_t *t;
+        __asm__ volatile("1:  ld   %[b], X+\n\t"
+                         "    cpse %[b], __zero_reg__\n\t"
+                         "    rjmp 2f\n\t"
+                         "    mov  %[d], r30\n\t"
+                         "    sub  %[d], %A[c]\n\t"
+                         "    movw %[t], r26\n\t"
+                         "    movw r26, %[c]\n\t"
+                         "    st   X, %[d]\n\t"
+                         "    movw r26, %[t]\n\t"
+                         "    movw %[c], r30\n\t"
+                         "2:  st   Z+, %[b]\n\t"
+                         "    dec  %[n]\n\t"
+                         "    brne 1b\n\t"
+                         : [b] "=&r"(b), [d] "=&r"(d), [t] "=&r"(t), [c] "+r"(code_at),
+                           [n] "+r"(n), "+x"(src), "+z"(w)
+                         :
+                         : "memory");
+    }
+#else
+    for (uint8_t n = len; n != 0u; n--) {
+        const uint8_t b = *src++;
+        if (b == 0u) {
+            *code_at = (uint8_t)(w - code_at); /* 1 + the data bytes since it */
+            code_at = w;
+        }
+        *w++ = b;
+    }
+#endif
+    *code_at = (uint8_t)(w - code_at);
     uint8_t hi = (uint8_t)(PROTO_CRC_INIT >> 8), lo = (uint8_t)PROTO_CRC_INIT;
     const uint8_t *p = wire;
     for (uint8_t n = (uint8_t)(w - wire); n != 0u; n--) {
