@@ -413,7 +413,8 @@ class Link:
         if counts.crc_errors or counts.framing_errors:
             return (
                 f" ({counts.crc_errors} CRC and {counts.framing_errors} framing errors: "
-                "wrong baud rate, or not a robot?)"
+                "wrong baud rate, a firmware built for another protocol version, "
+                "or not a robot?)"
             )
         if counts.frames:
             return f" ({counts.frames} frames but no HELLO)"

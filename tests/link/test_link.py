@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+import threading
 import time
 from pathlib import Path
 
 import pytest
+from cobs import cobs
 
 from groundstation.errors import LinkError
 from groundstation.link import (
@@ -105,6 +107,30 @@ def test_silent_port_is_a_clear_error(tmp_path: Path) -> None:
             link.open()
         assert time.monotonic() - start < 1.5
         assert "no bytes" in str(info.value)
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_a_peer_speaking_something_else_is_named_in_the_error() -> None:
+    """Frames of another framing (here: COBS frames with a CRC over the other bytes, as
+    protocol v1 had) fail the CRC: the error says what that usually means."""
+    master, slave = os.openpty()
+    try:
+        frame = cobs.encode(bytes([1, 1, 0, 0]) + bytes(60)) + b"\x00"
+
+        def babble() -> None:  # after the link opened (and flushed) the port
+            for _ in range(20):
+                time.sleep(0.02)
+                os.write(master, frame * 4)
+
+        threading.Thread(target=babble, daemon=True).start()
+        link = Link(LinkConfig(os.ttyname(slave), hello_timeout_s=0.8))
+        with pytest.raises(LinkError, match="no HELLO") as info:
+            link.open()
+        text = str(info.value)
+        assert "CRC" in text and "another protocol version" in text
+        assert "\n" not in text
     finally:
         os.close(master)
         os.close(slave)
