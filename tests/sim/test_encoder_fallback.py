@@ -24,6 +24,7 @@ import msgspec
 import pytest
 
 from groundstation.design import POSITION_HOLD_WEIGHTS, design_lqr
+from groundstation.errors import SimError
 from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
 from protocol import messages as msg
 from protocol.spec import Command, CommandStatus, EventCode, EventLevel, Mode, ParamStatus
@@ -82,7 +83,9 @@ def _event_time_s(station: Station, code: EventCode) -> float:
         if isinstance(r.message, msg.Telemetry):
             t_s = r.message.t_us * 1e-6
         elif isinstance(r.message, msg.Event) and r.message.code == code:
-            return t_s + 1.0 / LOOP_HZ  # the event goes out before that iteration's TELEMETRY
+            # The event goes out before its iteration's TELEMETRY (t_s + 1 period, give or
+            # take the read's start jitter): half a period later is after the trip iteration.
+            return t_s + 1.5 / LOOP_HZ
     raise AssertionError(f"no {code.name} event")
 
 
@@ -155,3 +158,36 @@ def test_position_hold_loop_cpu_within_half_the_period() -> None:
     mean_us = statistics.fmean(loops)
     assert mean_us <= 0.5 * period_us, f"loop_us mean {mean_us:.1f} us > half of {period_us} us"
     assert max(loops) < period_us  # no iteration overran
+
+
+def test_one_encoder_killed_and_revived() -> None:
+    """``set_encoders(False, "left")`` freezes the left count only; revived it counts on."""
+    robot = SimulatedRobot(ensure_firmware(), config=SimConfig(seed=2), fast=True)
+    station = Station(robot, truth_hz=0.0)
+    try:
+        station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
+        assert station.command(Command.ARM).status == CommandStatus.OK  # paper mode: it drifts
+        released_t_s = float(robot.wait_event("released", timeout_s=30)["t"])
+        station.wait_t(released_t_s + 0.5)
+        robot.set_encoders(False, "left")
+        status = robot.status()  # simulated time just after the kill
+        assert (status["enc_left_on"], status["enc_right_on"]) == (0, 1)
+        t_off_s = float(status["t"])
+        station.wait_t(t_off_s + 1.0)
+        t_still_off_s = float(robot.status()["t"])
+        robot.set_encoders(True)
+        t_on_s = float(robot.status()["t"])
+        station.wait_t(t_on_s + 1.0)
+        with pytest.raises(SimError, match="wheel"):
+            robot.set_encoders(False, "middle")  # type: ignore[arg-type]
+        tel = station.telemetry()
+    finally:
+        station.close()
+        robot.close()
+    dead = [t for t in tel if t_off_s + 0.005 < t.t_us * 1e-6 < t_still_off_s]
+    assert len({t.enc_left for t in dead}) == 1  # frozen
+    assert abs(dead[-1].enc_right - dead[0].enc_right) > 100  # the right wheel rolled on
+    alive = [t for t in tel if t.t_us * 1e-6 > t_on_s + 0.005]
+    assert abs(alive[-1].enc_left - alive[0].enc_left) > 100
+    # Revived, it counts on from the frozen value: no burst for the motion it missed.
+    assert abs(alive[0].enc_left - dead[-1].enc_left) < 20
