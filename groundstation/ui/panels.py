@@ -287,6 +287,10 @@ class ClientPanel:
         self._button(self.calibrate, lambda: c.command(Command.CALIBRATE))
         self._button(self.reset_j, lambda: c.command(Command.RESET_J))
         if c.is_sim:
+            # The sizes are checked here like every value (they were never wired: a
+            # push was always the initial 1 rad/s, whatever the page showed).
+            for g in (self.push_size, self.tilt):
+                self._on_value(g, lambda: None)
             self._button(self.push, lambda: c.sim_push(self.push_size.good))
             self._button(self.set_tilt, lambda: c.sim_tilt(self.tilt.good))
             self._button(self.sim_reset, c.sim_reset)

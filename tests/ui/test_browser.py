@@ -227,7 +227,7 @@ def test_position_hold_chosen_in_the_page_reaches_the_robot(browser, station):
 
 def test_commands_follow_the_rules_and_a_push_moves_the_tilt_plot(browser, station):
     page = open_page(browser, station.address.url)
-    panel_of(station)
+    panel = panel_of(station)
     wait_for(lambda: mode_of(station) == Mode.READY, 30, "READY after the boot calibration")
     page.get_by_role("tab", name="Robot").click()
     click(page, "Disarm")
@@ -249,20 +249,29 @@ def test_commands_follow_the_rules_and_a_push_moves_the_tilt_plot(browser, stati
         if not s:
             return None
         kf = s["ys"][1]
-        tail = kf[-max(2, len(kf) // 10) :]
+        # The last 3 s: the push stays in view while a loaded page updates slowly.
+        tail = kf[-max(2, (3 * len(kf)) // 10) :]
         return max(tail) - min(tail)
 
-    calm = kalman_range_last_s()
+    # The plot's last 3 s must not hold the release from the arm window (up
+    # to 5 deg of recovery): wait for the balanced robot before the push.
+    (calm,) = wait_for(
+        lambda: (r := kalman_range_last_s()) is not None and r < 1.0 and (r,),
+        30,
+        "the robot settled after ARM",
+    )
     box = number_box(page, "Push (rad/s)")
     box.fill("2")
     box.press("Tab")
+    wait_for(lambda: panel.push_size.good == 2.0, 20, "push size 2 on the server")
     click(page, "Push")
     moved = wait_for(
-        lambda: (r := kalman_range_last_s()) is not None and r > calm + 3.0 and r,
+        lambda: (r := kalman_range_last_s()) is not None and r > calm + 2.0 and r,
         10,
         "the tilt plot to move after the push",
     )
-    assert moved > 3.0
+    # A 2 rad/s push tilts the balancing robot by ~4 deg (measured in the page: 4.1).
+    assert moved > 2.0
     screenshot(page, "push.png")
     click(page, "Disarm")
     wait_for(lambda: mode_of(station) in (Mode.DISARMED, Mode.FAULT), 10, "disarmed")
