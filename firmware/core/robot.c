@@ -47,6 +47,7 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
 {
     robot_t *r = (robot_t *)ctx;
     r->enc_fallback = 0; /* an encoder fallback lasts until the robot leaves ARMED */
+    r->lost_n = 0;
     event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f);
     if (mode == PROTO_MODE_FAULT) {
         event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f);
@@ -149,6 +150,7 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->enc_sum_prev = 0;
     r->x_held = 0;
     r->enc_fallback = 0;
+    r->lost_n = 0;
     accomp_reset(&r->accomp);
     r->overruns = 0;
     r->tx_dropped_reported = 0;
@@ -343,11 +345,9 @@ static void apply_pending(robot_t *r, robot_out_t *out)
  * ENCODER_FALLBACK once: arg = the dead wheels (1 left, 2 right, 3 both),
  * value = u_sat (N) of the iteration that tripped.
  */
-static void watch_encoders(robot_t *r, const robot_in_t *in, float u_sat)
+static void watch_encoders(robot_t *r, const robot_in_t *in, float u_sat, uint8_t hard,
+                           uint8_t limit)
 {
-    /* |u_sat| >= u_max / 2 on the IEEE bits: halving a normal float is one off its exponent. */
-    const uint8_t hard = (fm_bits(u_sat) & 0x7FFFFFFFUL) >= fm_bits(r->params.u_max) - 0x00800000UL;
-    const uint8_t limit = (uint8_t)(r->params.loop_hz >> 2); /* 1/4 s of iterations, <= 250 */
     /* The low byte of a count tells whether it changed: a wheel cannot move by a multiple of
      * 256 counts in one period (that is ~100 m/s at 1496 counts per revolution). */
     const uint8_t left = (uint8_t)in->enc_left, right = (uint8_t)in->enc_right;
@@ -463,12 +463,27 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     const float u_sat = lqr_saturate(r->u, r->params.u_max);
     r->x_held = 0;
     if (ctrl_motors_on(&r->ctrl) && in->imu_status == ROBOT_IMU_OK) {
-        r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, with_x); /* weights carry dt */
-        out->duty = lqr_duty(u_sat, r->duty_per_n, &out->forward);
-        out->motors_on = 1;
-        if (with_x) {
-            r->x_held = 1;
-            watch_encoders(r, in, u_sat);
+        /* |u_sat| >= u_max / 2 on the IEEE bits: halving a normal float is one off its exponent. */
+        const uint8_t hard =
+            (fm_bits(u_sat) & 0x7FFFFFFFUL) >= fm_bits(r->params.u_max) - 0x00800000UL;
+        const uint8_t limit = (uint8_t)(r->params.loop_hz >> 2); /* 1/4 s, <= 250 iterations */
+        if (r->enc_fallback) {
+            /* After a fallback, 1/4 s of hard drive on end: without encoders the 2-state law
+             * has lost the robot too (lying on the floor with the wheels spinning, or running
+             * away; see README "Encoder fault fallback"): FAULT ENCODER, motors off now. */
+            r->lost_n = (uint8_t)((r->lost_n + 1u) & -hard); /* +1 while hard, else 0 */
+            if (r->lost_n >= limit) {
+                ctrl_fault(&r->ctrl, PROTO_FAULT_ENCODER);
+            }
+        }
+        if (ctrl_motors_on(&r->ctrl)) {
+            r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, with_x); /* weights carry dt */
+            out->duty = lqr_duty(u_sat, r->duty_per_n, &out->forward);
+            out->motors_on = 1;
+            if (with_x) {
+                r->x_held = 1;
+                watch_encoders(r, in, u_sat, hard, limit);
+            }
         }
     }
 

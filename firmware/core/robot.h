@@ -43,7 +43,8 @@
  * 1/4 s (loop_hz / 4 iterations, not necessarily consecutive) of hard drive,
  * |u_sat| >= u_max / 2, is dead: EVENT ENCODER_FALLBACK and the 2-state law
  * (robot.c watch_encoders). A wheel on the ground moves a count within a
- * few ms at that force, so healthy encoders never get near it.
+ * few ms at that force, so healthy encoders never get near it. In the
+ * fallback, 1/4 s of hard drive on end is FAULT ENCODER (the robot is lost).
  */
 
 /* What the IMU read of this iteration gave. */
@@ -132,6 +133,7 @@ typedef struct {
     uint8_t enc_seen_left, enc_seen_right; /* low bytes of the counts last seen */
     uint8_t enc_stuck_left, enc_stuck_right;
     uint8_t enc_fallback;
+    uint8_t lost_n; /* in the fallback: consecutive hard-driven iterations (FAULT ENCODER) */
     accomp_t accomp; /* wheel acceleration taken out of ax before the filter */
     float u, J;
     uint16_t period_us;

@@ -986,21 +986,34 @@ static void test_encoder_fallback_after_quarter_second_of_hard_drive(void)
     CHECK_NEAR(e.value, lqr_saturate(h.r.u, p.u_max), 1e-6); /* the drive that got no counts */
     CHECK_EQ_INT(count_event(&h, PROTO_EVENT_ENCODER_FALLBACK), 1);
     CHECK_EQ_INT(h.r.enc_fallback, 3);
-    /* Still ARMED and driving; the event is sent once, however long it goes on. */
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    /* A PARAM_SET does not clear it (the encoders are still dead). */
+    send_param_set(&h, 1001, &p);
+    int since_trip = deliver(&h, &in);
+    CHECK_EQ_INT(param_ack(&h).status, PROTO_PARAM_STATUS_OK);
+    CHECK_EQ_INT(h.r.enc_fallback, 3);
+    CHECK(h.out.motors_on);
+    /* Still hard-driven without a count on the 2-state law: after 1/4 s of it on end the
+     * robot is lost as well (on the floor, wheels spinning): FAULT ENCODER, motors off. The
+     * fallback event is not repeated meanwhile. */
     int more = 0;
-    for (int i = 0; i < 1000; i++) {
+    while (h.r.ctrl.mode == PROTO_MODE_ARMED && since_trip < 1000) {
         step(&h, &in);
+        since_trip++;
         more += count_event(&h, PROTO_EVENT_ENCODER_FALLBACK);
-        CHECK(h.out.motors_on);
+        CHECK_EQ_INT(h.out.motors_on, h.r.ctrl.mode == PROTO_MODE_ARMED);
     }
     CHECK_EQ_INT(more, 0);
-    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
-    /* A PARAM_SET does not clear it (the encoders are still dead) ... */
-    apply_params(&h, &p, &in);
-    CHECK_EQ_INT(h.r.enc_fallback, 3);
-    /* ... leaving ARMED does: DISARM, calibrate, ARM runs position hold again. */
+    CHECK_EQ_INT(since_trip, limit);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_ENCODER);
+    CHECK(!h.out.motors_on);
+    CHECK(has_event(&h, PROTO_EVENT_FAULT, PROTO_FAULT_ENCODER));
+    CHECK_EQ_INT(telemetry(&h).fault, PROTO_FAULT_ENCODER);
+    /* DISARM clears both; calibrate and ARM run position hold again. */
     send_command(&h, 2, PROTO_CMD_DISARM);
     step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_DISARMED);
     CHECK_EQ_INT(h.r.enc_fallback, 0);
     send_command(&h, 3, PROTO_CMD_CALIBRATE);
     for (int i = 0; i < 502; i++) {
@@ -1083,6 +1096,29 @@ static void test_no_false_trip_while_the_wheels_turn(void)
     }
     CHECK_EQ_INT(events, 1);
     CHECK_EQ_INT(h.r.enc_fallback, 1);
+}
+
+static void test_fallback_balancing_with_pushes_does_not_fault(void)
+{
+    harness_t h;
+    robot_in_t in;
+    boot_armed_position_hold(&h, 9.0f, &in);
+    while (h.r.enc_fallback == 0 && h.r.ctrl.mode == PROTO_MODE_ARMED) {
+        step(&h, &in);
+    }
+    /* Hard drive in bursts shorter than 1/4 s (pushes caught), a soft iteration between:
+     * the gyro's -63 deg/s cancels the lean's 4.8 N for one iteration. */
+    const robot_in_t hard = in;
+    robot_in_t soft = in;
+    soft.gy = (int16_t)lrintf((63.0f - 1.5f) * 131.0f);
+    for (int i = 1; i <= 1200; i++) {
+        step(&h, i % 100 == 0 ? &soft : &hard);
+        if (i % 100 == 0) {
+            CHECK(fabsf(h.r.u) < 3.0f);
+        }
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    CHECK_EQ_INT(h.r.enc_fallback, 3);
 }
 
 static void test_no_encoder_trip_in_two_state_mode(void)
@@ -1181,6 +1217,7 @@ int main(void)
     test_encoder_fallback_after_quarter_second_of_hard_drive();
     test_encoder_fallback_drops_the_x_terms();
     test_no_false_trip_while_the_wheels_turn();
+    test_fallback_balancing_with_pushes_does_not_fault();
     test_no_encoder_trip_in_two_state_mode();
     test_position_hold_switch_while_armed_is_bumpless();
     return check_exit("test_robot");

@@ -6,13 +6,16 @@ The 4-state gains of ``groundstation.design`` for ``POSITION_HOLD_WEIGHTS`` (R =
 without a count, the firmware reports ENCODER_FALLBACK (arg 3: both wheels)
 and balances on with the paper's 2-state law (u without the x terms).
 
-These runs use the gravity-only accelerometer (``accel_gravity_only``): with
-the real chip's specific-force model the encoders also feed the firmware's
-wheel-acceleration compensation (``firmware/core/accel_comp.c``), and without
-it the accelerating-lean mode of the uncompensated law (+0.7 /s) tips the
-robot within ~5 s whatever law runs (firmware/README.md, "Faults"); that is
-the compensation's limit, not the fallback's. The loop-CPU budget of the
-4-state law is measured on the real chip's model (seed 1, as firmware/README.md).
+The balancing run uses the gravity-only accelerometer (``accel_gravity_only``):
+with the real chip's specific-force model the encoders also feed the
+firmware's wheel-acceleration compensation (``firmware/core/accel_comp.c``),
+and without it the accelerating-lean mode of the uncompensated law comes
+back and tips the robot within ~5 s whatever law runs (firmware/README.md,
+"Encoder fault fallback"); that is the compensation's limit, not the
+fallback's. On the real chip's model the test asserts the end of that story
+instead: the fallback, then FAULT ENCODER with the motors off. The loop-CPU
+budget of the 4-state law is measured on the real chip's model (seed 1, as
+firmware/README.md).
 """
 
 from __future__ import annotations
@@ -27,7 +30,15 @@ from groundstation.design import POSITION_HOLD_WEIGHTS, design_lqr
 from groundstation.errors import SimError
 from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
 from protocol import messages as msg
-from protocol.spec import Command, CommandStatus, EventCode, EventLevel, Mode, ParamStatus
+from protocol.spec import (
+    Command,
+    CommandStatus,
+    EventCode,
+    EventLevel,
+    Fault,
+    Mode,
+    ParamStatus,
+)
 
 from .station import Station
 
@@ -135,6 +146,37 @@ def test_dead_encoders_fall_back_to_the_2_state_law_and_keep_balancing() -> None
     assert len(phi_deg) > 0.9 * 5.0 * 200
     assert max(phi_deg) < 10.0
     assert not any(s.fallen for s in truth)
+
+
+def test_on_the_real_chip_dead_encoders_end_in_fault_encoder() -> None:
+    """Real-chip accelerometer: without encoders there is no compensation either, the lean
+    runs away under both laws; the fallback comes, then FAULT ENCODER stops the motors
+    (measured: fallback 3.9 s after the kill, fault 0.3 s later, before the body lands)."""
+    robot = SimulatedRobot(ensure_firmware(), config=SimConfig(seed=1), fast=True)
+    station = Station(robot, truth_hz=200.0)
+    try:
+        _, released_t_s = _arm_position_hold(robot, station)
+        station.wait_t(released_t_s + 2.0)
+        robot.set_encoders(False)
+        robot.push(1.0)
+        station.wait_for(
+            lambda: any(t.mode == Mode.FAULT for t in station.telemetry()), timeout_s=60.0
+        )
+        fault = next(t for t in station.telemetry() if t.mode == Mode.FAULT)
+        station.wait_t(fault.t_us * 1e-6 + 0.3)
+        events = station.messages(msg.Event)
+        truth = list(station.truth)
+    finally:
+        station.close()
+        robot.close()
+    assert fault.fault == Fault.ENCODER
+    codes = [
+        (e.code, e.arg) for e in events if e.code in (EventCode.ENCODER_FALLBACK, EventCode.FAULT)
+    ]
+    assert codes == [(EventCode.ENCODER_FALLBACK, 3), (EventCode.FAULT, Fault.ENCODER)]
+    after = [s for s in truth if s.t_sim_s > fault.t_us * 1e-6 + 0.01]
+    assert after
+    assert all(s.u_n == 0.0 for s in after)  # motors off
 
 
 def test_position_hold_loop_cpu_within_half_the_period() -> None:
