@@ -217,7 +217,8 @@ class ClientPanel:
             self.rec_start = gui.add_button("Start recording", color="red")
             self.rec_stop = gui.add_button("Stop recording")
             self.download = gui.add_button("Download last file", icon=viser.Icon.DOWNLOAD)
-            self.rec_text = gui.add_markdown("")
+            self.rec_text = gui.add_markdown("")  # the last action's outcome
+            self.rec_state = gui.add_markdown("")  # what the recorder does now
 
     # -- widgets ----------------------------------------------------------------------
 
@@ -484,8 +485,9 @@ class ClientPanel:
                 rec = f"recording `{rs.path}`: {rs.size_bytes / 1e6:.2f} MB, {rs.duration_s:.0f} s"
             else:
                 rec = f"not recording; last file `{rs.last_file}`" if rs.last_file else ""
+            # Its own line: the refresh must not overwrite an action's outcome.
             if rec:
-                self._show(self.rec_text, rec)
+                self._show(self.rec_state, rec)
 
 
 def robot_mode_text(applied: Params | None) -> str:

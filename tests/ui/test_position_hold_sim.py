@@ -40,7 +40,9 @@ def test_switching_to_position_hold_while_armed_and_back(station):
         assert panel.mode_switch.value == MODE_LABELS["paper"]
 
         raw.send_update(switch, MODE_LABELS["position_hold"])
-        wait_for(lambda: panel.control == "position_hold", 10, "position hold chosen")
+        # The expert preview is the last thing the switch updates.
+        wait_for(lambda: "**K_x** = " in panel.k_preview.content, 10, "position hold chosen")
+        assert panel.control == "position_hold"
         assert panel.q_x.handle.visible and panel.k_x.handle.visible
         assert "**K_x** = " in panel.preview.content
         assert mode_of(session.params_state().applied) == "paper"  # nothing sent yet
@@ -76,7 +78,8 @@ def test_switching_to_position_hold_while_armed_and_back(station):
 
         # Back to the paper: every position field goes to 0 on the robot.
         raw.send_update(switch, MODE_LABELS["paper"])
-        wait_for(lambda: panel.control == "paper", 10, "paper chosen")
+        wait_for(lambda: "**K1** = " in panel.k_preview.content, 10, "paper chosen")
+        assert panel.control == "paper"
         assert not panel.q_x.handle.visible
         raw.click(panel.apply._impl.uuid)
         back = wait_for(
