@@ -44,12 +44,24 @@ def mode_from_label(value: object) -> ControlMode:
     raise Refused(msg)
 
 
-def describe(params: Params | None) -> str:
-    """One line for the panel: the mode the robot runs and its gains."""
+def fallback_text(dead_wheels: int) -> str:
+    """The firmware's encoder fallback (EVENT ENCODER_FALLBACK arg: 1 left, 2 right, 3 both)."""
+    wheels = {1: "left encoder", 2: "right encoder"}.get(dead_wheels, "both encoders")
+    return f"encoder fallback: 2-state law ({wheels} dead) until disarmed"
+
+
+def describe(params: Params | None, encoder_fallback: int = 0) -> str:
+    """One line for the panel: the mode the robot runs and its gains.
+
+    ``encoder_fallback``: the dead wheels of an ENCODER_FALLBACK since the last
+    ARM (0: none); the firmware then runs the 2-state law whatever the gains say.
+    """
     if params is None:
         return "unknown (no parameters from the robot yet)"
     mode = mode_of(params)
     gains = f"K_phi = {params.k_phi:.4f}, K_phidot = {params.k_phidot:.4f}"
     if mode == POSITION_HOLD:
         gains = f"K_x = {params.k_x:.4f}, K_xdot = {params.k_xdot:.4f}, " + gains
+        if encoder_fallback:
+            return f"**Paper (2-state), {fallback_text(encoder_fallback)}**; applied: {gains}"
     return f"**{MODE_LABELS[mode]}**: {gains}"

@@ -35,8 +35,8 @@ from groundstation.errors import DesignError
 from groundstation.ui import rules
 from groundstation.ui.control_mode import MODE_LABELS, PAPER, POSITION_HOLD, ControlMode, mode_of
 from groundstation.ui.rules import Refused
-from protocol.messages import CommandAck, ParamAck, Params, Telemetry
-from protocol.spec import PARAM_FIELDS, Command, Mode, ParamStatus
+from protocol.messages import CommandAck, Event, ParamAck, Params, Telemetry
+from protocol.spec import PARAM_FIELDS, Command, EventCode, Mode, ParamStatus
 
 if TYPE_CHECKING:
     from groundstation.session_types import CommandResult, ParamResult
@@ -178,6 +178,7 @@ class Controller:
         self._lock = threading.RLock()
         self._inbox: queue.SimpleQueue[tuple[str, object]] = queue.SimpleQueue()
         self._mode: int | None = None
+        self._encoder_fallback = 0  # dead wheels of an ENCODER_FALLBACK while ARMED
         self._applied: Params | None = None
         self._history: list[Params] = []
         self._pending: _Pending | None = None
@@ -202,6 +203,10 @@ class Controller:
         msg = getattr(received, "message", None)
         if isinstance(msg, Telemetry):
             self._mode = msg.mode  # one attribute store: atomic
+            if msg.mode != Mode.ARMED:  # the firmware's fallback lasts until ARMED is left
+                self._encoder_fallback = 0
+        elif isinstance(msg, Event) and msg.code == EventCode.ENCODER_FALLBACK:
+            self._encoder_fallback = msg.arg or 3
         elif isinstance(msg, ParamAck):
             self._inbox.put(("param_ack", msg))
         elif isinstance(msg, CommandAck):
@@ -340,6 +345,11 @@ class Controller:
     def mode(self) -> int | None:
         """The robot's last reported mode."""
         return self._mode
+
+    @property
+    def encoder_fallback(self) -> int:
+        """Dead wheels (1 left, 2 right, 3 both) in the firmware's 2-state fallback; 0: none."""
+        return self._encoder_fallback
 
     # -- design previews (no side effects) -------------------------------------------
 

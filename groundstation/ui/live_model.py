@@ -27,7 +27,7 @@ import numpy.typing as npt
 from groundstation.link.stats import LinkStats
 from groundstation.listener import SimTruth, StationEvent
 from protocol.messages import CommandAck, Event, Hello, ParamAck, Params, Telemetry
-from protocol.spec import Mode
+from protocol.spec import EventCode, Mode
 
 if TYPE_CHECKING:
     from protocol.codec import Received
@@ -94,6 +94,7 @@ class LiveStatus:
     truth: SimTruth | None
     x_m: float
     x_dot_mps: float
+    encoder_fallback: int  # dead wheels (1 left, 2 right, 3 both) while the 2-state fallback runs
     arm_state: tuple[float, float] | None  # (phi_rad, phi_dot_rad_s) when last armed
     events: tuple[tuple[float, str, str], ...]  # (t_s, level, text), newest last
     robot_events: tuple[Event, ...]
@@ -150,6 +151,7 @@ class LiveModel:
         self._truth_latest: SimTruth | None = None
         self._x_m = 0.0
         self._x_dot_mps = 0.0
+        self._encoder_fallback = 0
         self._arm_state: tuple[float, float] | None = None
         self._events: collections.deque[tuple[float, str, str]] = collections.deque(maxlen=200)
         self._robot_events: collections.deque[Event] = collections.deque(maxlen=50)
@@ -174,6 +176,8 @@ class LiveModel:
                 self._command_ack = msg
             elif isinstance(msg, Event):
                 self._robot_events.append(msg)
+                if msg.code == EventCode.ENCODER_FALLBACK:
+                    self._encoder_fallback = msg.arg or 3
 
     def on_event(self, t_ns: int, event: StationEvent) -> None:
         """Keep the last station events for the log panel."""
@@ -235,6 +239,7 @@ class LiveModel:
                 truth=self._truth_latest,
                 x_m=self._x_m,
                 x_dot_mps=self._x_dot_mps,
+                encoder_fallback=self._encoder_fallback,
                 arm_state=self._arm_state,
                 events=tuple(self._events),
                 robot_events=tuple(self._robot_events),
@@ -275,6 +280,8 @@ class LiveModel:
             x_m = (tm.enc_left + tm.enc_right) * 0.5 / max(cpr, 1) * 2.0 * math.pi * radius_m
             self._x_m = x_m
             prev = self._telemetry
+            if tm.mode != Mode.ARMED:  # the firmware's fallback lasts until ARMED is left
+                self._encoder_fallback = 0
             if tm.mode == Mode.ARMED and (prev is None or prev.mode != Mode.ARMED):
                 # x0 for the optimal cost x0'Px0 shown beside J.
                 self._arm_state = (math.radians(tm.kf_angle_deg), math.radians(tm.gyro_rate_dps))

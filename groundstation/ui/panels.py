@@ -476,7 +476,7 @@ class ClientPanel:
                 f"Q11 = {a.q_phi:g}, Q22 = {a.q_phidot:g}, R = {a.r:g}"
             )
         self._show(self.param_text, text)
-        self._show(self.robot_mode, robot_mode_text(st.applied))
+        self._show(self.robot_mode, robot_mode_text(st.applied, self._c.encoder_fallback))
         self._show(self.kf_text, text if st.outcome != "idle" else "")
         self._show(self.command_text, self._c.command_text)
         if self._recorder is not None:
@@ -490,9 +490,9 @@ class ClientPanel:
                 self._show(self.rec_state, rec)
 
 
-def robot_mode_text(applied: Params | None) -> str:
+def robot_mode_text(applied: Params | None, encoder_fallback: int = 0) -> str:
     """The panel's line of what the robot runs (from the echoed parameters, not the switch)."""
-    return f"Robot runs: {describe(applied)}"
+    return f"Robot runs: {describe(applied, encoder_fallback)}"
 
 
 def finite_or(value: float, default: float) -> float:

@@ -8,7 +8,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from groundstation.ui.control_mode import MODE_LABELS, MODE_SHORT, mode_of
+from groundstation.ui.control_mode import (
+    MODE_LABELS,
+    MODE_SHORT,
+    POSITION_HOLD,
+    fallback_text,
+    mode_of,
+)
 from groundstation.ui.live_model import LiveStatus
 from protocol.spec import Fault, Mode, ParamSource, ResetCause
 
@@ -59,6 +65,8 @@ def control_text(s: LiveStatus) -> str:
     if s.applied is None:
         return "unknown (no parameters echoed yet)"
     mode = mode_of(s.applied)
+    if mode == POSITION_HOLD and s.encoder_fallback:
+        return f"**2-state ({fallback_text(s.encoder_fallback)})**"
     return f"{MODE_SHORT[mode]} ({MODE_LABELS[mode].split(' (')[0].lower()})"
 
 

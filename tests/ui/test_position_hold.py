@@ -251,3 +251,36 @@ def test_the_optimal_cost_beside_j_uses_the_4_state_p_in_position_hold():
         assert got != pytest.approx(paper, rel=1e-3)
     finally:
         server.stop()
+
+
+def test_an_encoder_fallback_shows_the_2_state_law_until_disarmed():
+    from protocol.messages import Event
+    from protocol.spec import EventCode, EventLevel
+
+    robot, c = make()
+    model = LiveModel(capacity=4096)
+    robot.listeners.append(model)
+    c.apply_lqr4(Q_X, Q_XDOT, Q_PHI, Q_PHIDOT, R)
+    c.command(Command.ARM)
+    robot.step(10)
+
+    def shown() -> tuple[str, str]:
+        st = model.status()
+        status = format_status(st, RecordingState(), now_s=model.now_s(), sim=True)
+        return status, robot_mode_text(c.param_state().applied, c.encoder_fallback)
+
+    status, panel = shown()
+    assert "**control:** 4-state (position hold)" in status
+    assert "Position hold (4-state)" in panel
+    # The firmware: the left encoder is dead; it runs the 2-state law, params unchanged.
+    robot._emit(Event(int(EventCode.ENCODER_FALLBACK), int(EventLevel.WARNING), 1, -6.5, "enc"))
+    robot.step(10)
+    status, panel = shown()
+    assert "2-state (encoder fallback: 2-state law (left encoder dead)" in status
+    assert "Paper (2-state), encoder fallback" in panel and "K_x = " in panel
+    assert mode_of(c.param_state().applied) == "position_hold"  # the gains did not change
+    c.command(Command.DISARM)
+    robot.step(1)
+    status, panel = shown()
+    assert "**control:** 4-state (position hold)" in status
+    assert c.encoder_fallback == 0 and "fallback" not in panel
