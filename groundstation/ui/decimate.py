@@ -77,7 +77,7 @@ def minmax_envelope(
             msg = f"every series must have the shape of x {xa.shape}, got {y.shape}"
             raise ValueError(msg)
     if n <= max_points:
-        return Decimated(xa.copy(), tuple(y.copy() for y in ya), 1)
+        return Decimated(xa.copy(), tuple([y.copy() for y in ya]), 1)
 
     # Buckets of b samples, aligned to absolute index multiples of b. The partial
     # buckets at both ends make the count up to ceil(n/b) + 1; pick b so that
@@ -93,7 +93,9 @@ def minmax_envelope(
     x_out = np.empty(2 * starts.size)
     x_out[0::2] = xa[starts]
     x_out[1::2] = xa[ends - 1]
-    out = tuple(_envelope(y, starts, ends, b) for y in ya)
+    # A list first: CPython 3.11's tuple(generator) resizes a tuple that gc.get_objects()
+    # in another thread can see, and then raises SystemError (seen in the 30-min soak).
+    out = tuple([_envelope(y, starts, ends, b) for y in ya])
     return Decimated(x_out, out, b)
 
 
