@@ -85,7 +85,10 @@ def test_truth_is_simtruth_in_degrees(probe_elf: Path) -> None:
         robot.on_truth(seen.append, rate_hz=200.0)
         time.sleep(0.3)
         robot.set_tilt(-2.0)
-        later = next(s for s in robot.truth(200.0, timeout_s=5.0) if s.t_sim_s > first.t_sim_s + 1)
+        # Records queued before the tilt changed are still in the stream (a fast run
+        # covers seconds of simulated time in the 0.3 s above): wait past the change.
+        tilted_at_s = robot.status()["t"]
+        later = next(s for s in robot.truth(200.0, timeout_s=5.0) if s.t_sim_s > tilted_at_s)
         robot.reset()
         st = robot.status()
     assert isinstance(first, SimTruth)
