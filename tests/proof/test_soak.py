@@ -1,11 +1,11 @@
 """Soak: the live station (simulated robot, session, recorder, UI) with a browser open and
 random valid gain pushes every few seconds. Zero lost frames, every push acked, memory flat.
 
-``PROOF_SOAK_S`` sets the length (default 100 s in CI; the documented long run is
-1800 s, see README.md). Memory: the station runs in this process, so the number
-of live Python objects (``gc.get_objects``) must not grow over the second half
-of the run (tracemalloc would be exact but slows the station 2-3x, which a
-loaded CI host cannot afford). RSS is sampled too; its slope is asserted on
+``PROOF_SOAK_S`` sets the length (default 180 s in CI, the issue's 3-minute version;
+the documented long run is 1800 s, see README.md). Memory: the station runs in this
+process, so the number of live Python objects (``gc.get_objects``) must not grow over
+the second half of the run (tracemalloc would be exact but slows the station 2-3x,
+which a loaded CI host cannot afford). RSS is sampled too; its slope is asserted on
 runs of at least 240 s, measured after 150 s: until then the session's
 65536-frame ring buffer (allocated zeroed, its pages committed as it fills,
 ~131 s at 500 Hz) grows RSS by design.
@@ -32,7 +32,7 @@ from .helpers import read_recording, seq_runs, wait_until
 
 pytestmark = [pytest.mark.slow, pytest.mark.sim, pytest.mark.browser]
 
-SOAK_S = float(os.environ.get("PROOF_SOAK_S", "100"))
+SOAK_S = float(os.environ.get("PROOF_SOAK_S", "180"))
 PUSH_EVERY_S = 3.0
 
 
