@@ -52,18 +52,26 @@ class Run:
         return np.array([s.t_sim_s for s in tr]), np.array([math.degrees(s.phi_rad) for s in tr])
 
 
-def _start(cfg: SimConfig, *, kf_r: float | None = None) -> Run:
+def _start(cfg: SimConfig, *, kf_r: float | None = None, params: msg.Params | None = None) -> Run:
+    """Boot, apply ``params`` (or the defaults with ``kf_r``) if given, ARM, wait for release."""
     robot = SimulatedRobot(ensure_firmware(), config=cfg, fast=True)
     station = Station(robot)
-    station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
-    if kf_r is not None:
-        ack = station.set_params(msgspec.structs.replace(msg.Params.defaults(), kf_r=kf_r))
-        assert ack.status == 0
-        assert ack.params.kf_r == pytest.approx(kf_r)
-    ack = station.command(Command.ARM)
-    assert ack.status == CommandStatus.OK
-    assert ack.mode == Mode.ARMED
-    released = robot.wait_event("released", timeout_s=30)["t"]
+    try:
+        station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
+        if kf_r is not None:
+            params = msgspec.structs.replace(params or msg.Params.defaults(), kf_r=kf_r)
+        if params is not None:
+            ack = station.set_params(params)
+            assert ack.status == 0, ack
+            assert ack.params.kf_r == pytest.approx(params.kf_r)
+        ack = station.command(Command.ARM)
+        assert ack.status == CommandStatus.OK
+        assert ack.mode == Mode.ARMED
+        released = robot.wait_event("released", timeout_s=30)["t"]
+    except BaseException:
+        station.close()
+        robot.close()
+        raise
     return Run(robot, station, released)
 
 

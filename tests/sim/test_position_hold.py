@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 
 from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, design_lqr
-from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
+from groundstation.sim import SimConfig
 from protocol import messages as msg
-from protocol.spec import Command, CommandStatus, Mode
+from protocol.spec import Mode
 
-from .station import Station
+from .test_firmware import _start, _stop
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
@@ -54,32 +54,24 @@ def params_for(weights: tuple[float, ...]) -> msg.Params:
 
 
 def run(params: msg.Params, until_after_push_s: float) -> Trace:
-    robot = SimulatedRobot(ensure_firmware(), config=SimConfig(seed=3, tilt_deg=5.0), fast=True)
-    station = Station(robot)
+    r = _start(SimConfig(seed=3, tilt_deg=5.0), params=params)
     try:
-        station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
-        ack = station.set_params(params)
-        assert ack.status == 0, ack
-        ack_cmd = station.command(Command.ARM)
-        assert ack_cmd.status == CommandStatus.OK
-        released = robot.wait_event("released", timeout_s=30)["t"]
-        station.wait_t(released + PUSH_AFTER_S)
-        push_t = station.truth[-1].t_sim_s
-        robot.push(1.0)
-        station.wait_t(push_t + until_after_push_s, timeout_s=240.0)
-        assert station.telemetry()[-1].mode == Mode.ARMED
-        tr = list(station.truth)
+        r.station.wait_t(r.released_t_s + PUSH_AFTER_S)
+        push_t = r.station.truth[-1].t_sim_s
+        r.robot.push(1.0)
+        r.station.wait_t(push_t + until_after_push_s, timeout_s=240.0)
+        assert r.station.telemetry()[-1].mode == Mode.ARMED
+        tr = list(r.station.truth)
         return Trace(
             np.array([s.t_sim_s for s in tr]),
             np.array([math.degrees(s.phi_rad) for s in tr]),
             np.array([s.x_m for s in tr]),
-            released,
+            r.released_t_s,
             push_t,
-            ack.params,
+            r.station.messages(msg.ParamAck)[-1].params,
         )
     finally:
-        station.close()
-        robot.close()
+        _stop(r)
 
 
 def recovered_after_s(trace: Trace, tol_deg: float = 1.0) -> float:
