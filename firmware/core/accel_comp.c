@@ -18,7 +18,7 @@ void accomp_set_scale(accomp_t *c, float m_per_count, float inv_dt)
         (int32_t)(m_per_count * inv_dt * inv_dt * (ACCOMP_LSB_PER_G / ACCOMP_G_MPS2) + 0.5f);
 }
 
-int16_t accomp_step(accomp_t *c, int32_t enc_sum, int16_t ax)
+int16_t accomp_step(accomp_t *c, int32_t enc_sum)
 {
     const int32_t dsum = enc_sum - c->sum_prev;
     c->sum_prev = enc_sum;
@@ -26,7 +26,7 @@ int16_t accomp_step(accomp_t *c, int32_t enc_sum, int16_t ax)
         /* No velocity yet (first step) or no acceleration yet (second). */
         c->dsum_prev = dsum;
         c->primed++;
-        return ax;
+        return 0;
     }
     int32_t d2 = dsum - c->dsum_prev;
     c->dsum_prev = dsum;
@@ -37,7 +37,7 @@ int16_t accomp_step(accomp_t *c, int32_t enc_sum, int16_t ax)
     }
     /* y += alpha (s d2 - y) with Y = y / alpha: Y += s d2 - Y alpha (arithmetic shifts). */
     c->acc16 += c->lsb_per_d2 * d2 - (c->acc16 >> ACCOMP_SHIFT);
-    const int32_t out = (int32_t)ax - (c->acc16 >> ACCOMP_SHIFT);
+    const int32_t out = c->acc16 >> ACCOMP_SHIFT;
     if (out > 32767) {
         return 32767;
     }

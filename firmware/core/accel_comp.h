@@ -12,8 +12,17 @@
  * x'' + r phi'' (the count follows the wheel angle relative to the body).
  * Subtracting it, low-passed (a first-order filter with alpha = 1/16 per
  * step: a 31 ms time constant at 500 Hz, which also smooths the count
- * quantisation), from ax leaves g sin(phi) - (l_imu + r) phi'', whose slow
- * part is the tilt. Assumes rolling without slip.
+ * quantisation), leaves g sin(phi) - (l_imu + r) phi'', whose slow part is
+ * the tilt. Assumes rolling without slip.
+ *
+ * The subtraction is linear, from the angle (phi_acc = atan2(ax, az) - rim /
+ * 16384 rad), not inside the atan2: at 1496 cpr and 500 Hz one count of the
+ * second difference is 1,782 counts of ax (6 deg) through the filter, and a
+ * robot rolling at v meets a train of such spikes whose shape depends on v.
+ * Through the atan2's curvature they left a tilt bias of +1.5 deg per m/s
+ * (measured on the real ELF in the simulator), which cancelled most of the
+ * position loop's speed feedback: a +-5 cm, 24 s limit cycle in position
+ * hold and twice the model's braking lean after a push.
  *
  * Units: ax in raw counts at +-2 g (16384 LSB per g), encoder counts as the
  * sum left + right (x = sum / 2 / cpr * 2 pi r). Integer arithmetic per
@@ -28,6 +37,7 @@
 #define ACCOMP_D2_MAX 64           /* |second difference| clamp, counts/step^2 (far beyond physics) */
 #define ACCOMP_LSB_PER_G 16384.0f  /* ACCEL_CONFIG AFS_SEL = 0 */
 #define ACCOMP_G_MPS2 9.80665f
+#define ACCOMP_DEG_PER_LSB (57.2957795f / ACCOMP_LSB_PER_G) /* small-angle: 1 count of ax */
 
 typedef struct {
     int32_t sum_prev;  /* encoder sum at the previous step */
@@ -47,9 +57,10 @@ void accomp_reset(accomp_t *c);
 void accomp_set_scale(accomp_t *c, float m_per_count, float inv_dt);
 
 /*
- * One step: the encoder sum now, the raw ax; returns ax less the low-passed
- * rim acceleration, saturated to int16. Call once per control period.
+ * One step: the encoder sum now; returns the low-passed rim acceleration in
+ * accelerometer counts (16384 per g), saturated to int16; 0 while priming.
+ * Call once per control period.
  */
-int16_t accomp_step(accomp_t *c, int32_t enc_sum, int16_t ax);
+int16_t accomp_step(accomp_t *c, int32_t enc_sum);
 
 #endif

@@ -47,16 +47,25 @@ float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8
     return c;
 }
 
-uint8_t lqr_duty(float u_sat, float duty_per_n, uint8_t *forward)
+uint8_t lqr_duty(float u_sat, float duty_per_n, float *residual, uint8_t *forward)
 {
-    const uint32_t b = fm_bits(u_sat);
-    *forward = !(b & 0x80000000UL) && b != 0u; /* u > 0 (u_sat is never NaN) */
+    /* Error feedback: what the last rounding left out joins this duty, so the duty's mean is
+     * the exact u. Without it |u| below half a step (0.02 N at u_max 10 N) drives nothing: a
+     * dead band that the balance loop rides as a +-0.04 deg limit cycle and that swallows a
+     * gentle position loop's force entirely (k_x 0.18 N/m x 10 cm). */
+    const float want = u_sat * duty_per_n + *residual;
+    const uint32_t b = fm_bits(want);
+    *forward = !(b & 0x80000000UL) && b != 0u; /* want > 0 (never NaN) */
     float mag;
     const uint32_t mag_bits = b & 0x7FFFFFFFUL;
     memcpy(&mag, &mag_bits, sizeof mag);
-    const float d = mag * duty_per_n + 0.5f; /* round half up; >= 0.5 */
-    if (fm_bits(d) >= 0x437F0000UL) {        /* d >= 255.0f */
-        return 255u;
+    const float d = mag + 0.5f; /* round half up; >= 0.5 */
+    uint8_t duty = 255u;
+    if (fm_bits(d) < 0x437F0000UL) { /* d < 255.0f */
+        duty = (uint8_t)d;
     }
-    return (uint8_t)d;
+    /* |want| <= 255 + 1/2 (|u_sat| <= u_max), so the residual stays within +-1/2: no windup. */
+    const float sent = (float)duty;
+    *residual = *forward ? want - sent : want + sent;
+    return duty;
 }

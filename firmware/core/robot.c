@@ -48,6 +48,7 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
     robot_t *r = (robot_t *)ctx;
     r->enc_fallback = 0; /* an encoder fallback lasts until the robot leaves ARMED */
     r->lost_n = 0;
+    r->duty_residual = 0.0f;
     event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f);
     if (mode == PROTO_MODE_FAULT) {
         event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f);
@@ -151,6 +152,7 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->x_held = 0;
     r->enc_fallback = 0;
     r->lost_n = 0;
+    r->duty_residual = 0.0f;
     accomp_reset(&r->accomp);
     r->overruns = 0;
     r->tx_dropped_reported = 0;
@@ -402,11 +404,12 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     /* 2. the sample: tilt from gravity, rate from the gyro, fused by the Kalman filter */
     float acc_angle_deg = 0.0f;
     float gyro_rate_dps = 0.0f;
-    /* ax less the wheels' acceleration, which the chip also senses (see accel_comp.h) */
-    const int16_t ax = accomp_step(&r->accomp, in->enc_left + in->enc_right, in->ax);
+    /* the wheels' acceleration, which the chip also senses (see accel_comp.h) */
+    const int16_t rim = accomp_step(&r->accomp, in->enc_left + in->enc_right);
     if (in->imu_status == ROBOT_IMU_OK) {
-        /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract). */
-        acc_angle_deg = fm_atan2_deg(ax, in->az);
+        /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract);
+         * the rim's acceleration comes off the angle, linearly (accel_comp.h says why). */
+        acc_angle_deg = fm_atan2_deg(in->ax, in->az) - (float)rim * ACCOMP_DEG_PER_LSB;
         /* phi positive backward is a negative rotation about the chip's +Y axis. */
         gyro_rate_dps = (float)in->gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
         kf_step(&r->kf, acc_angle_deg, gyro_rate_dps, r->dt_s);
@@ -478,7 +481,7 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
         }
         if (ctrl_motors_on(&r->ctrl)) {
             r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, with_x); /* weights carry dt */
-            out->duty = lqr_duty(u_sat, r->duty_per_n, &out->forward);
+            out->duty = lqr_duty(u_sat, r->duty_per_n, &r->duty_residual, &out->forward);
             out->motors_on = 1;
             if (with_x) {
                 r->x_held = 1;

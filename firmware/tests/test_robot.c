@@ -1168,7 +1168,7 @@ static void test_position_hold_switch_while_armed_is_bumpless(void)
     t = telemetry(&h);
     /* x is 0 where the robot stands now: only the phi/phidot gains' change shows. */
     const double du_gains = u_two_state(&p4, &t) - u_two_state(&p2, &t);
-    CHECK_NEAR(t.u - u_before, du_gains, 2e-4);
+    CHECK_NEAR(t.u - u_before, du_gains, 5e-4); /* the Kalman angle still settles ~1e-3 deg a step */
     CHECK(fabs(t.u - u_before) < 0.05);
     /* Measured from boot, x would have jumped u by |k_x| * 4.1 m = 0.73 N. */
     const double m = 3.14159265358979 * p4.wheel_radius_m / p4.enc_cpr;

@@ -3,7 +3,8 @@
  *
  * usage: lqr_cli K_X K_XDOT K_PHI K_PHIDOT Q_X Q_XDOT Q_PHI Q_PHIDOT R U_MAX < in.csv
  * in:  lines "x_m,xdot_mps,phi_rad,phidot_radps,dt_s"
- * out: lines "u_raw,u_sat,duty,forward,J" (J accumulated from 0 with the saturated u)
+ * out: lines "u_raw,u_sat,duty,forward,J" (J accumulated from 0 with the saturated u; the duty
+ *      carries its rounding from line to line, as the firmware does from iteration to iteration)
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,6 +26,7 @@ int main(int argc, char **argv)
     const float u_max = v[9];
     const float duty_per_n = 255.0f / u_max;
     float j = 0.0f;
+    float residual = 0.0f;
     char line[256];
     while (fgets(line, sizeof line, stdin)) {
         lqr_state_t s;
@@ -37,7 +39,7 @@ int main(int argc, char **argv)
         const float u = lqr_u(&k, &s, with_x);
         const float u_sat = lqr_saturate(u, u_max);
         uint8_t fwd;
-        const uint8_t duty = lqr_duty(u_sat, duty_per_n, &fwd);
+        const uint8_t duty = lqr_duty(u_sat, duty_per_n, &residual, &fwd);
         j += lqr_cost_rate(&w, &s, u_sat, with_x) * dt;
         printf("%.9g,%.9g,%u,%u,%.9g\n", u, u_sat, (unsigned)duty, (unsigned)fwd, j);
     }

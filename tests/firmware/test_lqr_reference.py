@@ -9,6 +9,19 @@ import numpy as np
 import pytest
 
 
+def _error_feedback_duty(u_sat: np.ndarray, u_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """The firmware's duty: round |u| / u_max * 255 plus the residual the last rounding left."""
+    duty = np.empty_like(u_sat)
+    forward = np.empty_like(u_sat)
+    residual = 0.0
+    for i, u in enumerate(u_sat):
+        want = u / u_max * 255.0 + residual
+        duty[i] = min(255.0, np.floor(abs(want) + 0.5))
+        forward[i] = float(want > 0)
+        residual = want - duty[i] if want > 0 else want + duty[i]
+    return duty, forward
+
+
 def _run_c(tools: Path, gains: list[float], weights: list[float], u_max: float, rows: np.ndarray):
     args = [f"{v:.9g}" for v in [*gains, *weights, u_max]]
     text = "\n".join(",".join(f"{v:.9g}" for v in row) for row in rows.tolist())
@@ -49,8 +62,7 @@ def test_c_lqr_matches_numpy(
     q = np.diag(weights[:4])
     u = -(x @ k)
     u_sat = np.clip(u, -u_max, u_max)
-    duty = np.floor(np.abs(u_sat) / u_max * 255.0 + 0.5)
-    forward = (u_sat > 0).astype(float)
+    duty, forward = _error_feedback_duty(u_sat, u_max)
     j = np.cumsum((np.einsum("ij,jk,ik->i", x, q, x) + weights[4] * u_sat**2) * dt_s)
 
     np.testing.assert_allclose(c[:, 0], u, rtol=1e-5, atol=1e-5)
@@ -60,5 +72,8 @@ def test_c_lqr_matches_numpy(
     assert np.max(np.abs(c[:, 2] - duty)) <= 1
     assert np.mean(c[:, 2] == duty) > 0.99
     np.testing.assert_array_equal(c[:, 3], forward)
+    # The mean duty is the mean u (error feedback), where plain rounding would lose < 1/2 step.
+    signed = np.where(c[:, 3] == 1, c[:, 2], -c[:, 2])
+    assert abs(signed.sum() - (u_sat / u_max * 255.0).sum()) <= 0.5 + n * 1e-4
     # J is a float32 running sum of n terms: relative error grows like n * eps.
     np.testing.assert_allclose(c[:, 4], j, rtol=n * 6e-8)

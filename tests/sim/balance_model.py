@@ -206,9 +206,9 @@ def simulate(  # noqa: PLR0912
                 d2 = max(-64, min(64, dsum - dsum_prev))
                 dsum_prev = dsum
                 acc16 += lsb_per_d2 * d2 - (acc16 >> 4)
-                if compensate:
-                    ax = max(-32768, min(32767, ax - (acc16 >> 4)))
-            acc = math.degrees(math.atan2(ax, az))
+            rim = max(-32768, min(32767, acc16 >> 4)) if compensate and primed >= 2 else 0
+            # taken off the angle, linearly, as robot.c does (accel_comp.h says why)
+            acc = math.degrees(math.atan2(ax, az)) - rim * (DEG / 16384.0)
             if not armed:
                 calib.append((acc, gyro))
                 if len(calib) == 500:
