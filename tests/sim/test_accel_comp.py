@@ -111,9 +111,9 @@ def test_a_steady_acceleration_is_removed(lib: ctypes.CDLL) -> None:
 def test_rolling_at_any_speed_leaves_no_tilt_bias(lib: ctypes.CDLL) -> None:
     # Rolling steadily with a 0.5 deg lean on two equal wheels: the sum advances 0, 2 or 4
     # per step, so the second difference is a train of +-2 count spikes (+-12 deg of ax
-    # through the filter) whose pattern depends on the speed. Taken off inside the atan2 (as the firmware did
-    # before), the curvature turns them into a tilt bias that grows with speed and
-    # cancelled the position loop's speed feedback; taken off the angle, it is gone.
+    # through the filter) whose pattern depends on the speed. Taken off inside the atan2
+    # (as the firmware did before), the curvature turns them into a tilt bias that depends
+    # on speed and cancelled the position loop's speed feedback; off the angle it is gone.
     phi = math.radians(0.5)
     ax_raw, az_raw = round(LSB_PER_G * math.sin(phi)), round(LSB_PER_G * math.cos(phi))
     true_deg = math.degrees(math.atan2(ax_raw, az_raw))
