@@ -103,7 +103,11 @@ def _header() -> str:
     out.append(f"#define PROTO_BODY_MAX {spec.BODY_MAX}u  /* header + payload */")
     out.append(f"#define PROTO_ENCODED_MAX {spec.ENCODED_MAX}u  /* COBS(body) + crc3 */")
     out.append(f"#define PROTO_TEXT_SIZE {spec.TEXT_SIZE}u")
-    out.append("#define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */\n")
+    out.append("#define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */")
+    out.append(
+        f"#define PROTO_NUDGE_MAX_M {_c_float(spec.NUDGE_MAX_M)}"
+        "  /* m: largest |COMMAND.arg| of NUDGE */\n"
+    )
 
     for enum, tag, prefix in _ENUM_PREFIXES:
         out.append(f"/* {(enum.__doc__ or '').strip()} */")

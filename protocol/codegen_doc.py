@@ -34,6 +34,11 @@ _ENUM_NOTES: dict[str, str] = {
     "REFUSED_MODE": "not allowed in the current mode",
     "REFUSED_TILT": "|phi| outside the arm window",
     "REFUSED_FAULT": "in FAULT only DISARM is accepted",
+    "INVALID_ARG": f"arg not finite or out of range (NUDGE: beyond +-{spec.NUDGE_MAX_M} m)",
+    "NUDGE": (
+        f"arg = setpoint shift in m (+ forward, toward +x), within +-{spec.NUDGE_MAX_M}; "
+        "only while ARMED with position hold running (else REFUSED_MODE); adds up"
+    ),
     "PENDING": "station-side only",
     "UNSTABLE": "station-side only (design rejected)",
     "EEPROM_CORRUPT_DEFAULTS": "bad EEPROM CRC/version: defaults used",
@@ -147,8 +152,9 @@ _PROSE_HASHES = f"""\
 
 - `SPEC_HASH` = 0x{spec.SPEC_HASH:08X}: the first 4 bytes (as a little-endian u32) of the
   SHA-256 of `protocol.spec.canonical_json()`: compact JSON with sorted keys holding the
-  protocol version, framing sizes, every enum, every message's id, name, field names and
-  wire types, and the PARAMS names, types and bounds (docs, units and defaults are left out,
+  protocol version, framing sizes, every enum, the command bounds (`NUDGE_MAX_M` =
+  {spec.NUDGE_MAX_M} m), every message's id, name, field names and wire types, and the
+  PARAMS names, types and bounds (docs, units and defaults are left out,
   so editing them keeps the hash). The firmware sends the value it was built with in
   HELLO (`PROTO_SPEC_HASH` in the generated header); the station compares.
 - Parameter hash: 32-bit FNV-1a (offset basis 2166136261, prime 16777619) over the packed

@@ -29,6 +29,7 @@ __all__ = [
     "MESSAGES",
     "MESSAGES_BY_ID",
     "MODE_NAMES",
+    "NUDGE_MAX_M",
     "PARAMS_SIZE",
     "PARAM_FIELDS",
     "PROTOCOL_VERSION",
@@ -120,6 +121,7 @@ class Command(IntEnum):
     SAVE_PARAMS = 5
     REBOOT = 6
     PING = 7
+    NUDGE = 8
 
 
 class CommandStatus(IntEnum):
@@ -131,6 +133,16 @@ class CommandStatus(IntEnum):
     REFUSED_FAULT = 3
     UNKNOWN_COMMAND = 4
     EEPROM_ERROR = 5
+    INVALID_ARG = 6
+
+
+NUDGE_MAX_M: Final = 0.10
+"""Largest ``|arg|`` (m) of one NUDGE; beyond it, or not finite, the robot answers INVALID_ARG.
+
+A nudge is a step of the position setpoint, which the position-hold law answers
+at once with ``k_x * arg`` of force: the bound keeps one step small. Farther moves
+are several nudges (each adds to the setpoint).
+"""
 
 
 class ParamStatus(IntEnum):
@@ -460,7 +472,7 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
         (
             Field("request_id", "u16", "-", "echoed in COMMAND_ACK"),
             Field("command", "u8", "Command", "what to do"),
-            Field("arg", "f32", "-", "argument (unused by current commands: 0)"),
+            Field("arg", "f32", "-", "argument: NUDGE's setpoint shift in m, else unused (0)"),
         ),
         "A command; answered by COMMAND_ACK.",
     ),
@@ -508,9 +520,9 @@ def canonical_json() -> str:
     """The canonical JSON text that ``SPEC_HASH`` hashes.
 
     It holds what decides compatibility on the wire: version, framing sizes,
-    enum values, message ids, names, field names and types, parameter names,
-    types and bounds. Docs, units and defaults are left out, so editing them
-    does not change the hash.
+    enum values, command bounds (``NUDGE_MAX_M``), message ids, names, field
+    names and types, parameter names, types and bounds. Docs, units and
+    defaults are left out, so editing them does not change the hash.
 
     Returns
     -------
@@ -521,6 +533,7 @@ def canonical_json() -> str:
     spec = {
         "version": PROTOCOL_VERSION,
         "framing": {"header": HEADER_SIZE, "crc": CRC_SIZE, "body_max": BODY_MAX},
+        "commands": {"nudge_max_m": NUDGE_MAX_M},
         "enums": {e.__name__: {m.name: int(m.value) for m in e} for e in _ENUMS},
         "params": [[p.name, p.wire_type, p.min, p.max] for p in PARAM_FIELDS],
         "messages": [

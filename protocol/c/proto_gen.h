@@ -12,13 +12,14 @@ extern "C" {
 #endif
 
 #define PROTO_VERSION 2u
-#define PROTO_SPEC_HASH 0xA6BCD545UL
+#define PROTO_SPEC_HASH 0x73B79B7BUL
 #define PROTO_HEADER_SIZE 4u
 #define PROTO_CRC_SIZE 3u
 #define PROTO_BODY_MAX 94u  /* header + payload */
 #define PROTO_ENCODED_MAX 98u  /* COBS(body) + crc3 */
 #define PROTO_TEXT_SIZE 24u
 #define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */
+#define PROTO_NUDGE_MAX_M 0.1f  /* m: largest |COMMAND.arg| of NUDGE */
 
 /* Message ids (header byte 1). 0x0X: robot -> station, 0x1X: station -> robot. */
 enum proto_msg_id {
@@ -61,6 +62,7 @@ enum proto_command {
     PROTO_CMD_SAVE_PARAMS = 5,
     PROTO_CMD_REBOOT = 6,
     PROTO_CMD_PING = 7,
+    PROTO_CMD_NUDGE = 8,
 };
 
 /* Result of a COMMAND, in COMMAND_ACK. */
@@ -71,6 +73,7 @@ enum proto_command_status {
     PROTO_CMD_STATUS_REFUSED_FAULT = 3,
     PROTO_CMD_STATUS_UNKNOWN_COMMAND = 4,
     PROTO_CMD_STATUS_EEPROM_ERROR = 5,
+    PROTO_CMD_STATUS_INVALID_ARG = 6,
 };
 
 /* Result of a PARAM_SET, in PARAM_ACK (PENDING and UNSTABLE are station-side only). */
@@ -350,7 +353,7 @@ typedef struct {
 typedef struct {
     uint16_t request_id;                /* -: echoed in COMMAND_ACK */
     uint8_t command;                    /* Command: what to do */
-    float arg;                          /* -: argument (unused by current commands: 0) */
+    float arg;                          /* -: argument: NUDGE's setpoint shift in m, else unused (0) */
 } proto_command_t;
 
 /* Payload length of a message id, or -1 when the id is unknown. */

@@ -164,6 +164,11 @@ def cases() -> dict[str, list[tuple[str, int, Message]]]:
                 101,
                 CommandAck(65535, Command.ARM, CommandStatus.REFUSED_TILT, Mode.READY),
             ),
+            (
+                "command_ack_nudge_invalid_arg",
+                102,
+                CommandAck(7, Command.NUDGE, CommandStatus.INVALID_ARG, Mode.ARMED),
+            ),
         ],
         "event": [
             (
@@ -190,6 +195,7 @@ def cases() -> dict[str, list[tuple[str, int, Message]]]:
         "command": [
             ("command_arm", 3, CommandMsg(4, Command.ARM, 0.0)),
             ("command_ping_arg", 0, CommandMsg(65535, Command.PING, -1.5)),
+            ("command_nudge_back", 4, CommandMsg(5, Command.NUDGE, -0.0625)),  # f32-exact
         ],
     }
 

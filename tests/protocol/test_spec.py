@@ -65,6 +65,7 @@ def test_enums_follow_the_contract() -> None:
     assert spec.Fault.WATCHDOG == 6 and spec.Fault.ENCODER == 5
     assert spec.Command.PING == 7 and spec.Command.ARM == 1
     assert spec.CommandStatus.EEPROM_ERROR == 5
+    assert spec.Command.NUDGE == 8 and spec.CommandStatus.INVALID_ARG == 6
     assert spec.ParamStatus.UNSTABLE == 6 and spec.ParamStatus.REFUSED_MODE == 4
     assert spec.ParamSource.EEPROM_CORRUPT_DEFAULTS == 2
     assert spec.ResetCause.UNKNOWN == 5 and spec.ResetCause.SOFTWARE == 4
@@ -109,6 +110,18 @@ def test_spec_hash_is_sha256_of_the_canonical_json() -> None:
     digest = hashlib.sha256(text.encode()).digest()
     assert struct.unpack("<I", digest[:4])[0] == spec.SPEC_HASH
     assert f"0x{spec.SPEC_HASH:08X}UL" in (codegen.C_DIR / "proto_gen.h").read_text()
+
+
+def test_nudge_bound_is_in_the_hash_the_header_and_the_doc() -> None:
+    # A robot built with another bound refuses other nudges: the handshake must tell.
+    assert spec.NUDGE_MAX_M == 0.10
+    assert json.loads(spec.canonical_json())["commands"] == {"nudge_max_m": 0.10}
+    header = (codegen.C_DIR / "proto_gen.h").read_text()
+    assert "#define PROTO_NUDGE_MAX_M 0.1f" in header
+    assert "PROTO_CMD_NUDGE = 8," in header and "PROTO_CMD_STATUS_INVALID_ARG = 6," in header
+    doc = (codegen.PROTOCOL_DIR / "SPEC.md").read_text()
+    assert "| 8 | NUDGE | arg = setpoint shift in m" in doc
+    assert "| 6 | INVALID_ARG | arg not finite or out of range" in doc
 
 
 def test_params_hash_is_fnv1a_of_the_packed_block() -> None:

@@ -28,12 +28,14 @@ typedef struct {
 static const proto_vector_t proto_vectors[] = {
     {"command_arm", 0x12u, 3u, "\x04\x00\x01\x00\x00\x00\x00", 7u, "\x04\x02\x12\x03\x02\x04\x02\x01\x01\x01\x01\x01\xa3\x86\x81\x00", 16u},
     {"command_ping_arg", 0x12u, 0u, "\xff\xff\x07\x00\x00\xc0\xbf", 7u, "\x03\x02\x12\x01\x04\xff\xff\x07\x01\x03\xc0\xbf\x99\xec\x81\x00", 16u},
+    {"command_nudge_back", 0x12u, 4u, "\x05\x00\x08\x00\x00\x80\xbd", 7u, "\x04\x02\x12\x04\x02\x05\x02\x08\x01\x03\x80\xbd\x8b\x84\x83\x00", 16u},
     {"command_ack_arm_ok", 0x04u, 100u, "\x2a\x00\x01\x00\x03", 5u, "\x04\x02\x04\x64\x02\x2a\x02\x01\x02\x03\xd9\xfd\x82\x00", 14u},
     {"command_ack_refused_tilt", 0x04u, 101u, "\xff\xff\x01\x02\x02", 5u, "\x04\x02\x04\x65\x06\xff\xff\x01\x02\x02\xc6\xc4\x82\x00", 14u},
+    {"command_ack_nudge_invalid_arg", 0x04u, 102u, "\x07\x00\x08\x06\x03", 5u, "\x04\x02\x04\x66\x02\x07\x04\x08\x06\x03\xb8\x84\x82\x00", 14u},
     {"event_fault_tilt", 0x05u, 5u, "\x03\x04\x01\x00\x00\x00\x00\x00\x3a\x42\x74\x69\x6c\x74\x20\x34\x36\x2e\x35\x20\x64\x65\x67\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 34u, "\x04\x02\x05\x05\x04\x03\x04\x01\x01\x01\x01\x01\x10\x3a\x42\x74\x69\x6c\x74\x20\x34\x36\x2e\x35\x20\x64\x65\x67\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x90\xf0\x80\x00", 43u},
     {"event_full_text", 0x05u, 6u, "\x08\x03\x00\x00\x00\x80\xff\xff\x7f\xff\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58", 34u, "\x04\x02\x05\x06\x03\x08\x03\x01\x01\x1e\x80\xff\xff\x7f\xff\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\xbf\xfd\x81\x00", 43u},
     {"event_empty_text", 0x05u, 7u, "\x01\x02\xff\xff\xff\x7f\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 34u, "\x04\x02\x05\x07\x07\x01\x02\xff\xff\xff\x7f\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\xdf\xef\x82\x00", 43u},
-    {"hello_boot", 0x01u, 0u, "\x01\x00\x01\x00\x45\xd5\xbc\xa6\x38\xd6\xc3\xb8\xf4\x01\x0c\x00\x00\x00\x01\x00\x00\x00", 22u, "\x03\x02\x01\x01\x02\x01\x02\x01\x0c\x45\xd5\xbc\xa6\x38\xd6\xc3\xb8\xf4\x01\x0c\x01\x01\x02\x01\x01\x01\x01\xa4\x8c\x82\x00", 31u},
+    {"hello_boot", 0x01u, 0u, "\x01\x00\x01\x00\x7b\x9b\xb7\x73\x38\xd6\xc3\xb8\xf4\x01\x0c\x00\x00\x00\x01\x00\x00\x00", 22u, "\x03\x02\x01\x01\x02\x01\x02\x01\x0c\x7b\x9b\xb7\x73\x38\xd6\xc3\xb8\xf4\x01\x0c\x01\x01\x02\x01\x01\x01\x01\xc0\xa3\x80\x00", 31u},
     {"hello_max", 0x01u, 65535u, "\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x02\x05\x04\x06", 22u, "\x1b\x02\x01\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x02\x05\x04\x06\xe6\xaf\x81\x00", 31u},
     {"param_ack_ok_defaults", 0x03u, 7u, "\x01\x00\x00\xff\x00\x00\x00\x00\x00\x00\x00\x00\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x40\xce\x44\x00\x00\xc8\x41\x00\x00\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x00\x00\x80\x3f\x00\x00\x20\x41\x00\x00\x20\x41\x00\x00\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x38\xd6\xc3\xb8", 76u, "\x04\x02\x03\x07\x02\x01\x01\x02\xff\x01\x01\x01\x01\x01\x01\x01\x09\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x01\x01\x01\x01\x01\x01\x01\x01\x04\x40\xce\x44\x01\x03\xc8\x41\x01\x0b\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x01\x03\x80\x3f\x01\x03\x20\x41\x01\x03\x20\x41\x01\x0f\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x38\xd6\xc3\xb8\xac\x81\x81\x00", 85u},
     {"param_ack_rejected_min", 0x03u, 8u, "\xff\xff\x02\x11\x00\x00\xfa\xc3\x00\x00\xfa\xc3\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x00\x00\x80\x3f\x00\x00\x20\x41\x0a\xd7\xa3\x3b\x64\x00\x01\x00\xa1\xae\x03\x59", 76u, "\x04\x02\x03\x08\x05\xff\xff\x02\x11\x01\x03\xfa\xc3\x01\x03\xfa\xc3\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x15\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x01\x03\x80\x3f\x01\x08\x20\x41\x0a\xd7\xa3\x3b\x64\x02\x01\x05\xa1\xae\x03\x59\xac\xdc\x80\x00", 85u},
@@ -48,7 +50,7 @@ static const proto_vector_t proto_vectors[] = {
     {"telemetry_max", 0x02u, 0u, "\xff\xff\xff\xff\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x00\x00\x80\x00\x00\x00\x80\x3f\xff\xff\xff\x7f\xff\xff\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x04\x06\xff\xff\xff\xff\xff\xff", 56u, "\x03\x02\x02\x01\x19\xff\xff\xff\xff\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x01\x02\x80\x01\x01\x1b\x80\x3f\xff\xff\xff\x7f\xff\xff\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x04\x06\xff\xff\xff\xff\xff\xff\xe4\xaa\x81\x00", 65u},
     {"telemetry_zero", 0x02u, 1u, "\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 56u, "\x04\x02\x02\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\xb6\xb0\x82\x00", 65u},
 };
-#define PROTO_VECTOR_COUNT 21u
+#define PROTO_VECTOR_COUNT 23u
 
 static const proto_invalid_vector_t proto_invalid_vectors[] = {
     {"crc_bit_flip", "\x04\x02\x11\x12\x02\x03\x01\xb9\xa6\x83\x00", 11u, PROTO_FEED_ERR_CRC},
@@ -177,44 +179,48 @@ static int proto_vector_equal_command(const proto_command_t *a, const proto_comm
 static const proto_command_t proto_vector_0_msg = {4UL, 1UL, 0x0.0p+0f};
 /* command_ping_arg */
 static const proto_command_t proto_vector_1_msg = {65535UL, 7UL, -0x1.8000000000000p+0f};
+/* command_nudge_back */
+static const proto_command_t proto_vector_2_msg = {5UL, 8UL, -0x1.0000000000000p-4f};
 /* command_ack_arm_ok */
-static const proto_command_ack_t proto_vector_2_msg = {42UL, 1UL, 0UL, 3UL};
+static const proto_command_ack_t proto_vector_3_msg = {42UL, 1UL, 0UL, 3UL};
 /* command_ack_refused_tilt */
-static const proto_command_ack_t proto_vector_3_msg = {65535UL, 1UL, 2UL, 2UL};
+static const proto_command_ack_t proto_vector_4_msg = {65535UL, 1UL, 2UL, 2UL};
+/* command_ack_nudge_invalid_arg */
+static const proto_command_ack_t proto_vector_5_msg = {7UL, 8UL, 6UL, 3UL};
 /* event_fault_tilt */
-static const proto_event_t proto_vector_4_msg = {3UL, 4UL, 1UL, 0x1.7400000000000p+5f, {0x74, 0x69, 0x6c, 0x74, 0x20, 0x34, 0x36, 0x2e, 0x35, 0x20, 0x64, 0x65, 0x67, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
+static const proto_event_t proto_vector_6_msg = {3UL, 4UL, 1UL, 0x1.7400000000000p+5f, {0x74, 0x69, 0x6c, 0x74, 0x20, 0x34, 0x36, 0x2e, 0x35, 0x20, 0x64, 0x65, 0x67, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
 /* event_full_text */
-static const proto_event_t proto_vector_5_msg = {8UL, 3UL, (-2147483647L - 1), -0x1.fffffe0000000p+127f, {0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58}};
+static const proto_event_t proto_vector_7_msg = {8UL, 3UL, (-2147483647L - 1), -0x1.fffffe0000000p+127f, {0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58}};
 /* event_empty_text */
-static const proto_event_t proto_vector_6_msg = {1UL, 2UL, 2147483647UL, 0x0.0p+0f, {0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
+static const proto_event_t proto_vector_8_msg = {1UL, 2UL, 2147483647UL, 0x0.0p+0f, {0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
 /* hello_boot */
-static const proto_hello_t proto_vector_7_msg = {1UL, 0UL, 1UL, 0UL, 2797393221UL, 3099842104UL, 500UL, 12UL, 1UL, 0UL, 0UL, 0UL};
+static const proto_hello_t proto_vector_9_msg = {1UL, 0UL, 1UL, 0UL, 1941412731UL, 3099842104UL, 500UL, 12UL, 1UL, 0UL, 0UL, 0UL};
 /* hello_max */
-static const proto_hello_t proto_vector_8_msg = {255UL, 255UL, 255UL, 255UL, 4294967295UL, 4294967295UL, 65535UL, 4294967295UL, 2UL, 5UL, 4UL, 6UL};
+static const proto_hello_t proto_vector_10_msg = {255UL, 255UL, 255UL, 255UL, 4294967295UL, 4294967295UL, 65535UL, 4294967295UL, 2UL, 5UL, 4UL, 6UL};
 /* param_ack_ok_defaults */
-static const proto_param_ack_t proto_vector_9_msg = {1UL, 0UL, 255UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL}, 3099842104UL};
+static const proto_param_ack_t proto_vector_11_msg = {1UL, 0UL, 255UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL}, 3099842104UL};
 /* param_ack_rejected_min */
-static const proto_param_ack_t proto_vector_10_msg = {65535UL, 2UL, 17UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL}, 1493413537UL};
+static const proto_param_ack_t proto_vector_12_msg = {65535UL, 2UL, 17UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL}, 1493413537UL};
 /* param_ack_max */
-static const proto_param_ack_t proto_vector_11_msg = {0UL, 4UL, 16UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL}, 2017280100UL};
+static const proto_param_ack_t proto_vector_13_msg = {0UL, 4UL, 16UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL}, 2017280100UL};
 /* param_get */
-static const proto_param_get_t proto_vector_12_msg = {3UL};
+static const proto_param_get_t proto_vector_14_msg = {3UL};
 /* param_get_max */
-static const proto_param_get_t proto_vector_13_msg = {65535UL};
+static const proto_param_get_t proto_vector_15_msg = {65535UL};
 /* param_set_defaults */
-static const proto_param_set_t proto_vector_14_msg = {1UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL}};
+static const proto_param_set_t proto_vector_16_msg = {1UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL}};
 /* param_set_min */
-static const proto_param_set_t proto_vector_15_msg = {2UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL}};
+static const proto_param_set_t proto_vector_17_msg = {2UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL}};
 /* param_set_max */
-static const proto_param_set_t proto_vector_16_msg = {65535UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL}};
+static const proto_param_set_t proto_vector_18_msg = {65535UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL}};
 /* telemetry_typical */
-static const proto_telemetry_t proto_vector_17_msg = {3000000UL, (-411L - 1), 37UL, 16210UL, (-130L - 1), 262UL, (-4L - 1), -0x1.4000000000000p+0f, 0x1.4000000000000p+1f, -0x1.3000000000000p+0f, 0x1.0000000000000p-5f, (-1495L - 1), 1500UL, -0x1.8000000000000p-1f, 0x1.9000000000000p+3f, 3UL, 0UL, 812UL, 0UL, 3UL};
+static const proto_telemetry_t proto_vector_19_msg = {3000000UL, (-411L - 1), 37UL, 16210UL, (-130L - 1), 262UL, (-4L - 1), -0x1.4000000000000p+0f, 0x1.4000000000000p+1f, -0x1.3000000000000p+0f, 0x1.0000000000000p-5f, (-1495L - 1), 1500UL, -0x1.8000000000000p-1f, 0x1.9000000000000p+3f, 3UL, 0UL, 812UL, 0UL, 3UL};
 /* telemetry_min */
-static const proto_telemetry_t proto_vector_18_msg = {0UL, (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), -0x1.fffffe0000000p+127f, -0x1.fffffe0000000p+127f, -0x1.0000000000000p-126f, -0x1.0000000000000p+0f, (-2147483647L - 1), (-2147483647L - 1), -0x1.fffffe0000000p+127f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL};
+static const proto_telemetry_t proto_vector_20_msg = {0UL, (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), -0x1.fffffe0000000p+127f, -0x1.fffffe0000000p+127f, -0x1.0000000000000p-126f, -0x1.0000000000000p+0f, (-2147483647L - 1), (-2147483647L - 1), -0x1.fffffe0000000p+127f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL};
 /* telemetry_max */
-static const proto_telemetry_t proto_vector_19_msg = {4294967295UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 0x1.0000000000000p-126f, 0x1.0000000000000p+0f, 2147483647UL, 2147483647UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 4UL, 6UL, 65535UL, 65535UL, 65535UL};
+static const proto_telemetry_t proto_vector_21_msg = {4294967295UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 0x1.0000000000000p-126f, 0x1.0000000000000p+0f, 2147483647UL, 2147483647UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 4UL, 6UL, 65535UL, 65535UL, 65535UL};
 /* telemetry_zero */
-static const proto_telemetry_t proto_vector_20_msg = {0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL};
+static const proto_telemetry_t proto_vector_22_msg = {0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL};
 
 /* Check vector `index` against pack/unpack (and the params hash for messages with
  * PARAMS). Returns 0, 1 pack mismatch, 2 unpack failed, 3 unpacked fields differ,
@@ -261,20 +267,20 @@ static int proto_vector_check(size_t index) {
         return 0;
     }
     case 2u: {
-        const proto_command_ack_t *want = &proto_vector_2_msg;
+        const proto_command_t *want = &proto_vector_2_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[2].payload;
-        proto_command_ack_t got;
-        if (proto_pack_command_ack(want, buf) != PROTO_COMMAND_ACK_LEN ||
-            memcmp(buf, payload, PROTO_COMMAND_ACK_LEN) != 0) {
+        proto_command_t got;
+        if (proto_pack_command(want, buf) != PROTO_COMMAND_LEN ||
+            memcmp(buf, payload, PROTO_COMMAND_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN, &got) != 0) {
+        if (proto_unpack_command(payload, PROTO_COMMAND_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_command_ack(&got, want)) {
+        if (!proto_vector_equal_command(&got, want)) {
             return 3;
         }
-        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN - 1u, &got) != -1) {
+        if (proto_unpack_command(payload, PROTO_COMMAND_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
@@ -299,39 +305,39 @@ static int proto_vector_check(size_t index) {
         return 0;
     }
     case 4u: {
-        const proto_event_t *want = &proto_vector_4_msg;
+        const proto_command_ack_t *want = &proto_vector_4_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[4].payload;
-        proto_event_t got;
-        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
-            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
+        proto_command_ack_t got;
+        if (proto_pack_command_ack(want, buf) != PROTO_COMMAND_ACK_LEN ||
+            memcmp(buf, payload, PROTO_COMMAND_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_event(&got, want)) {
+        if (!proto_vector_equal_command_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
     }
     case 5u: {
-        const proto_event_t *want = &proto_vector_5_msg;
+        const proto_command_ack_t *want = &proto_vector_5_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[5].payload;
-        proto_event_t got;
-        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
-            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
+        proto_command_ack_t got;
+        if (proto_pack_command_ack(want, buf) != PROTO_COMMAND_ACK_LEN ||
+            memcmp(buf, payload, PROTO_COMMAND_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_event(&got, want)) {
+        if (!proto_vector_equal_command_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
@@ -356,27 +362,46 @@ static int proto_vector_check(size_t index) {
         return 0;
     }
     case 7u: {
-        const proto_hello_t *want = &proto_vector_7_msg;
+        const proto_event_t *want = &proto_vector_7_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[7].payload;
-        proto_hello_t got;
-        if (proto_pack_hello(want, buf) != PROTO_HELLO_LEN ||
-            memcmp(buf, payload, PROTO_HELLO_LEN) != 0) {
+        proto_event_t got;
+        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
+            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_hello(payload, PROTO_HELLO_LEN, &got) != 0) {
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_hello(&got, want)) {
+        if (!proto_vector_equal_event(&got, want)) {
             return 3;
         }
-        if (proto_unpack_hello(payload, PROTO_HELLO_LEN - 1u, &got) != -1) {
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
     }
     case 8u: {
-        const proto_hello_t *want = &proto_vector_8_msg;
+        const proto_event_t *want = &proto_vector_8_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[8].payload;
+        proto_event_t got;
+        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
+            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_event(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 9u: {
+        const proto_hello_t *want = &proto_vector_9_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[9].payload;
         proto_hello_t got;
         if (proto_pack_hello(want, buf) != PROTO_HELLO_LEN ||
             memcmp(buf, payload, PROTO_HELLO_LEN) != 0) {
@@ -393,47 +418,22 @@ static int proto_vector_check(size_t index) {
         }
         return 0;
     }
-    case 9u: {
-        const proto_param_ack_t *want = &proto_vector_9_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[9].payload;
-        proto_param_ack_t got;
-        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
-            return 1;
-        }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
-            return 2;
-        }
-        if (!proto_vector_equal_param_ack(&got, want)) {
-            return 3;
-        }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
-            return 4;
-        }
-        if (proto_params_hash(&want->params) != 3099842104UL) {
-            return 5;
-        }
-        return 0;
-    }
     case 10u: {
-        const proto_param_ack_t *want = &proto_vector_10_msg;
+        const proto_hello_t *want = &proto_vector_10_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[10].payload;
-        proto_param_ack_t got;
-        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
+        proto_hello_t got;
+        if (proto_pack_hello(want, buf) != PROTO_HELLO_LEN ||
+            memcmp(buf, payload, PROTO_HELLO_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
+        if (proto_unpack_hello(payload, PROTO_HELLO_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_param_ack(&got, want)) {
+        if (!proto_vector_equal_hello(&got, want)) {
             return 3;
         }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
+        if (proto_unpack_hello(payload, PROTO_HELLO_LEN - 1u, &got) != -1) {
             return 4;
-        }
-        if (proto_params_hash(&want->params) != 1493413537UL) {
-            return 5;
         }
         return 0;
     }
@@ -454,90 +454,90 @@ static int proto_vector_check(size_t index) {
         if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
             return 4;
         }
-        if (proto_params_hash(&want->params) != 2017280100UL) {
-            return 5;
-        }
-        return 0;
-    }
-    case 12u: {
-        const proto_param_get_t *want = &proto_vector_12_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[12].payload;
-        proto_param_get_t got;
-        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
-            return 1;
-        }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
-            return 2;
-        }
-        if (!proto_vector_equal_param_get(&got, want)) {
-            return 3;
-        }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
-            return 4;
-        }
-        return 0;
-    }
-    case 13u: {
-        const proto_param_get_t *want = &proto_vector_13_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[13].payload;
-        proto_param_get_t got;
-        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
-            return 1;
-        }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
-            return 2;
-        }
-        if (!proto_vector_equal_param_get(&got, want)) {
-            return 3;
-        }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
-            return 4;
-        }
-        return 0;
-    }
-    case 14u: {
-        const proto_param_set_t *want = &proto_vector_14_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[14].payload;
-        proto_param_set_t got;
-        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
-            return 1;
-        }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
-            return 2;
-        }
-        if (!proto_vector_equal_param_set(&got, want)) {
-            return 3;
-        }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
-            return 4;
-        }
         if (proto_params_hash(&want->params) != 3099842104UL) {
             return 5;
         }
         return 0;
     }
-    case 15u: {
-        const proto_param_set_t *want = &proto_vector_15_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[15].payload;
-        proto_param_set_t got;
-        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
+    case 12u: {
+        const proto_param_ack_t *want = &proto_vector_12_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[12].payload;
+        proto_param_ack_t got;
+        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_param_set(&got, want)) {
+        if (!proto_vector_equal_param_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
             return 4;
         }
         if (proto_params_hash(&want->params) != 1493413537UL) {
             return 5;
+        }
+        return 0;
+    }
+    case 13u: {
+        const proto_param_ack_t *want = &proto_vector_13_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[13].payload;
+        proto_param_ack_t got;
+        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_param_ack(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        if (proto_params_hash(&want->params) != 2017280100UL) {
+            return 5;
+        }
+        return 0;
+    }
+    case 14u: {
+        const proto_param_get_t *want = &proto_vector_14_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[14].payload;
+        proto_param_get_t got;
+        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_param_get(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 15u: {
+        const proto_param_get_t *want = &proto_vector_15_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[15].payload;
+        proto_param_get_t got;
+        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_param_get(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
+            return 4;
         }
         return 0;
     }
@@ -558,46 +558,52 @@ static int proto_vector_check(size_t index) {
         if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
             return 4;
         }
-        if (proto_params_hash(&want->params) != 2017280100UL) {
+        if (proto_params_hash(&want->params) != 3099842104UL) {
             return 5;
         }
         return 0;
     }
     case 17u: {
-        const proto_telemetry_t *want = &proto_vector_17_msg;
+        const proto_param_set_t *want = &proto_vector_17_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[17].payload;
-        proto_telemetry_t got;
-        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
-            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+        proto_param_set_t got;
+        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_telemetry(&got, want)) {
+        if (!proto_vector_equal_param_set(&got, want)) {
             return 3;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
             return 4;
+        }
+        if (proto_params_hash(&want->params) != 1493413537UL) {
+            return 5;
         }
         return 0;
     }
     case 18u: {
-        const proto_telemetry_t *want = &proto_vector_18_msg;
+        const proto_param_set_t *want = &proto_vector_18_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[18].payload;
-        proto_telemetry_t got;
-        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
-            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+        proto_param_set_t got;
+        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_telemetry(&got, want)) {
+        if (!proto_vector_equal_param_set(&got, want)) {
             return 3;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
             return 4;
+        }
+        if (proto_params_hash(&want->params) != 2017280100UL) {
+            return 5;
         }
         return 0;
     }
@@ -623,6 +629,44 @@ static int proto_vector_check(size_t index) {
     case 20u: {
         const proto_telemetry_t *want = &proto_vector_20_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[20].payload;
+        proto_telemetry_t got;
+        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
+            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_telemetry(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 21u: {
+        const proto_telemetry_t *want = &proto_vector_21_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[21].payload;
+        proto_telemetry_t got;
+        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
+            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_telemetry(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 22u: {
+        const proto_telemetry_t *want = &proto_vector_22_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[22].payload;
         proto_telemetry_t got;
         if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
             memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
