@@ -5,9 +5,13 @@ paper's 2-state one, same seed, same 5 deg release, same 1.0 rad/s push: the
 robot returns to within 5 cm of where it was released and stays there for 60 s;
 the paper's robot, for contrast, wanders off. Recovering from the push no slower
 than the paper's robot by more than 50 % is not met (xfail, measured numbers in
-its reason). The gentle default (``POSITION_HOLD_WEIGHTS``) meets neither here:
-measured 0.91 s push recovery (the paper: 0.17 s) and up to 7 cm of wander over
-60 s, since its k_x of -0.18 N/m is weaker than the tilt estimate's bias.
+its reason): to move back the robot leans toward its start, and a loop stiff
+enough to hold 5 cm against the accelerometer's noise leans more than 1 deg.
+The gentle default (``POSITION_HOLD_WEIGHTS``) keeps its lean under 1 deg but
+is pulled around by that noise: measured 0.93 s push recovery (0.12 s with
+kf_r = 100, whose filter ignores the push's tangential acceleration), back within
+5 cm after 12.9 s and then up to 6.0 cm away over 60 s (k_x = -0.18 N/m turns
+0.01 deg of tilt estimate into 1.7 cm).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, design_lqr
+from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, POSITION_HOLD_WEIGHTS, design_lqr
 from groundstation.sim import SimConfig
 from protocol import messages as msg
 from protocol.spec import Mode
@@ -116,10 +120,10 @@ def test_returns_to_within_5_cm_of_its_start_and_stays_for_60_s(hold: Trace) -> 
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "issue 9 acceptance not met on the simulated robot: |phi| < 1 deg for good 0.55 s "
-        "after the push with the stiff design (0.91 s with the gentle default) vs the "
-        "paper's 0.17 s; the linear model predicts the gentle one within 1.5x, but on the "
-        "nonlinear plant the position loop's braking lean is twice the model's"
+        "issue 9 acceptance not met on the simulated robot: |phi| < 1 deg for good 0.51 s "
+        "after the push with the stiff design vs the paper's 0.16 s (seed 3); returning "
+        "takes a lean of up to 5 deg, and the gentle default, which leans < 1 deg, cannot "
+        "hold 5 cm for 60 s against the accelerometer's noise (see the module docstring)"
     ),
 )
 def test_recovers_from_the_push_within_150_percent_of_the_paper(paper: Trace, hold: Trace) -> None:
@@ -132,3 +136,27 @@ def test_recovers_from_the_push_within_150_percent_of_the_paper(paper: Trace, ho
 def test_the_papers_robot_wanders_off(paper: Trace) -> None:
     start_m = x_at(paper, paper.released_t_s)
     assert abs(paper.x_m[-1] - start_m) > 0.05
+
+
+def test_a_gentle_position_loop_settles_instead_of_cycling() -> None:
+    """With noise-free sensors the gentle default comes to rest: no limit cycle.
+
+    Before the wheel acceleration came off the accelerometer's angle linearly
+    (``firmware/core/accel_comp.h``), the count spikes inside the atan2 biased the tilt
+    by +1.5 deg per m/s, which took most of the speed feedback away: this run cycled
+    +-5 cm with a 24 s period (10.6 cm peak to peak from 25 s to 65 s); now 0.8 cm.
+    """
+    quiet = SimConfig(
+        seed=3, tilt_deg=5.0, accel_density_ug=0.0, gyro_density_mdps=0.0, bias_rw_dps=0.0
+    )
+    r = _start(quiet, params=params_for(POSITION_HOLD_WEIGHTS))
+    try:
+        r.station.wait_t(r.released_t_s + 65.0, timeout_s=240.0)
+        assert r.station.telemetry()[-1].mode == Mode.ARMED
+        tr = [s for s in r.station.truth if s.t_sim_s >= r.released_t_s + 25.0]
+    finally:
+        _stop(r)
+    x_m = np.array([s.x_m for s in tr])
+    assert tr[-1].t_sim_s - tr[0].t_sim_s > 39.0
+    assert x_m.max() - x_m.min() < 0.02, f"{(x_m.max() - x_m.min()) * 100:.1f} cm peak to peak"
+    assert abs(x_m.mean() - 0.0) < 0.03  # near where it was released (x = 0 at ARM)
