@@ -69,6 +69,10 @@ than 0.7 deg of tilt. The price is a slow return: the push carries the robot
 0.60 m away and it is back within 5 cm after 14 s (a 5 deg release: 0.26 m,
 12 s); nothing drifts (``|x| < 1e-4`` m after 60 s). K = [-0.1826, -1.0849,
 31.3530, 4.4504], poles -20.14, -8.26, -0.19 +- 0.19j.
+
+On the simulated robot (real firmware, sensor noise) it recovers in 0.93 s
+(0.12 s with ``kf_r = 100``) and wanders up to 6 cm: see
+``groundstation/design/README.md``, "On the simulated robot".
 """
 
 POSITION_HOLD_STIFF_WEIGHTS = (1000.0, 100.0, 1650.0, 25.0)
@@ -78,6 +82,8 @@ K = [-18.2574, -15.2666, 58.3722, 9.4244]: a 1 rad/s push moves the robot
 only 0.10 m and it is back inside 5 cm after 1.0 s, but it has to lean up to
 5 deg to get there, so ``|phi| < 1 deg`` holds only from 0.72 s (2-state:
 0.18 s); the push's initial u (9.4 N) nearly saturates the default u_max.
+On the simulated robot: recovery 0.51 s (the paper's 0.16 s), back within 5 cm
+after 1.0 s, then within 1.7 cm for 60 s.
 """
 
 
