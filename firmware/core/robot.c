@@ -199,7 +199,29 @@ void robot_eeprom_done(robot_t *r, uint8_t ok)
           0.0f);
 }
 
-static uint8_t command(robot_t *r, uint8_t cmd, robot_out_t *out)
+/*
+ * NUDGE: the position setpoint moves by arg metres (+ forward). x is measured from
+ * x_zero, so the setpoint moves by shifting x_zero by arg in loop units
+ * (x_m = sum * pi R / cpr, see derive_lqr); the law then drives to it.
+ */
+static uint8_t nudge(robot_t *r, float arg_m)
+{
+    if (!r->x_held) {
+        return PROTO_CMD_STATUS_REFUSED_MODE; /* not ARMED, paper mode, or encoder fallback */
+    }
+    /* |arg| > max on the IEEE bits: NaN and +-inf have every exponent bit set, so they are
+     * above any finite bound and refused, never rounded. */
+    if (fm_abs_gt(arg_m, PROTO_NUDGE_MAX_M)) {
+        return PROTO_CMD_STATUS_INVALID_ARG;
+    }
+    const float sum = arg_m * (float)r->params.enc_cpr / (FM_PI_F * r->params.wheel_radius_m);
+    /* Rounded half away from zero (the sign off the bits: 14 B less than a float compare);
+     * |sum| <= 0.1 * 60000 / (pi * 0.005) ~ 3.8e5 counts, so an int32 holds it. */
+    r->x_zero += (int32_t)(sum + ((int32_t)fm_bits(sum) < 0 ? -0.5f : 0.5f));
+    return PROTO_CMD_STATUS_OK;
+}
+
+static uint8_t command(robot_t *r, uint8_t cmd, float arg, robot_out_t *out)
 {
     /* PING changes nothing, so it is answered in every mode (liveness probe); the heartbeat
      * is due at once, so a station that reopened its port gets a HELLO within an iteration. */
@@ -208,7 +230,7 @@ static uint8_t command(robot_t *r, uint8_t cmd, robot_out_t *out)
         return PROTO_CMD_STATUS_OK;
     }
     if (r->ctrl.mode == PROTO_MODE_FAULT && cmd != PROTO_CMD_DISARM) {
-        return cmd >= PROTO_CMD_ARM && cmd <= PROTO_CMD_PING ? PROTO_CMD_STATUS_REFUSED_FAULT
+        return cmd >= PROTO_CMD_ARM && cmd <= PROTO_CMD_NUDGE ? PROTO_CMD_STATUS_REFUSED_FAULT
                                                              : PROTO_CMD_STATUS_UNKNOWN_COMMAND;
     }
     switch (cmd) {
@@ -231,6 +253,8 @@ static uint8_t command(robot_t *r, uint8_t cmd, robot_out_t *out)
     case PROTO_CMD_RESET_J:
         r->J = 0.0f;
         return PROTO_CMD_STATUS_OK;
+    case PROTO_CMD_NUDGE:
+        return nudge(r, arg);
     case PROTO_CMD_SAVE_PARAMS:
         if (r->ctrl.mode == PROTO_MODE_ARMED) {
             return PROTO_CMD_STATUS_REFUSED_MODE; /* EEPROM writes take ~250 ms */
@@ -265,7 +289,7 @@ static uint8_t handle_frame(robot_t *r, const proto_frame_t *f, robot_out_t *out
         proto_command_ack_t a;
         a.request_id = c.request_id;
         a.command = c.command;
-        a.status = command(r, c.command, out);
+        a.status = command(r, c.command, c.arg, out);
         a.mode = r->ctrl.mode;
         link_send_command_ack(&r->link, &a);
         return 0;

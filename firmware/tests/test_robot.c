@@ -93,6 +93,13 @@ static void send_command(harness_t *h, uint16_t req, uint8_t cmd)
     station_send(h, PROTO_MSG_COMMAND, p, proto_pack_command(&c, p));
 }
 
+static void send_command_arg(harness_t *h, uint16_t req, uint8_t cmd, float arg)
+{
+    proto_command_t c = {req, cmd, arg};
+    uint8_t p[PROTO_COMMAND_LEN];
+    station_send(h, PROTO_MSG_COMMAND, p, proto_pack_command(&c, p));
+}
+
 static void send_param_set(harness_t *h, uint16_t req, const proto_params_t *params)
 {
     proto_param_set_t s;
@@ -418,7 +425,7 @@ static void test_tilt_fault_latches_until_disarm(void)
     /* Back upright, FAULT stays; every command but DISARM (and PING) is refused. */
     in = sample(0.0f, 1.5f);
     const uint8_t refused[] = {PROTO_CMD_ARM, PROTO_CMD_CALIBRATE, PROTO_CMD_RESET_J,
-                               PROTO_CMD_SAVE_PARAMS, PROTO_CMD_REBOOT};
+                               PROTO_CMD_SAVE_PARAMS, PROTO_CMD_REBOOT, PROTO_CMD_NUDGE};
     for (unsigned i = 0; i < sizeof refused; i++) {
         send_command(&h, (uint16_t)(20 + i), refused[i]);
         step(&h, &in);
@@ -1046,6 +1053,10 @@ static void test_encoder_fallback_drops_the_x_terms(void)
     step(&h, &in); /* the iteration after the trip runs the 2-state law */
     t = telemetry(&h);
     CHECK(fabs(p.k_x * x_m) > 0.02); /* what the x term would still add */
+    send_command_arg(&h, 50, PROTO_CMD_NUDGE, 0.05f); /* no position hold to move */
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    t = telemetry(&h);
     CHECK_NEAR(t.u, u_two_state(&p, &t), 1e-4);
     /* Counts that move again no longer enter u, nor J's x terms. */
     in.enc_left = in.enc_right = 20000;
@@ -1196,6 +1207,86 @@ static void test_position_hold_switch_while_armed_is_bumpless(void)
     CHECK_NEAR(t.u, u_two_state(&p4, &t), 1e-4);
 }
 
+/* NUDGE's answer to one command, after the iteration that received it. */
+static uint8_t nudge_status(harness_t *h, const robot_in_t *in, uint16_t req, float arg_m)
+{
+    send_command_arg(h, req, PROTO_CMD_NUDGE, arg_m);
+    step(h, in);
+    const proto_command_ack_t a = command_ack(h);
+    CHECK_EQ_INT(a.request_id, req);
+    CHECK_EQ_INT(a.command, PROTO_CMD_NUDGE);
+    return a.status;
+}
+
+/* u's x terms (N) in the last iteration's telemetry: what the position loop adds. */
+static double u_x_terms(const harness_t *h, const proto_params_t *p)
+{
+    const proto_telemetry_t t = telemetry(h);
+    return t.u - u_two_state(p, &t);
+}
+
+static void test_nudge_moves_the_setpoint(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    in.enc_left = in.enc_right = 5000;
+    const proto_params_t p4 = position_hold_params();
+    const double m = 3.14159265358979 * p4.wheel_radius_m / p4.enc_cpr; /* m per count of the sum */
+    /* READY: nothing drives, nothing to move. */
+    CHECK_EQ_INT(nudge_status(&h, &in, 1, 0.05f), PROTO_CMD_STATUS_REFUSED_MODE);
+    /* ARMED in the paper's 2-state mode: no position loop either. */
+    send_command(&h, 2, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    CHECK_EQ_INT(nudge_status(&h, &in, 3, 0.05f), PROTO_CMD_STATUS_REFUSED_MODE);
+    /* Position hold switched on while ARMED: it holds this spot (x = 0). */
+    apply_params(&h, &p4, &in);
+    for (int i = 0; i < 10; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.x_held, 1);
+    CHECK_NEAR(u_x_terms(&h, &p4), 0.0, 1e-6);
+    const int32_t zero = h.r.x_zero;
+
+    /* +5 cm: x is measured from the new setpoint, 5 cm ahead (x = -0.05 m, xdot still 0), so
+     * u changes by exactly -k_x * (-0.05) in the iteration that received it. */
+    CHECK_EQ_INT(nudge_status(&h, &in, 4, 0.05f), PROTO_CMD_STATUS_OK);
+    const int32_t shift = (int32_t)lround(0.05 / m); /* 732.6 -> 733 counts of the sum */
+    CHECK_EQ_INT(h.r.x_zero - zero, shift);
+    CHECK_NEAR(u_x_terms(&h, &p4), -p4.k_x * -0.05, 1e-5);
+    CHECK(fabs(p4.k_x * 0.05) > 8e-3); /* (the change is three decades above the tolerance) */
+
+    /* Not finite or beyond +-NUDGE_MAX_M: INVALID_ARG, the setpoint stays. */
+    const float bad[] = {NAN, -NAN, INFINITY, -INFINITY, 1.0f, -1.0f,
+                         nextafterf(PROTO_NUDGE_MAX_M, 1.0f), -nextafterf(PROTO_NUDGE_MAX_M, 1.0f)};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        CHECK_EQ_INT(nudge_status(&h, &in, (uint16_t)(10 + i), bad[i]),
+                     PROTO_CMD_STATUS_INVALID_ARG);
+        CHECK_EQ_INT(h.r.x_zero - zero, shift);
+        CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    }
+    CHECK_NEAR(u_x_terms(&h, &p4), -p4.k_x * -0.05, 1e-5);
+
+    /* A second +5 cm adds up to 10 cm; the bound itself is accepted and takes it back. */
+    CHECK_EQ_INT(nudge_status(&h, &in, 20, 0.05f), PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(h.r.x_zero - zero, 2 * shift);
+    CHECK_NEAR(u_x_terms(&h, &p4), -p4.k_x * -0.10, 1e-5);
+    CHECK_EQ_INT(nudge_status(&h, &in, 21, -PROTO_NUDGE_MAX_M), PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(h.r.x_zero - zero, 2 * shift - (int32_t)lround(0.1 / m)); /* 1466 - 1465 */
+    CHECK_NEAR(u_x_terms(&h, &p4), -p4.k_x * -m, 1e-5);
+    /* Rolling to the setpoint zeroes the x term (xdot left out: one still iteration after). */
+    in.enc_left += 1;
+    step(&h, &in);
+    step(&h, &in);
+    CHECK_NEAR(u_x_terms(&h, &p4), 0.0, 1e-6);
+
+    /* DISARMED: refused again, and the next ARM holds where the robot is then. */
+    send_command(&h, 30, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_EQ_INT(nudge_status(&h, &in, 31, 0.05f), PROTO_CMD_STATUS_REFUSED_MODE);
+}
+
 int main(void)
 {
     test_golden_station_frames();
@@ -1220,5 +1311,6 @@ int main(void)
     test_fallback_balancing_with_pushes_does_not_fault();
     test_no_encoder_trip_in_two_state_mode();
     test_position_hold_switch_while_armed_is_bumpless();
+    test_nudge_moves_the_setpoint();
     return check_exit("test_robot");
 }
