@@ -9,7 +9,9 @@ way a modified client could send them past the widgets' min/max.
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import struct
 import time
 from pathlib import Path
 
@@ -337,7 +339,12 @@ def test_read_only_station_serves_no_control_even_to_raw_messages(browser, stati
 
 
 def test_live_view_screenshot_is_kept_for_the_readme(browser, station):
-    """The README's picture: the live view while the simulated robot balances."""
+    """The README's picture: the live view while the simulated robot balances.
+
+    The test run leaves it in the test artifacts; with ``UPDATE_README_SCREENSHOT=1``
+    it also replaces the tracked ``groundstation/ui/assets/live-view.png`` (a plain test
+    run must not dirty the tree).
+    """
     page = open_page(browser, station.address.url)
     panel_of(station)
     wait_for(lambda: mode_of(station) == Mode.READY, 30, "READY")
@@ -345,6 +352,12 @@ def test_live_view_screenshot_is_kept_for_the_readme(browser, station):
     wait_for(lambda: mode_of(station) == Mode.ARMED, 10, "ARMED")
     time.sleep(3.0)
     shot = screenshot(page, "live-view-armed.png")
-    ASSETS.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(shot, ASSETS / "live-view.png")
+    png = shot.read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = struct.unpack(">II", png[16:24])  # IHDR
+    assert (width, height) == (page.viewport_size["width"], page.viewport_size["height"])
+    assert len(png) > 20_000  # plots, the 3D view and the panel drawn, not a blank page
+    if os.environ.get("UPDATE_README_SCREENSHOT") == "1":
+        ASSETS.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(shot, ASSETS / "live-view.png")
     page.close()
