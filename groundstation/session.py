@@ -14,6 +14,9 @@ Safety, mirrored from the firmware (which stays the final judge):
   model (``groundstation.design.lqr.validate_gains``); otherwise ``DesignError``
   and nothing is sent. ``loop_hz`` does not change while ARMED.
 - ARM only in READY and with the tilt inside the arm window; in FAULT, only DISARM.
+- NUDGE only while ARMED with position hold running (applied ``k_x``/``k_xdot``/
+  ``q_x``/``q_xdot`` not all 0, no ENCODER_FALLBACK since ARM), and with a finite
+  shift within ``+-NUDGE_MAX_M``.
 - After a robot reboot the robot runs its boot parameters: the station re-sends
   its desired set only with ``auto_reapply``, else an event asks the user.
 
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -83,10 +87,13 @@ from protocol.messages import (
     Params,
     ParamSet,
     Telemetry,
+    check_nudge,
     params_hash,
+    position_hold,
 )
 from protocol.spec import (
     MODE_NAMES,
+    NUDGE_MAX_M,
     Command,
     CommandStatus,
     EventCode,
@@ -102,6 +109,7 @@ __all__ = [
     "CommandResult",
     "ParamResult",
     "ParamsSnapshot",
+    "PositionHold",
     "RecordingStatus",
     "Session",
     "SessionOptions",
@@ -146,6 +154,35 @@ class _PendingCommand:
     future: Future[CommandResult]
     sent_ns: int
     deadline_ns: int
+    arg: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PositionHold:
+    """Position hold as the station knows it (``Session.position_hold()``).
+
+    Attributes
+    ----------
+    active
+        The robot runs the x terms: ARMED, the applied parameters have position
+        hold, and no ENCODER_FALLBACK since ARM. NUDGE is refused otherwise.
+    setpoint_m
+        Sum of the accepted nudges since position hold began (ARM, or position
+        hold turned on while ARMED): where the robot is told to stand, relative to
+        where it began holding (m, + forward).
+    origin_m
+        The encoder x (mean of both wheels, m from the robot's boot, as the UI's
+        position plot) of the first telemetry frame of this hold; ``None`` when not
+        active. The setpoint in that plot is ``origin_m + setpoint_m``.
+    encoder_fallback
+        Dead wheels of an ENCODER_FALLBACK since ARM (1 left, 2 right, 3 both; 0: none).
+
+    """
+
+    active: bool
+    setpoint_m: float
+    origin_m: float | None
+    encoder_fallback: int
 
 
 _Inbox = LinkItem | _Truth | _Emit
@@ -231,6 +268,9 @@ class Session:
         self._fault: Fault | None = None
         self._telemetry: Telemetry | None = None
         self._telemetry_t_ns = 0
+        self._enc_fallback = 0  # dead wheels of an ENCODER_FALLBACK since ARM
+        self._hold_origin_m: float | None = None  # x where the current hold began
+        self._nudge_m = 0.0  # accepted nudges since then
         self._truth: SimTruth | None = None
         self._recording = RecordingStatus()
         self._reboots = 0
@@ -345,6 +385,14 @@ class Session:
                 reboots=self._reboots,
                 events=tuple(self._events),
                 frames=self._frames,
+            )
+
+    def position_hold(self) -> PositionHold:
+        """Whether position hold runs, and the setpoint the nudges moved it to."""
+        with self._lock:
+            active = self._hold_origin_m is not None
+            return PositionHold(
+                active, self._nudge_m if active else 0.0, self._hold_origin_m, self._enc_fallback
             )
 
     def latest(self) -> Telemetry | None:
@@ -524,12 +572,15 @@ class Session:
         flight.deadline_ns = now_ns + int(self._options.param_ack_timeout_s * 1e9)
 
     # -- commands ------------------------------------------------------------------------------
-    def _station_refusal(self, command: Command) -> tuple[CommandStatus, str] | None:
+    def _station_refusal(
+        self, command: Command, arg: float = 0.0
+    ) -> tuple[CommandStatus, str] | None:
         """The firmware's command rules (``firmware/core/robot.c``, ``ctrl.c``), before sending.
 
         PING is answered in every mode; in FAULT only DISARM acts; ARM needs READY and
         the tilt inside the arm window (a NaN tilt is outside); CALIBRATE, SAVE_PARAMS
-        and REBOOT are refused while ARMED.
+        and REBOOT are refused while ARMED; NUDGE needs position hold running, then a
+        finite ``arg`` within ``+-NUDGE_MAX_M`` (the firmware's order).
         """
         mode = self._mode
         if command == Command.PING:
@@ -543,20 +594,52 @@ class Session:
             Command.REBOOT,
         ):
             return CommandStatus.REFUSED_MODE, f"{command.name} is refused while ARMED"
+        if command == Command.NUDGE:
+            return self._nudge_refusal(arg)
         if command == Command.ARM:
-            if mode != Mode.READY:
-                name = MODE_NAMES.get(mode, "unknown") if mode is not None else "unknown"
-                return CommandStatus.REFUSED_MODE, f"ARM needs mode ready (robot is {name})"
+            return self._arm_refusal()
+        return None
+
+    def _arm_refusal(self) -> tuple[CommandStatus, str] | None:
+        mode = self._mode
+        if mode != Mode.READY:
+            name = MODE_NAMES.get(mode, "unknown") if mode is not None else "unknown"
+            return CommandStatus.REFUSED_MODE, f"ARM needs mode ready (robot is {name})"
+        applied = self._book.applied
+        latest = self._telemetry
+        if applied is not None and latest is not None:
+            angle = latest.kf_angle_deg
+            window = applied.arm_window_deg
+            if not -window <= angle <= window:  # written so that NaN is refused too
+                return (
+                    CommandStatus.REFUSED_TILT,
+                    f"tilt {angle:.1f} deg outside the arm window (+-{window:g} deg)",
+                )
+        return None
+
+    def _nudge_refusal(self, arg: float) -> tuple[CommandStatus, str] | None:
+        if self._hold_origin_m is None:
+            mode = self._mode
             applied = self._book.applied
-            latest = self._telemetry
-            if applied is not None and latest is not None:
-                angle = latest.kf_angle_deg
-                window = applied.arm_window_deg
-                if not -window <= angle <= window:  # written so that NaN is refused too
-                    return (
-                        CommandStatus.REFUSED_TILT,
-                        f"tilt {angle:.1f} deg outside the arm window (+-{window:g} deg)",
-                    )
+            if mode != Mode.ARMED:
+                name = MODE_NAMES.get(mode, "unknown") if mode is not None else "unknown"
+                why = f"robot is {name}"
+            elif applied is None:
+                why = "the robot's parameters are not known yet"
+            elif not position_hold(applied):
+                why = "the robot runs the paper's 2-state law"
+            elif self._enc_fallback:
+                why = "encoder fallback: the 2-state law until disarmed"
+            else:
+                why = "waiting for the robot's telemetry"
+            return CommandStatus.REFUSED_MODE, f"NUDGE needs position hold while ARMED ({why})"
+        if not math.isfinite(arg):
+            return CommandStatus.INVALID_ARG, f"nudge {arg} m is not a finite distance"
+        if check_nudge(arg) != CommandStatus.OK:
+            return (
+                CommandStatus.INVALID_ARG,
+                f"nudge {arg:g} m beyond +-{NUDGE_MAX_M:.2f} m per command",
+            )
         return None
 
     def submit_command(self, command: Command, *, arg: float = 0.0) -> Future[CommandResult]:
@@ -566,7 +649,7 @@ class Session:
         """
         future: Future[CommandResult] = Future()
         with self._lock:
-            refusal = self._station_refusal(command)
+            refusal = self._station_refusal(command, arg)
             if refusal is not None:
                 status, text = refusal
                 self.emit("warning", "command", "command_refused", f"{command.name}: {text}")
@@ -591,6 +674,7 @@ class Session:
                 future,
                 now_ns,
                 now_ns + int(self._options.command_timeout_s * 1e9),
+                float(arg),
             )
         return future
 
@@ -627,6 +711,14 @@ class Session:
     def ping(self) -> CommandResult:
         """PING: a round trip through the robot's command path."""
         return self.command(Command.PING)
+
+    def nudge(self, distance_m: float) -> CommandResult:
+        """Move the position-hold setpoint by ``distance_m`` (+ forward; at most +-NUDGE_MAX_M).
+
+        Only while ARMED with position hold running (see :meth:`position_hold`); the
+        robot then drives to the new setpoint. Nudges add up until the next ARM.
+        """
+        return self.command(Command.NUDGE, arg=distance_m)
 
     def _finish_command(
         self,
@@ -739,6 +831,10 @@ class Session:
             return
         with self._lock:
             self._mode, self._fault = mode, fault
+            if mode != old_mode:
+                # The firmware ends a fallback at every transition (and restarts x at ARM).
+                self._enc_fallback = 0
+                self._hold_origin_m = None
         if mode != old_mode and mode is not None:
             self._event(t_ns, "info", "robot", "mode", f"mode {MODE_NAMES[mode]}")
         if fault != old_fault and fault not in (None, Fault.NONE):
@@ -750,6 +846,31 @@ class Session:
         self._telemetry_t_ns = t_ns
         if telemetry.mode != self._mode or telemetry.fault != self._fault:
             self._set_mode(t_ns, telemetry.mode, telemetry.fault)
+        if (self._hold_origin_m is None) == (self._mode == Mode.ARMED):
+            self._track_hold(telemetry)
+
+    def _track_hold(self, telemetry: Telemetry) -> None:
+        """Start or end the station's view of a hold.
+
+        Called only on ARMED frames without a hold and on other frames with one, so
+        the common frame costs one compare.
+        """
+        applied = self._book.applied
+        runs = (
+            self._mode == Mode.ARMED
+            and applied is not None
+            and position_hold(applied)
+            and not self._enc_fallback
+        )
+        with self._lock:
+            if runs and applied is not None and self._hold_origin_m is None:
+                # x is 0 here on the robot: its setpoint is this spot, before any nudge.
+                cpr = max(applied.enc_cpr, 1)
+                counts = telemetry.enc_left + telemetry.enc_right
+                self._hold_origin_m = counts * math.pi * applied.wheel_radius_m / cpr
+                self._nudge_m = 0.0
+            elif not runs:
+                self._hold_origin_m = None
 
     def _on_hello(self, t_ns: int, hello: Hello) -> None:
         with self._lock:
@@ -772,6 +893,9 @@ class Session:
             _, result = self._book.on_ack(ack, now_ns)
             if was_get and self._book.desired is None:
                 self._book.desired = ack.params
+            applied = self._book.applied
+            if applied is not None and not position_hold(applied):
+                self._hold_origin_m = None  # the x terms are off: no setpoint any more
         if result is None:
             return
         if result.ok:
@@ -799,8 +923,21 @@ class Session:
                 status = None
             ok = status == CommandStatus.OK
             reason = "ok" if ok else f"robot refused: {status.name if status else ack.status}"
+            nudged = ok and pending.command == Command.NUDGE
+            if nudged:
+                self._nudge_m += pending.arg
+            setpoint_m = self._nudge_m
             self._finish_command(
                 pending, "ok" if ok else "refused", status, mode, reason, now_ns=now_ns
+            )
+        if nudged:
+            self._event(
+                t_ns,
+                "info",
+                "command",
+                "nudge",
+                f"NUDGE {pending.arg * 100:+.1f} cm: setpoint {setpoint_m * 100:+.1f} cm "
+                "from where position hold began",
             )
         if not ok:
             self._event(
@@ -808,6 +945,10 @@ class Session:
             )
 
     def _on_robot_event(self, t_ns: int, event: Event) -> None:
+        if event.code == EventCode.ENCODER_FALLBACK:
+            with self._lock:
+                self._enc_fallback = event.arg or 3
+                self._hold_origin_m = None  # the robot dropped the x terms until DISARM
         level = _LEVELS.get(event.level, "info")
         code = _enum_name(EventCode, event.code)
         text = event.text or code.replace("_", " ")

@@ -21,7 +21,7 @@ from typing import Any, Final, Self
 
 import msgspec
 
-from protocol.spec import PARAM_FIELDS, ParamStatus
+from protocol.spec import NUDGE_MAX_M, PARAM_FIELDS, CommandStatus, ParamStatus
 
 __all__ = [
     "FIELD_NOT_APPLICABLE",
@@ -35,9 +35,11 @@ __all__ = [
     "ParamSet",
     "Params",
     "Telemetry",
+    "check_nudge",
     "check_params",
     "pack_params",
     "params_hash",
+    "position_hold",
 ]
 
 FIELD_NOT_APPLICABLE: Final = 0xFF
@@ -170,7 +172,7 @@ class ParamGet(msgspec.Struct, frozen=True, array_like=True, gc=False):
 
 
 class CommandMsg(msgspec.Struct, frozen=True, array_like=True, gc=False):
-    """COMMAND 0x12: ``command`` is a ``spec.Command``; ``arg`` is 0 for current commands."""
+    """COMMAND 0x12: ``command`` is a ``spec.Command``; ``arg``: NUDGE's metres, else 0."""
 
     request_id: int
     command: int
@@ -270,3 +272,36 @@ def check_params(p: Params) -> tuple[ParamStatus, int]:
         elif not (isinstance(value, int) and spec.min <= value <= spec.max):
             return ParamStatus.OUT_OF_BOUNDS, index
     return ParamStatus.OK, FIELD_NOT_APPLICABLE
+
+
+def position_hold(p: Params) -> bool:
+    """Whether ``p`` makes the firmware run the x terms (its ``use_x``).
+
+    Any of ``k_x``, ``k_xdot``, ``q_x``, ``q_xdot`` non-zero: the firmware then
+    holds its position (unless an encoder fallback dropped the x terms).
+    """
+    return p.k_x != 0.0 or p.k_xdot != 0.0 or p.q_x != 0.0 or p.q_xdot != 0.0
+
+
+def check_nudge(arg_m: float) -> CommandStatus:
+    """Check NUDGE's argument the way the firmware does.
+
+    The firmware compares ``|arg|`` with ``NUDGE_MAX_M`` after both are
+    rounded to f32 (the bound is inclusive); NaN and infinities are refused.
+
+    Parameters
+    ----------
+    arg_m : float
+        The setpoint shift (m).
+
+    Returns
+    -------
+    CommandStatus
+        ``OK`` or ``INVALID_ARG``.
+
+    """
+    if not math.isfinite(arg_m) or abs(arg_m) > 3.4028234663852886e38:
+        return CommandStatus.INVALID_ARG
+    if abs(_f32(arg_m)) > _f32(NUDGE_MAX_M):
+        return CommandStatus.INVALID_ARG
+    return CommandStatus.OK

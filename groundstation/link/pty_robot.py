@@ -6,7 +6,8 @@ frames built by the real codec. It streams TELEMETRY and HELLO heartbeats,
 validates and acknowledges PARAM_SET/PARAM_GET the way the firmware does
 (``protocol.messages.check_params``), runs the firmware's command rules
 (``firmware/core/robot.c``: PING always, only DISARM in FAULT, ARM only in
-READY inside the arm window, no CALIBRATE/SAVE/REBOOT while ARMED), and can
+READY inside the arm window, no CALIBRATE/SAVE/REBOOT while ARMED, NUDGE only
+while ARMED with position hold running and within +-NUDGE_MAX_M), and can
 misbehave on purpose: drop or corrupt frames, reboot, be unplugged and
 plugged back in.
 
@@ -45,8 +46,10 @@ from protocol.messages import (
     Params,
     ParamSet,
     Telemetry,
+    check_nudge,
     check_params,
     params_hash,
+    position_hold,
 )
 from protocol.spec import (
     CRC_SIZE,
@@ -119,6 +122,10 @@ class PtyRobot:
         self.param_source = ParamSource.DEFAULTS
         self.ack_params = True
         self.ack_commands = True
+        #: The dead wheels of an encoder fallback since ARM (0: none), see ``encoder_fallback``.
+        self.enc_fallback = 0
+        #: The position setpoint (m) the accepted NUDGEs moved since the x terms came in.
+        self.nudge_setpoint_m = 0.0
         #: Refuse every PARAM_SET with this status (and field 0), to test the rejection path.
         self.force_param_status: ParamStatus | None = None
         #: Every frame the station sent, decoded, in order.
@@ -395,6 +402,8 @@ class PtyRobot:
         ):
             status, field = ParamStatus.REFUSED_MODE, 16
         if status == ParamStatus.OK:
+            if not self._x_held():
+                self.nudge_setpoint_m = 0.0  # the firmware's x starts at 0 where hold begins
             self.params = message.params
         if not self.ack_params:
             return
@@ -404,19 +413,28 @@ class PtyRobot:
         code = EventCode.PARAMS_APPLIED if status == ParamStatus.OK else EventCode.PARAMS_REJECTED
         self._send(Event(int(code), int(EventLevel.INFO), field, 0.0, code.name.lower()))
 
-    def _command_status(self, command: int) -> CommandStatus:
-        """The firmware's answer to ``command`` in the current state."""
+    def _x_held(self) -> bool:
+        """The firmware's ``x_held``: ARMED with the x terms driving the motors."""
+        return self.mode == Mode.ARMED and position_hold(self.params) and not self.enc_fallback
+
+    def _command_status(self, command: int, arg: float = 0.0) -> CommandStatus:
+        """The firmware's answer to ``command`` (with ``arg``) in the current state."""
         if command == Command.PING:
             return CommandStatus.OK  # answered in every mode, as the firmware does
         if command not in tuple(Command):
             return CommandStatus.UNKNOWN_COMMAND
         if self.mode == Mode.FAULT and command != Command.DISARM:
             return CommandStatus.REFUSED_FAULT
+        return self._mode_status(Command(command), arg)
+
+    def _mode_status(self, command: Command, arg: float) -> CommandStatus:
         armed_refused = (Command.CALIBRATE, Command.SAVE_PARAMS, Command.REBOOT)
         if self.mode == Mode.ARMED and command in armed_refused:
             return CommandStatus.REFUSED_MODE
         if command == Command.ARM:
             return self._arm_status()
+        if command == Command.NUDGE:
+            return check_nudge(arg) if self._x_held() else CommandStatus.REFUSED_MODE
         return CommandStatus.OK
 
     def _arm_status(self) -> CommandStatus:
@@ -429,10 +447,12 @@ class PtyRobot:
 
     def _command(self, message: CommandMsg) -> None:
         command = message.command
-        status = self._command_status(command)
+        status = self._command_status(command, message.arg)
         if status == CommandStatus.OK:
             if command == Command.ARM:
-                self.mode = Mode.ARMED
+                self.mode, self.enc_fallback, self.nudge_setpoint_m = Mode.ARMED, 0, 0.0
+            elif command == Command.NUDGE:
+                self.nudge_setpoint_m += message.arg
             elif command == Command.DISARM:
                 self.mode, self.fault = Mode.DISARMED, Fault.NONE
             elif command == Command.CALIBRATE:
@@ -452,10 +472,28 @@ class PtyRobot:
             self.fault = fault
             self.mode = Mode.FAULT
 
+    def encoder_fallback(self, dead_wheels: int = 3) -> None:
+        """Play the firmware's encoder fallback: EVENT ENCODER_FALLBACK, 2-state law until DISARM.
+
+        ``dead_wheels``: 1 left, 2 right, 3 both (the event's ``arg``).
+        """
+        with self._lock:
+            self.enc_fallback = dead_wheels
+            self._send(
+                Event(
+                    int(EventCode.ENCODER_FALLBACK),
+                    int(EventLevel.WARNING),
+                    dead_wheels,
+                    0.0,
+                    "",
+                )
+            )
+
     def set_mode(self, mode: Mode) -> None:
-        """Force a mode."""
+        """Force a mode (a new mode ends an encoder fallback and the nudges, as in the firmware)."""
         with self._lock:
             self.mode = mode
+            self.enc_fallback, self.nudge_setpoint_m = 0, 0.0
 
     def set_params(self, params: Params) -> None:
         """Change the robot's parameters behind the station's back (e.g. a reflash)."""
