@@ -47,25 +47,21 @@ float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8
     return c;
 }
 
-uint8_t lqr_duty(float u_sat, float duty_per_n, float *residual, uint8_t *forward)
+uint8_t lqr_duty(float u_sat, float duty64_per_n, int16_t *residual64, uint8_t *forward)
 {
     /* Error feedback: what the last rounding left out joins this duty, so the duty's mean is
-     * the exact u. Without it |u| below half a step (0.02 N at u_max 10 N) drives nothing: a
-     * dead band that the balance loop rides as a +-0.04 deg limit cycle and that swallows a
-     * gentle position loop's force entirely (k_x 0.18 N/m x 10 cm). */
-    const float want = u_sat * duty_per_n + *residual;
-    const uint32_t b = fm_bits(want);
-    *forward = !(b & 0x80000000UL) && b != 0u; /* want > 0 (never NaN) */
-    float mag;
-    const uint32_t mag_bits = b & 0x7FFFFFFFUL;
-    memcpy(&mag, &mag_bits, sizeof mag);
-    const float d = mag + 0.5f; /* round half up; >= 0.5 */
-    uint8_t duty = 255u;
-    if (fm_bits(d) < 0x437F0000UL) { /* d < 255.0f */
-        duty = (uint8_t)d;
+     * u (to 1/64 step, the truncation of the conversion). Without it |u| below half a step
+     * (0.02 N at u_max 10 N) drives nothing, a dead band the balance loop rides as a
+     * +-0.04 deg limit cycle. In 1/64 steps, integer: a float add and compare cheaper than
+     * plain rounding was. |u_sat| <= u_max keeps |want| <= 16320 + 32: no overflow, no windup. */
+    const int16_t want = (int16_t)(u_sat * duty64_per_n) + *residual64;
+    const uint8_t neg = want < 0;
+    uint16_t duty = (uint16_t)((uint16_t)(neg ? -want : want) + 32u) >> 6; /* round half up */
+    if (duty > 255u) {
+        duty = 255u;
     }
-    /* |want| <= 255 + 1/2 (|u_sat| <= u_max), so the residual stays within +-1/2: no windup. */
-    const float sent = (float)duty;
-    *residual = *forward ? want - sent : want + sent;
-    return duty;
+    const int16_t sent = (int16_t)(duty << 6);
+    *residual64 = neg ? (int16_t)(want + sent) : (int16_t)(want - sent);
+    *forward = want > 0;
+    return (uint8_t)duty;
 }

@@ -46,13 +46,13 @@ float lqr_saturate(float u, float u_max);
 float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8_t with_x);
 
 /*
- * PWM duty 0..255 for a saturated u; duty_per_n = 255 / u_max (precomputed
- * when parameters change, so the loop has no division). *forward is set to
- * 1 when the duty drives toward +x, else 0. *residual carries the rounding
- * error from one call to the next (first-order error feedback, within
- * +-1/2 duty step): over a few iterations the mean duty is u * duty_per_n
- * exactly, not rounded. Start it at 0.
+ * PWM duty 0..255 for a saturated u; duty64_per_n = 64 * 255 / u_max
+ * (precomputed when parameters change, so the loop has no division).
+ * *forward is set to 1 when the duty drives toward +x, else 0. *residual64
+ * carries the rounding error, in 1/64 duty steps, from one call to the next
+ * (first-order error feedback, within +-1/2 step): over a few iterations the
+ * mean duty is u * 255 / u_max, not rounded. Start it at 0.
  */
-uint8_t lqr_duty(float u_sat, float duty_per_n, float *residual, uint8_t *forward);
+uint8_t lqr_duty(float u_sat, float duty64_per_n, int16_t *residual64, uint8_t *forward);
 
 #endif

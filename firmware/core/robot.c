@@ -48,7 +48,7 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
     robot_t *r = (robot_t *)ctx;
     r->enc_fallback = 0; /* an encoder fallback lasts until the robot leaves ARMED */
     r->lost_n = 0;
-    r->duty_residual = 0.0f;
+    r->duty_residual64 = 0;
     event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f);
     if (mode == PROTO_MODE_FAULT) {
         event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f);
@@ -93,7 +93,7 @@ static ROBOT_COLD void derive_lqr(robot_t *r)
 static ROBOT_COLD void derive(robot_t *r)
 {
     kf_tune(&r->kf, r->params.kf_q_angle, r->params.kf_q_bias, r->params.kf_r);
-    r->duty_per_n = 255.0f / r->params.u_max;
+    r->duty64_per_n = 16320.0f / r->params.u_max; /* 64 * 255 */
     derive_lqr(r);
 }
 
@@ -152,7 +152,7 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->x_held = 0;
     r->enc_fallback = 0;
     r->lost_n = 0;
-    r->duty_residual = 0.0f;
+    r->duty_residual64 = 0;
     accomp_reset(&r->accomp);
     r->overruns = 0;
     r->tx_dropped_reported = 0;
@@ -505,7 +505,7 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
         }
         if (ctrl_motors_on(&r->ctrl)) {
             r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, with_x); /* weights carry dt */
-            out->duty = lqr_duty(u_sat, r->duty_per_n, &r->duty_residual, &out->forward);
+            out->duty = lqr_duty(u_sat, r->duty64_per_n, &r->duty_residual64, &out->forward);
             out->motors_on = 1;
             if (with_x) {
                 r->x_held = 1;

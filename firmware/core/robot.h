@@ -106,8 +106,8 @@ typedef struct {
     ctrl_t ctrl;
     link_t link;                         /* also holds the io context */
     uint8_t (*rx)(void *ctx, uint8_t *b); /* from robot_io_t */
-    float dt_s, duty_per_n;
-    float duty_residual; /* lqr_duty's rounding carried to the next iteration, 0 at a mode change */
+    float dt_s, duty64_per_n;
+    int16_t duty_residual64; /* lqr_duty's rounding (1/64 steps) for the next iteration, 0 at a mode change */
     /*
      * The LQR in loop units, so the loop does no unit conversion: state =
      * (x: left + right counts, xdot: their change per tick, phi: deg,

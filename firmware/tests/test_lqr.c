@@ -32,52 +32,55 @@ static void test_saturation_and_duty(void)
     CHECK_NEAR(lqr_saturate(-9.999f, 10.0f), -9.999, 1e-6);
     CHECK_NEAR(lqr_saturate(-0.0f, 10.0f), 0.0, 0.0);
     uint8_t fwd = 9;
-    float res = 0.0f;
+    int16_t res = 0;
+    const float k64 = 1632.0f; /* 64 * 255 / u_max at u_max = 10 N */
     /* One call from a zero residual: round(|u| / u_max * 255), the residual what was left. */
-    CHECK_EQ_INT(lqr_duty(10.0f, 25.5f, &res, &fwd), 255);
+    CHECK_EQ_INT(lqr_duty(10.0f, k64, &res, &fwd), 255);
     CHECK_EQ_INT(fwd, 1);
-    CHECK_NEAR(res, 0.0, 0.0);
-    CHECK_EQ_INT(lqr_duty(-10.0f, 25.5f, (res = 0.0f, &res), &fwd), 255);
+    CHECK_EQ_INT(res, 0);
+    CHECK_EQ_INT(lqr_duty(-10.0f, k64, (res = 0, &res), &fwd), 255);
     CHECK_EQ_INT(fwd, 0);
-    CHECK_EQ_INT(lqr_duty(5.0f, 25.5f, (res = 0.0f, &res), &fwd), 128); /* 127.5 rounds up */
-    CHECK_NEAR(res, -0.5, 1e-5);
-    CHECK_EQ_INT(lqr_duty(0.0f, 25.5f, (res = 0.0f, &res), &fwd), 0);
+    CHECK_EQ_INT(lqr_duty(5.0f, k64, (res = 0, &res), &fwd), 128); /* 127.5 rounds up */
+    CHECK_EQ_INT(res, -32);                                         /* half a step owed */
+    CHECK_EQ_INT(lqr_duty(0.0f, k64, (res = 0, &res), &fwd), 0);
     CHECK_EQ_INT(fwd, 0);
-    CHECK_EQ_INT(lqr_duty(0.01f, 25.5f, (res = 0.0f, &res), &fwd), 0);
-    CHECK_NEAR(res, 0.255, 1e-5); /* kept for the next call */
-    CHECK_EQ_INT(lqr_duty(-0.0f, 25.5f, (res = 0.0f, &res), &fwd), 0);
+    CHECK_EQ_INT(lqr_duty(0.01f, k64, (res = 0, &res), &fwd), 0);
+    CHECK_EQ_INT(res, 16); /* 0.255 steps = 16/64 (truncated), kept for the next call */
+    CHECK_EQ_INT(lqr_duty(-0.0f, k64, (res = 0, &res), &fwd), 0);
     CHECK_EQ_INT(fwd, 0);
-    CHECK_EQ_INT(lqr_duty(9.99f, 25.5f, (res = 0.0f, &res), &fwd), 255); /* 254.7 rounds to 255 */
-    CHECK_EQ_INT(lqr_duty(-9.97f, 25.5f, (res = 0.0f, &res), &fwd), 254); /* 254.2 */
+    CHECK_EQ_INT(lqr_duty(9.99f, k64, (res = 0, &res), &fwd), 255); /* 254.7 rounds to 255 */
+    CHECK_EQ_INT(lqr_duty(-9.97f, k64, (res = 0, &res), &fwd), 254); /* 254.2 */
     /* Every duty over a fine sweep equals round(|u| / u_max * 255) from a zero residual. */
     for (int i = -2000; i <= 2000; i++) {
         const float u = (float)i * 0.005f;
-        res = 0.0f;
-        CHECK_EQ_INT(lqr_duty(u, 25.5f, &res, &fwd), (int)floor(fabs((double)u) * 25.5 + 0.5));
+        res = 0;
+        CHECK_EQ_INT(lqr_duty(u, k64, &res, &fwd), (int)floor(fabs((double)u) * 25.5 + 0.5));
         CHECK_EQ_INT(fwd, i > 0);
     }
     /* A force below half a step still drives: u = 0.01 N is 0.255 steps, one step in four. */
     int sum = 0;
-    res = 0.0f;
+    res = 0;
     for (int i = 0; i < 1000; i++) {
-        const uint8_t d = lqr_duty(0.01f, 25.5f, &res, &fwd);
+        const uint8_t d = lqr_duty(0.01f, k64, &res, &fwd);
         sum += fwd ? d : -d;
         CHECK(d <= 1u);
-        CHECK(fabs((double)res) <= 0.5 + 1e-5);
+        CHECK(res >= -32 && res <= 32);
     }
-    CHECK_EQ_INT(sum, 255);
-    /* Any sequence: the duties sum to the wanted total within half a step, never beyond 255. */
+    CHECK_EQ_INT(sum, 250); /* 1000 x 16/64: the conversion truncates to 1/64 step */
+    /* Any sequence, saturating ones too: the duties sum to the wanted total within half a
+     * step plus the truncation (< 1/64 step a call), never beyond 255, no windup. */
     double wanted = 0.0;
     sum = 0;
-    res = 0.0f;
+    res = 0;
     for (int i = 0; i < 5000; i++) {
         const float u = lqr_saturate(12.0f * sinf((float)i * 0.037f) * cosf((float)i * 0.0011f), 10.0f);
-        const uint8_t d = lqr_duty(u, 25.5f, &res, &fwd);
+        const uint8_t d = lqr_duty(u, k64, &res, &fwd);
         wanted += (double)u * 25.5;
         sum += fwd ? d : -d;
-        CHECK(fabs(wanted - sum) <= 0.5 + 1e-3 * (1 + i / 100));
-        CHECK(fabs((double)res) <= 0.5 + 1e-4);
+        CHECK(fabs(wanted - sum) <= 0.5 + (i + 1) / 64.0);
+        CHECK(res >= -32 && res <= 32);
     }
+    CHECK(fabs(wanted - sum) <= 0.5 + 5000 / 128.0); /* the truncation is toward 0: it cancels */
 }
 
 static void test_cost_rate(void)

@@ -24,9 +24,9 @@ int main(int argc, char **argv)
     const lqr_gains_t k = {v[0], v[1], v[2], v[3]};
     const lqr_weights_t w = {v[4], v[5], v[6], v[7], v[8]};
     const float u_max = v[9];
-    const float duty_per_n = 255.0f / u_max;
+    const float duty64_per_n = 16320.0f / u_max;
     float j = 0.0f;
-    float residual = 0.0f;
+    int16_t residual64 = 0;
     char line[256];
     while (fgets(line, sizeof line, stdin)) {
         lqr_state_t s;
@@ -39,7 +39,7 @@ int main(int argc, char **argv)
         const float u = lqr_u(&k, &s, with_x);
         const float u_sat = lqr_saturate(u, u_max);
         uint8_t fwd;
-        const uint8_t duty = lqr_duty(u_sat, duty_per_n, &residual, &fwd);
+        const uint8_t duty = lqr_duty(u_sat, duty64_per_n, &residual64, &fwd);
         j += lqr_cost_rate(&w, &s, u_sat, with_x) * dt;
         printf("%.9g,%.9g,%u,%u,%.9g\n", u, u_sat, (unsigned)duty, (unsigned)fwd, j);
     }

@@ -10,15 +10,15 @@ import pytest
 
 
 def _error_feedback_duty(u_sat: np.ndarray, u_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """The firmware's duty: round |u| / u_max * 255 plus the residual the last rounding left."""
+    """The firmware's duty: in 1/64 steps, |u| / u_max * 255 plus the residual, rounded."""
     duty = np.empty_like(u_sat)
     forward = np.empty_like(u_sat)
-    residual = 0.0
-    for i, u in enumerate(u_sat):
-        want = u / u_max * 255.0 + residual
-        duty[i] = min(255.0, np.floor(abs(want) + 0.5))
+    residual = 0
+    for i, u in enumerate(u_sat.astype(np.float32)):
+        want = int(np.float32(u) * np.float32(16320.0 / u_max)) + residual  # truncates to 0
+        duty[i] = min(255, (abs(want) + 32) >> 6)
         forward[i] = float(want > 0)
-        residual = want - duty[i] if want > 0 else want + duty[i]
+        residual = want + int(duty[i]) * 64 if want < 0 else want - int(duty[i]) * 64
     return duty, forward
 
 
@@ -74,6 +74,6 @@ def test_c_lqr_matches_numpy(
     np.testing.assert_array_equal(c[:, 3], forward)
     # The mean duty is the mean u (error feedback), where plain rounding would lose < 1/2 step.
     signed = np.where(c[:, 3] == 1, c[:, 2], -c[:, 2])
-    assert abs(signed.sum() - (u_sat / u_max * 255.0).sum()) <= 0.5 + n * 1e-4
+    assert abs(signed.sum() - (u_sat / u_max * 255.0).sum()) <= 0.5 + n / 128
     # J is a float32 running sum of n terms: relative error grows like n * eps.
     np.testing.assert_allclose(c[:, 4], j, rtol=n * 6e-8)
