@@ -42,11 +42,22 @@ class Station:
             self._truth_thread.start()
 
     def _run(self) -> None:
+        attached = False
         while not self._stop.is_set():
             try:
                 chunk = self.port.read(65536)
             except (serial.SerialException, OSError, TypeError):
                 return
+            if not attached:
+                # The pty may already carry the tail of a frame sent before we opened it: a
+                # first piece that is not a whole good frame is dropped, as a receiver
+                # attaching mid-stream must, so the counters count what the link did.
+                end = chunk.find(0)
+                if end < 0:
+                    continue
+                if not StreamDecoder().feed(chunk[: end + 1]):
+                    chunk = chunk[end + 1 :]
+                attached = True
             frames = self.decoder.feed(chunk)
             if frames:
                 with self._lock:
