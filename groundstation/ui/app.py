@@ -196,7 +196,8 @@ class LiveApp:
                     )
                 )
             if plots:
-                self.plots.update(self.model.window(WINDOW_S), self._j_opt(st))
+                setpoint = self.controller.setpoint_m() if self.controller is not None else None
+                self.plots.update(self.model.window(WINDOW_S), self._j_opt(st), setpoint)
             if text:
                 rec = self._recorder.state() if self._recorder is not None else RecordingState()
                 self.status_md.content = format_status(

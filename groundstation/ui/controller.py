@@ -50,8 +50,8 @@ class StationLink(Protocol):
     def submit_params(self, params: Params) -> Future[ParamResult]:
         """Check and send PARAM_SET; the future resolves on the ack (raises DesignError)."""
 
-    def submit_command(self, command: Command) -> Future[CommandResult]:
-        """Send COMMAND; the future resolves on the ack or a timeout."""
+    def submit_command(self, command: Command, *, arg: float = 0.0) -> Future[CommandResult]:
+        """Send COMMAND (``arg``: NUDGE's metres); the future resolves on the ack or a timeout."""
 
 
 class SimControls(Protocol):
@@ -185,6 +185,7 @@ class Controller:
         self._outcome: ParamOutcome = "idle"
         self._text = "no parameters from the robot yet"
         self._command_text = ""
+        self._nudge_cm = 0.0  # the last NUDGE sent, for its outcome line
         self._live = False
         self._live_period_s = live_period_s
         self._live_candidate: tuple[str, Params] | None = None
@@ -305,14 +306,15 @@ class Controller:
             if r.mode is not None:
                 self._mode = int(r.mode)
             mode = f" (mode {r.mode.name})" if r.mode is not None else ""
+            what = r.command.name
+            if r.command == Command.NUDGE:
+                what = f"NUDGE {self._nudge_cm:+.1f} cm"
             if r.ok:
-                self._command_text = f"{r.command.name}: OK{mode}"
+                self._command_text = f"{what}: OK{mode}"
             else:
                 who = "station" if r.station_side else "robot"
                 status = f" {r.status.name}" if r.status is not None else ""
-                self._command_text = (
-                    f"{r.command.name} {r.outcome} by the {who}{status}: {r.reason}{mode}"
-                )
+                self._command_text = f"{what} {r.outcome} by the {who}{status}: {r.reason}{mode}"
         self.revision += 1
 
     # -- reading ----------------------------------------------------------------------
@@ -350,6 +352,31 @@ class Controller:
     def encoder_fallback(self) -> int:
         """Dead wheels (1 left, 2 right, 3 both) in the firmware's 2-state fallback; 0: none."""
         return self._encoder_fallback
+
+    def nudge_refusal(self) -> str | None:
+        """Why a NUDGE would be refused now (one line), or None when the robot holds x."""
+        with self._lock:
+            self._drain()
+            try:
+                rules.check_nudge(self._mode, self._applied, self._encoder_fallback)
+            except Refused as exc:
+                return str(exc)
+            return None
+
+    def setpoint_m(self) -> float | None:
+        """The position-hold setpoint in the position plot's x (m), None without a hold.
+
+        From the session (``Session.position_hold``): where the hold began plus the
+        accepted nudges. A link without it (a test robot) has no setpoint to show.
+        """
+        state_of = getattr(self._link, "position_hold", None)
+        if not callable(state_of):
+            return None
+        state = state_of()
+        origin = getattr(state, "origin_m", None)
+        if not getattr(state, "active", False) or origin is None:
+            return None
+        return float(origin) + float(getattr(state, "setpoint_m", 0.0))
 
     # -- design previews (no side effects) -------------------------------------------
 
@@ -611,6 +638,42 @@ class Controller:
                 self.revision += 1
                 return self._command_text
             self._command_text = f"{command.name} sent, waiting for the ack"
+            self.revision += 1
+            future.add_done_callback(lambda f: self._inbox.put(("command_result", f)))
+            self._drain()
+            return self._command_text
+
+    def nudge(self, distance_cm: object, direction: int) -> str:
+        """Move the position-hold setpoint by ``direction`` (+1 forward, -1 back) x the field.
+
+        The distance is checked like every value (finite, within +-NUDGE_MAX_M), and
+        the robot must hold its position (ARMED, position hold applied, no encoder
+        fallback); the session and the firmware check again.
+        """
+        with self._lock:
+            self._drain()
+            try:
+                if direction not in (1, -1):
+                    msg = f"NUDGE: direction {direction!r} is not +1 or -1"
+                    raise Refused(msg)
+                arg_cm = direction * rules.NUDGE_CM.check(distance_cm)
+                if arg_cm == 0.0:
+                    msg = "NUDGE of 0 cm moves nothing"
+                    raise Refused(msg)
+                rules.check_nudge(self._mode, self._applied, self._encoder_fallback)
+            except Refused as exc:
+                self._command_text = f"station refused: {exc}"
+                self.revision += 1
+                return self._command_text
+            try:
+                future = self._link.submit_command(Command.NUDGE, arg=arg_cm / 100.0)
+            except Exception as exc:
+                logger.warning("sending NUDGE failed: %s", exc)
+                self._command_text = f"NUDGE: not sent: {exc}"
+                self.revision += 1
+                return self._command_text
+            self._nudge_cm = arg_cm
+            self._command_text = f"NUDGE {arg_cm:+.1f} cm sent, waiting for the ack"
             self.revision += 1
             future.add_done_callback(lambda f: self._inbox.put(("command_result", f)))
             self._drain()

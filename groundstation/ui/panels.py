@@ -203,6 +203,17 @@ class ClientPanel:
             self.calibrate = gui.add_button("Calibrate", icon=viser.Icon.TARGET)
             self.reset_j = gui.add_button("Reset J", icon=viser.Icon.REFRESH)
             self.command_text = gui.add_markdown("")
+            with gui.add_folder("Position hold: nudge"):
+                # Moves the setpoint of a running position hold (issue 9's stretch); the
+                # buttons are disabled otherwise, and the controller refuses regardless.
+                self.nudge_cm = self._number(rules.NUDGE_CM, 5.0)
+                self.nudge_forward = gui.add_button(
+                    "Nudge forward", icon=viser.Icon.ARROW_BIG_RIGHT, disabled=True
+                )
+                self.nudge_back = gui.add_button(
+                    "Nudge back", icon=viser.Icon.ARROW_BIG_LEFT, disabled=True
+                )
+                self.nudge_text = gui.add_markdown("")
             if controller.is_sim:
                 with gui.add_folder("Simulation"):
                     self.push_size = self._slider(rules.PUSH_RAD_S, 1.0, label="Push (rad/s)")
@@ -287,6 +298,9 @@ class ClientPanel:
         self._button(self.disarm, lambda: c.command(Command.DISARM))
         self._button(self.calibrate, lambda: c.command(Command.CALIBRATE))
         self._button(self.reset_j, lambda: c.command(Command.RESET_J))
+        self._on_value(self.nudge_cm, lambda: None)
+        self._button(self.nudge_forward, lambda: c.nudge(self.nudge_cm.good, 1))
+        self._button(self.nudge_back, lambda: c.nudge(self.nudge_cm.good, -1))
         if c.is_sim:
             # The sizes are checked here like every value (they were never wired: a
             # push was always the initial 1 rad/s, whatever the page showed).
@@ -479,6 +493,7 @@ class ClientPanel:
         self._show(self.robot_mode, robot_mode_text(st.applied, self._c.encoder_fallback))
         self._show(self.kf_text, text if st.outcome != "idle" else "")
         self._show(self.command_text, self._c.command_text)
+        self._refresh_nudge()
         if self._recorder is not None:
             rs = self._recorder.state()
             if rs.path is not None:
@@ -488,6 +503,23 @@ class ClientPanel:
             # Its own line: the refresh must not overwrite an action's outcome.
             if rec:
                 self._show(self.rec_state, rec)
+
+    def _refresh_nudge(self) -> None:
+        refusal = self._c.nudge_refusal()
+        disabled = refusal is not None
+        for button in (self.nudge_forward, self.nudge_back):
+            if button.disabled != disabled:
+                button.disabled = disabled
+        self._show(self.nudge_text, nudge_text(refusal, self._c.setpoint_m()))
+
+
+def nudge_text(refusal: str | None, setpoint_m: float | None) -> str:
+    """The nudge folder's line: why it is off, or the setpoint the robot holds."""
+    if refusal is not None:
+        return f"_{refusal}_"
+    if setpoint_m is None:
+        return "position hold runs"
+    return f"holding x = {setpoint_m:+.3f} m (the position plot's dashed line)"
 
 
 def robot_mode_text(applied: Params | None, encoder_fallback: int = 0) -> str:

@@ -5,8 +5,9 @@ a number, not a guess: tilt (accelerometer, Kalman, and the truth in
 simulation), gyro rate and estimated bias, the input u, J(t) with the
 optimal cost x0'Px0 from the arming state for reference, and the wheel
 position x with its rate x_dot from the encoders (and the true x in
-simulation), what position hold holds. Each chart is
-created once and updated in place by assigning ``.data``.
+simulation), what position hold holds, with the setpoint it holds (where
+the hold began plus the nudges; without a hold the dashed line lies on x).
+Each chart is created once and updated in place by assigning ``.data``.
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ _COLORS = {
     "Jopt": "#999999",
     "x": "#0072b2",
     "xdot": "#009e73",
+    "setpoint": "#d55e00",
 }
+_DASHED = {"setpoint": (6.0, 4.0)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,14 +54,24 @@ class _Chart:
 
 _TILT_SIM = _Chart("tilt", "Tilt", "deg", ("accel", "Kalman", "true"), ("acc", "kf", "truth"))
 _X_SIM = _Chart(
-    "x", "Position", "m, m/s", ("x (m)", "x_dot (m/s)", "true x (m)"), ("x", "xdot", "truth")
+    "x",
+    "Position",
+    "m, m/s",
+    ("x (m)", "x_dot (m/s)", "setpoint (m)", "true x (m)"),
+    ("x", "xdot", "setpoint", "truth"),
 )
 CHARTS = (
     _Chart("tilt", "Tilt", "deg", ("accel", "Kalman"), ("acc", "kf")),
     _Chart("gyro", "Gyro rate and bias", "deg/s", ("gyro", "bias"), ("gyro", "bias")),
     _Chart("u", "Input u", "N", ("u",), ("u",)),
     _Chart("J", "Cost J", "-", ("J", "x0'Px0 at arm"), ("J", "Jopt")),
-    _Chart("x", "Position", "m, m/s", ("x (m)", "x_dot (m/s)"), ("x", "xdot")),
+    _Chart(
+        "x",
+        "Position",
+        "m, m/s",
+        ("x (m)", "x_dot (m/s)", "setpoint (m)"),
+        ("x", "xdot", "setpoint"),
+    ),
 )
 
 
@@ -74,10 +87,16 @@ class LivePlots:
         with self._panel.add_tab("Plots", viser.Icon.CHART_LINE):
             for chart in (_TILT_SIM, *CHARTS[1:-1], _X_SIM) if sim else CHARTS:
                 series: list[viser.uplot.Series] = [{"label": "t (s)"}]
-                series += [
-                    {"label": lab, "stroke": _COLORS[c], "width": 1.25, "spanGaps": False}
-                    for lab, c in zip(chart.labels, chart.colors, strict=True)
-                ]
+                for lab, c in zip(chart.labels, chart.colors, strict=True):
+                    one: viser.uplot.Series = {
+                        "label": lab,
+                        "stroke": _COLORS[c],
+                        "width": 1.25,
+                        "spanGaps": False,
+                    }
+                    if c in _DASHED:
+                        one["dash"] = _DASHED[c]
+                    series.append(one)
                 self._handles[chart.key] = server.gui.add_uplot(
                     data=(np.array([-WINDOW_S, 0.0]), *([empty] * len(chart.labels))),
                     series=tuple(series),
@@ -97,8 +116,12 @@ class LivePlots:
         """The chart handles by key (``tilt``, ``gyro``, ``u``, ``J``, ``x``)."""
         return self._handles
 
-    def update(self, window: Window, j_opt: float | None) -> None:
-        """Send the last 10 s, decimated (call inside ``server.atomic()``)."""
+    def update(self, window: Window, j_opt: float | None, setpoint_m: float | None = None) -> None:
+        """Send the last 10 s, decimated (call inside ``server.atomic()``).
+
+        ``setpoint_m``: the position-hold setpoint in the plot's x (m), None without a
+        hold (the line then follows x: uPlot cannot take NaN for a gap).
+        """
         if window.size < 2:
             return
         t = window.col("t_s")
@@ -106,7 +129,8 @@ class LivePlots:
         kf = window.col("kf_angle_deg")
         tilt: tuple[FloatArray, ...] = (window.col("acc_angle_deg"), kf)
         x_m = window.col("x_m")
-        position: tuple[FloatArray, ...] = (x_m, window.col("x_dot_mps"))
+        setpoint = x_m.copy() if setpoint_m is None else np.full_like(t, setpoint_m)
+        position: tuple[FloatArray, ...] = (x_m, window.col("x_dot_mps"), setpoint)
         if self._sim:
             tilt = (*tilt, _resample(window.truth_t_s, window.truth_phi_deg, t, kf))
             position = (*position, _resample(window.truth_t_s, window.truth_x_m, t, x_m))

@@ -13,7 +13,8 @@ import math
 from dataclasses import dataclass
 from typing import Final
 
-from protocol.spec import PARAM_FIELDS, Command, Mode
+from protocol.messages import Params, position_hold
+from protocol.spec import NUDGE_MAX_M, PARAM_FIELDS, Command, Mode
 
 _BOUNDS: Final = {p.name: (float(p.min), float(p.max)) for p in PARAM_FIELDS}
 
@@ -77,6 +78,8 @@ KF_R = Range("R_measure", 1e-4, 1000.0, 0.01, "kf_r")
 PUSH_RAD_S = Range("Push", -5.0, 5.0, 0.1)
 TILT_DEG = Range("Tilt", -30.0, 30.0, 0.5)
 PREVIEW_S = Range("Preview window", 1.0, 30.0, 1.0)
+# One NUDGE moves the position-hold setpoint at most NUDGE_MAX_M (the robot's bound too).
+NUDGE_CM = Range("Nudge (cm)", -100.0 * NUDGE_MAX_M, 100.0 * NUDGE_MAX_M, 0.5)
 
 
 def check_command(command: Command, mode: int | None) -> None:
@@ -109,3 +112,29 @@ def _mode(mode: int) -> str:
         return Mode(mode).name
     except ValueError:
         return f"mode {mode}"
+
+
+def check_nudge(mode: int | None, applied: Params | None, encoder_fallback: int = 0) -> None:
+    """Refuse a NUDGE the robot would refuse: it moves the setpoint of a running position hold.
+
+    The robot runs position hold when ARMED with x gains or weights applied
+    (``protocol.messages.position_hold``) and no ENCODER_FALLBACK since ARM.
+    """
+    if mode is None:
+        msg = "NUDGE: no telemetry from the robot yet"
+        raise Refused(msg)
+    if mode == Mode.FAULT:
+        msg = "NUDGE refused in FAULT: disarm first"
+        raise Refused(msg)
+    why = ""
+    if mode != Mode.ARMED:
+        why = f"robot is {_mode(mode)}"
+    elif applied is None:
+        why = "the robot's parameters are not known yet"
+    elif not position_hold(applied):
+        why = "the robot runs the paper's 2-state law"
+    elif encoder_fallback:
+        why = "encoder fallback: the 2-state law until disarmed"
+    if why:
+        msg = f"NUDGE needs position hold while ARMED ({why})"
+        raise Refused(msg)

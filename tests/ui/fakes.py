@@ -15,7 +15,16 @@ from concurrent.futures import Future
 from groundstation.listener import SimTruth
 from groundstation.session_types import CommandResult, ParamResult
 from protocol.codec import Received
-from protocol.messages import CommandAck, Hello, ParamAck, Params, Telemetry, check_params
+from protocol.messages import (
+    CommandAck,
+    Hello,
+    ParamAck,
+    Params,
+    Telemetry,
+    check_nudge,
+    check_params,
+    position_hold,
+)
 from protocol.spec import Command, CommandStatus, Mode, ParamStatus
 
 
@@ -31,6 +40,8 @@ class FakeRobot:
         self.J = 0.0
         self.sent_params: list[Params] = []
         self.sent_commands: list[Command] = []
+        self.sent_args: list[float] = []
+        self.nudge_setpoint_m = 0.0  # accepted NUDGEs since ARM, as the firmware sums them
         self._rid = 0
         self._seq = 0
         self._t_us = 0
@@ -84,18 +95,25 @@ class FakeRobot:
                 )
             )
 
-    def submit_command(self, command: Command) -> Future[CommandResult]:
+    def submit_command(self, command: Command, *, arg: float = 0.0) -> Future[CommandResult]:
         with self._lock:
             self._rid += 1
             rid = self._rid
             self.sent_commands.append(command)
+            self.sent_args.append(arg)
         status = CommandStatus.OK
         if command == Command.ARM:
             if self.mode == Mode.READY:
                 self.mode = Mode.ARMED
                 self.J = 0.0
+                self.nudge_setpoint_m = 0.0
             else:
                 status = CommandStatus.REFUSED_MODE
+        elif command == Command.NUDGE:
+            held = self.mode == Mode.ARMED and position_hold(self.params)
+            status = check_nudge(arg) if held else CommandStatus.REFUSED_MODE
+            if status == CommandStatus.OK:
+                self.nudge_setpoint_m += arg
         elif command == Command.DISARM:
             self.mode = Mode.DISARMED
         elif command == Command.CALIBRATE:

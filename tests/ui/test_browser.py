@@ -221,7 +221,7 @@ def test_position_hold_chosen_in_the_page_reaches_the_robot(browser, station):
     page.get_by_text("runs Position hold (4-state)", exact=False).first.wait_for()
     uuid = station.app.plots.handles["x"]._impl.uuid
     s = wait_for(lambda: (s := uplot_state(page, uuid)) and s["n"] > 2 and s, 30, "x data")
-    assert s["series"] == 4  # t, x, x_dot, true x
+    assert s["series"] == 5  # t, x, x_dot, setpoint, true x
     assert s["n"] <= MAX_POINTS
     assert all(math.isfinite(v) for ys in s["ys"] for v in ys)
     screenshot(page, "position-hold.png")

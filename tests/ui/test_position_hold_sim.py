@@ -70,11 +70,31 @@ def test_switching_to_position_hold_while_armed_and_back(station):
         assert snap.mode == Mode.ARMED
         assert abs(snap.telemetry.kf_angle_deg) < 10.0
 
-        # The position plot has the encoder x, x_dot and the true x, decimated.
+        # The nudge (issue 9's stretch): the field's value is checked on the server, the
+        # button moves the setpoint 5 cm forward on the robot, the plot draws it.
+        wait_for(lambda: not panel.nudge_forward.disabled, 10, "the nudge buttons enabled")
+        raw.send_update(panel.nudge_cm.handle._impl.uuid, 50.0)
+        wait_for(lambda: "Nudge (cm) = 50" in panel.notice.content, 10, "50 cm refused")
+        assert panel.nudge_cm.good == 5.0
+        raw.click(panel.nudge_forward._impl.uuid)
+        wait_for(lambda: "NUDGE +5.0 cm: OK" in panel.command_text.content, 10, "the nudge ack")
+        hold = session.position_hold()
+        assert hold.active and hold.setpoint_m == pytest.approx(0.05)
+        assert hold.origin_m is not None
+        setpoint = station.controller.setpoint_m()
+        assert setpoint == pytest.approx(hold.origin_m + 0.05)
+        wait_for(lambda: "holding x = " in panel.nudge_text.content, 10, "the setpoint shown")
+
+        # The position plot has the encoder x, x_dot, the setpoint and the true x, decimated.
+        def setpoint_drawn() -> bool:
+            line = station.app.plots.handles["x"].data[3]
+            return bool(len(line) > 2 and abs(line[-1] - setpoint) < 1e-9)
+
+        wait_for(setpoint_drawn, 10, "the setpoint line")
         data = station.app.plots.handles["x"].data
-        assert len(data) == 4
+        assert len(data) == 5
         assert 2 < len(data[0]) <= MAX_POINTS
-        assert any(v != 0.0 for v in data[3])  # the plant moved
+        assert any(v != 0.0 for v in data[4])  # the plant moved
 
         # Back to the paper: every position field goes to 0 on the robot.
         raw.send_update(switch, MODE_LABELS["paper"])
@@ -91,5 +111,19 @@ def test_switching_to_position_hold_while_armed_and_back(station):
         assert back.k_phi == pytest.approx(29.6942, abs=1e-3)
         wait_for(lambda: "Paper (2-state)" in panel.robot_mode.content, 10, "paper shown again")
         assert session.snapshot().mode == Mode.ARMED
+        # No position hold: the buttons go grey, and a click (a raw client ignores that)
+        # is refused by the station with the reason.
+        wait_for(lambda: panel.nudge_forward.disabled, 10, "the nudge buttons disabled")
+        assert "runs the paper's 2-state law" in panel.nudge_text.content
+        raw.click(panel.nudge_back._impl.uuid)
+        wait_for(
+            lambda: (
+                "station refused: NUDGE needs position hold while ARMED"
+                in panel.command_text.content
+            ),
+            10,
+            "the nudge refused",
+        )
+        assert station.controller.setpoint_m() is None
     finally:
         raw.close()
