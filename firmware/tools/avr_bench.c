@@ -115,7 +115,8 @@ int main(void)
     float u = 0.0f;
     TIME("lqr_u", u = lqr_u(&k, &s, 1));
     uint8_t fwd;
-    TIME("lqr_saturate+duty", sink = lqr_duty(lqr_saturate(u, 10.0f), 25.5f, &fwd));
+    int16_t residual64 = 0;
+    TIME("lqr_saturate+duty", sink = lqr_duty(lqr_saturate(u, 10.0f), 1632.0f, &residual64, &fwd));
     TIME("lqr_cost_rate", sink = lqr_cost_rate(&w, &s, u, 1));
 
     proto_telemetry_t t;
