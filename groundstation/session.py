@@ -633,6 +633,11 @@ class Session:
             else:
                 why = "waiting for the robot's telemetry"
             return CommandStatus.REFUSED_MODE, f"NUDGE needs position hold while ARMED ({why})"
+        applied = self._book.applied
+        if applied is not None and applied.k_x == 0.0:
+            # The robot takes it (its x terms run on a weight alone) and moves nothing.
+            why = "K_x = 0: a setpoint moves nothing"
+            return CommandStatus.REFUSED_MODE, f"NUDGE needs position hold while ARMED ({why})"
         if not math.isfinite(arg):
             return CommandStatus.INVALID_ARG, f"nudge {arg} m is not a finite distance"
         if check_nudge(arg) != CommandStatus.OK:

@@ -118,7 +118,8 @@ def check_nudge(mode: int | None, applied: Params | None, encoder_fallback: int 
     """Refuse a NUDGE the robot would refuse: it moves the setpoint of a running position hold.
 
     The robot runs position hold when ARMED with x gains or weights applied
-    (``protocol.messages.position_hold``) and no ENCODER_FALLBACK since ARM.
+    (``protocol.messages.position_hold``) and no ENCODER_FALLBACK since ARM; the
+    station also refuses K_x = 0, where the robot would take the nudge and move nothing.
     """
     if mode is None:
         msg = "NUDGE: no telemetry from the robot yet"
@@ -135,6 +136,9 @@ def check_nudge(mode: int | None, applied: Params | None, encoder_fallback: int 
         why = "the robot runs the paper's 2-state law"
     elif encoder_fallback:
         why = "encoder fallback: the 2-state law until disarmed"
+    elif applied.k_x == 0.0:
+        # The robot would accept it (its x terms run) and move nothing: say so instead.
+        why = "K_x = 0: a setpoint moves nothing"
     if why:
         msg = f"NUDGE needs position hold while ARMED ({why})"
         raise Refused(msg)

@@ -118,6 +118,13 @@ def test_nudge_needs_position_hold_while_armed(session: Session, robot: PtyRobot
     # A bad distance in the wrong mode is a mode refusal first, as on the robot.
     assert session.nudge(math.nan).status == CommandStatus.REFUSED_MODE
     assert nudges_sent(robot) == []
+    # The paper's gains with a position weight: the robot runs its x terms (J counts x),
+    # but with K_x = 0 a setpoint moves nothing.
+    assert session.set_params(msgspec.structs.replace(Params.defaults(), q_x=0.1)).ok
+    wait_until(lambda: session.position_hold().active)
+    result = session.nudge(0.03)
+    assert (result.status, result.station_side) == (CommandStatus.REFUSED_MODE, True)
+    assert result.reason.endswith("(K_x = 0: a setpoint moves nothing)")
     # Position hold switched on while ARMED: the hold starts there, nudges pass.
     assert session.set_params(hold_params()).ok
     wait_until(lambda: session.position_hold().active)

@@ -65,7 +65,11 @@ def test_rules_refuse_a_nudge_without_a_running_position_hold() -> None:
             rules.check_nudge(mode, applied, fallback)
         assert reason in str(exc.value)
     rules.check_nudge(Mode.ARMED, held, 0)  # holds x: passes
-    rules.check_nudge(Mode.ARMED, rules_params(q_x=0.1), 0)  # a weight alone is enough
+    # A weight alone runs the x terms on the robot, but with K_x = 0 nothing would move.
+    for no_k_x in (rules_params(q_x=0.1), rules_params(k_xdot=-1.0)):
+        with pytest.raises(Refused) as exc:
+            rules.check_nudge(Mode.ARMED, no_k_x, 0)
+        assert "(K_x = 0: a setpoint moves nothing)" in str(exc.value)
 
 
 def test_the_distance_field_is_bounded_to_the_robots_limit() -> None:
