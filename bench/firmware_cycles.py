@@ -8,7 +8,15 @@ and while ARMED and balancing; plus the harness's speed and CPU use.
 
     .venv/bin/python bench/firmware_cycles.py [--seconds S]
 
-The last line is ``loop_share_of_period=<float>`` (mean ARMED loop_us / period).
+Then the ARMED phase with the 4-state position-hold law at its worst case
+(``q_xdot`` non-zero, so no zero weight is skipped in J), its gains sent by
+PARAM_SET before ARM, over the budget's window (``firmware/README.md``: 0.1 s to
+5 s after the release, whatever ``--seconds``). Its loop_us grows with wheel speed
+(every encoder edge is an interrupt), so the first 2 s, the fastest part of the
+release, are printed too.
+
+The last lines are ``loop_share_of_period=<float>`` (mean ARMED loop_us / period,
+the paper's 2-state law) and ``loop_share_of_period_4state=<float>``.
 """
 
 from __future__ import annotations
@@ -18,9 +26,12 @@ import json
 import statistics
 import subprocess
 import time
+from pathlib import Path
 
+import msgspec
 import serial
 
+from groundstation.design.lqr import POSITION_HOLD_WEIGHTS, design_lqr
 from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware, ensure_harness
 from protocol import messages as msg
 from protocol.codec import StreamDecoder, encode
@@ -67,6 +78,43 @@ def summary(name: str, loops: list[int], period_us: float) -> float:
         f"  share of {period_us:.0f} us: mean={mean / period_us:.3f} p99={p99 / period_us:.3f}"
     )
     return mean / period_us
+
+
+def worst_case_four_state() -> msg.Params:
+    """POSITION_HOLD_WEIGHTS with q_xdot = 1: every J term computed (the slowest iteration)."""
+    weights = (POSITION_HOLD_WEIGHTS[0], 1.0, *POSITION_HOLD_WEIGHTS[2:])
+    gains = design_lqr(weights, 3.0).gains
+    q = dict(zip(("q_x", "q_xdot", "q_phi", "q_phidot"), weights, strict=True))
+    return msgspec.structs.replace(msg.Params.defaults(), **gains, **q, r=3.0)
+
+
+BUDGET_WINDOW_S = 5.0
+
+
+def armed_share_four_state(elf: Path) -> float:
+    """Mean ARMED loop_us / period with the worst-case 4-state gains, over the budget window."""
+    with SimulatedRobot(elf, config=SimConfig(seed=1), fast=True) as robot:
+        rd = Reader(robot)
+        rd.stop_t_s = float("inf")
+        deadline = time.monotonic() + 60
+        while not any(t.mode == Mode.READY for t in rd.telemetry) and time.monotonic() < deadline:
+            rd.pump(0.05)
+        rd.port.write(encode(msg.ParamSet(request_id=1, params=worst_case_four_state()), 0))
+        rd.run_until(rd.t_s() + 0.5)  # applied within a few iterations
+        rd.port.write(encode(msg.CommandMsg(request_id=2, command=int(Command.ARM), arg=0.0), 1))
+        t_released = robot.wait_event("released", timeout_s=30)["t"]
+        rd.run_until(t_released + BUDGET_WINDOW_S)
+        period_us = 1e6 / (rd.hello[-1].loop_hz if rd.hello else 500)
+
+        def armed(until_s: float) -> list[int]:
+            return [
+                t.loop_us
+                for t in rd.telemetry
+                if t.mode == Mode.ARMED and t_released + 0.1 < t.t_us * 1e-6 <= t_released + until_s
+            ]
+
+        summary("ARMED 4-state (q_xdot = 1), first 2 s", armed(2.0), period_us)
+        return summary("ARMED 4-state (q_xdot = 1), 0.1-5 s", armed(BUDGET_WINDOW_S), period_us)
 
 
 def main() -> None:
@@ -143,7 +191,9 @@ def main() -> None:
             f"harness in real time (with a pyserial reader): {cpu * 100:.0f} % of one core,"
             f" real-time factor {rtf:.3f}, max lag {b['max_lag_s'] * 1000:.1f} ms"
         )
+    share4 = armed_share_four_state(elf)
     print(f"loop_share_of_period={share:.4f}")
+    print(f"loop_share_of_period_4state={share4:.4f}")
 
 
 if __name__ == "__main__":

@@ -64,6 +64,7 @@ ROWS = (
     Row("decode, StreamDecoder vs pymavlink (4 KiB)", "protocol_decode.py", "decode_ratio_vs_pymavlink", "x", 8.0, "higher"),
     Row("recorder vs bare mcap Writer (CPU)", "record_overhead.py", "record_ratio_vs_bare_writer", "x", 1.3, "lower"),
     Row("firmware loop, share of the 2 ms period", "firmware_cycles.py", "loop_share_of_period", "%", 50.0, "lower", 100.0),
+    Row("firmware loop, 4-state worst case (q_xdot > 0)", "firmware_cycles.py", "loop_share_of_period_4state", "%", 50.0, "lower", 100.0),
     Row("sim in real time, CPU s per simulated s", "sim_speed.py", "sim_realtime_cpu_share", "%", 50.0, "lower", 100.0),
     Row("sim free running, x real time", "sim_speed.py", "free_running_factor", "x", 2.0, "higher"),
     Row("telemetry bytes vs 1 Mbaud line", "-", "telemetry_line_share", "%", 50.0, "lower", 100.0, "from the spec"),
