@@ -9,7 +9,8 @@ its reason): to move back the robot leans toward its start, and a loop stiff
 enough to hold 5 cm against the accelerometer's noise leans more than 1 deg.
 The gentle default (``POSITION_HOLD_WEIGHTS``) keeps its lean under 1 deg but
 is pulled around by that noise: measured 0.93 s push recovery (0.12 s with
-kf_r = 100, whose filter ignores the push's tangential acceleration), back within
+kf_r = 100, whose filter ignores the accelerometer's 5-11 deg error during the
+push, see groundstation/design/README.md), back within
 5 cm after 12.9 s and then up to 6.0 cm away over 60 s (k_x = -0.18 N/m turns
 0.01 deg of tilt estimate into 1.7 cm).
 """
