@@ -23,7 +23,9 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import msgspec
 from mcap.reader import make_reader
@@ -43,14 +45,15 @@ def run_recorder(items: list[SessionItem], path: Path) -> float:
     calls = [(_KINDS.index(item.kind), item.t_ns, item.payload) for item in items]
     start = time.process_time()
     with Recorder(path, {"firmware_version": "bench"}) as recorder:
-        methods = (
+        # One entry per kind, each taking its own payload type: typed loosely on purpose.
+        methods: tuple[Callable[[int, Any], None], ...] = (
             recorder.on_received,
             recorder.on_event,
             recorder.on_link_stats,
             recorder.on_truth,
         )
         for kind, t_ns, payload in calls:
-            methods[kind](t_ns, payload)  # type: ignore[operator]
+            methods[kind](t_ns, payload)
     return time.process_time() - start
 
 
@@ -71,7 +74,7 @@ def run_bare(messages: list[tuple[str, int, object]], path: Path) -> float:
             channels[spec.topic] = writer.register_channel(spec.topic, "json", schema_id)
         for topic, t_ns, data in messages:
             writer.add_message(channels[topic], t_ns, encode(data), t_ns)
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]  # mcap 1.6 leaves it unannotated
     return time.process_time() - start
 
 

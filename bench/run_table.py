@@ -108,7 +108,8 @@ def telemetry_line_share() -> float:
     from protocol.codec import encode
     from protocol.messages import Params, Telemetry
 
-    frame = encode(Telemetry(0, *([0] * 6), *([0.0] * 4), 0, 0, 0.0, 0.0, 0, 0, 0, 0, 0), 0)
+    zero = Telemetry(0, 0, 0, 0, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0, 0.0, 0, 0, 0, 0, 0)
+    frame = encode(zero, 0)
     loop_hz = Params.defaults().loop_hz
     return len(frame) * loop_hz / (1_000_000 / 10)  # 8N1: 10 bit times a byte
 

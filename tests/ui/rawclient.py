@@ -15,12 +15,14 @@ import msgspec
 import viser
 import zstandard
 from websockets.sync.client import connect
+from websockets.typing import Subprotocol
 
 
 class RawClient:
     def __init__(self, url: str) -> None:
         ws_url = url.replace("http://", "ws://")
-        self._ws = connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+        protocol = Subprotocol(f"viser-v{viser.__version__}")
+        self._ws = connect(ws_url, subprotocols=[protocol], max_size=None)
         self.messages: list[dict[str, Any]] = []
         self._lock = threading.Lock()
         self._closed = False
