@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import viser
 
-from groundstation.design.lqr import POSITION_HOLD_WEIGHTS
+from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, POSITION_HOLD_WEIGHTS
 from groundstation.ui import rules
 from groundstation.ui.control_mode import (
     MODE_LABELS,
@@ -42,6 +42,14 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 logger = logging.getLogger(__name__)
+
+#: The position-hold presets (q_x, q_xdot, q_phi, q_phidot; R = 3) and their trade-off,
+#: measured on the simulated robot (groundstation/design/README.md, "On the simulated robot").
+PRESET_R = 3.0
+PRESETS_TEXT = (
+    "_Presets (R = 3):_ **gentle** recovers from a push about as fast as the paper's robot "
+    "but wanders ~5 cm; **stiff** holds within 2 cm but leans up to 5 deg to come back."
+)
 
 
 class RecorderControl(Protocol):
@@ -130,10 +138,15 @@ class ClientPanel:
         self._build_robot()
         self._build_record()
         self._wire()
-        for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
-            g.handle.visible = self.control == POSITION_HOLD
+        self._show_hold_widgets(self.control == POSITION_HOLD)
         self._update_preview()
         self._update_k_preview()
+
+    def _show_hold_widgets(self, visible: bool) -> None:
+        for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
+            g.handle.visible = visible
+        for handle in (self.presets_text, self.preset_gentle, self.preset_stiff):
+            handle.visible = visible
 
     def _build_tune(self, applied: Params) -> None:
         gui = self._client.gui
@@ -150,6 +163,9 @@ class ClientPanel:
             )
             self.q_x = self._slider(rules.Q_X, q_x)
             self.q_xdot = self._slider(rules.Q_XDOT, q_xdot)
+            self.presets_text = gui.add_markdown(PRESETS_TEXT)
+            self.preset_gentle = gui.add_button("Preset: gentle")
+            self.preset_stiff = gui.add_button("Preset: stiff")
             self.q11 = self._slider(rules.Q11, applied.q_phi)
             self.q22 = self._slider(rules.Q22, applied.q_phidot)
             self.r = self._slider(rules.R, applied.r)
@@ -284,6 +300,8 @@ class ClientPanel:
             self._on_value(g, lambda: None)
         self.live.on_update(lambda e: c.set_live(self.live.value) if e.client is not None else None)
         self._button(self.apply, self._apply)
+        self._button(self.preset_gentle, lambda: self._preset(POSITION_HOLD_WEIGHTS))
+        self._button(self.preset_stiff, lambda: self._preset(POSITION_HOLD_STIFF_WEIGHTS))
         self._button(self.revert, self._revert)
         self._button(self.save, lambda: c.command(Command.SAVE_PARAMS))
         self._button(self.apply_k, self._apply_k)
@@ -338,8 +356,7 @@ class ClientPanel:
         """Show the widgets of ``mode``; the next Apply sends its design."""
         self.control = mode
         hold = mode == POSITION_HOLD
-        for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
-            g.handle.visible = hold
+        self._show_hold_widgets(hold)
         if hold and self.k_x.good == 0.0 and self.k_xdot.good == 0.0:
             # Expert entry starts from the design, not from a K_x = 0 that cannot hold x.
             p = self._c.preview_lqr4(*self._hold_values())
@@ -349,6 +366,19 @@ class ClientPanel:
                     g.handle.value = g.good
         self._design_changed()
         self._update_k_preview()
+
+    def _preset(self, weights: tuple[float, ...]) -> None:
+        """Set the design's sliders to a preset; Apply (or Live) sends it, as for a slider."""
+        if self.control != POSITION_HOLD:
+            self.notice.content = "**Refused:** the presets are for position hold"
+            return
+        for g, value in zip(
+            (self.q_x, self.q_xdot, self.q11, self.q22, self.r), (*weights, PRESET_R), strict=True
+        ):
+            g.good = g.rng.clamp(value)
+            g.handle.value = g.good
+        self.notice.content = ""
+        self._design_changed()
 
     def _apply(self) -> None:
         if self.control == POSITION_HOLD:
@@ -417,8 +447,7 @@ class ClientPanel:
                 g.good = g.rng.clamp(value)
                 g.handle.value = g.good
         self.control = mode
-        for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
-            g.handle.visible = mode == POSITION_HOLD
+        self._show_hold_widgets(mode == POSITION_HOLD)
         self._update_preview()
         self._update_k_preview()
 

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from groundstation.design.lqr import POSITION_HOLD_WEIGHTS, design_lqr
+from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, POSITION_HOLD_WEIGHTS, design_lqr
 from groundstation.ui.control_mode import MODE_LABELS, mode_of
 from groundstation.ui.plots import MAX_POINTS
 from protocol.spec import Command, Mode
@@ -125,5 +125,44 @@ def test_switching_to_position_hold_while_armed_and_back(station):
             "the nudge refused",
         )
         assert station.controller.setpoint_m() is None
+    finally:
+        raw.close()
+
+
+def test_the_presets_set_the_design_and_apply_sends_it(station):
+    raw = RawClient(station.address.url)
+    try:
+        panel = panel_of(station)
+        session = station.session
+        wait_for(lambda: session.snapshot().mode == Mode.READY, 60, "READY after calibration")
+        # In the paper's mode the presets are hidden; a client clicking one anyway is told.
+        assert not panel.preset_stiff.visible
+        raw.click(panel.preset_stiff._impl.uuid)
+        wait_for(lambda: "presets are for position hold" in panel.notice.content, 10, "refused")
+        assert panel.q11.good == 1650.0  # nothing moved
+
+        raw.send_update(panel.mode_switch._impl.uuid, MODE_LABELS["position_hold"])
+        wait_for(lambda: panel.preset_stiff.visible, 10, "the presets shown")
+        raw.click(panel.preset_stiff._impl.uuid)
+        stiff = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0).gains
+        wait_for(lambda: f"{stiff['k_x']:.4f}" in panel.preview.content, 10, "the stiff preview")
+        assert (panel.q_x.good, panel.q_xdot.good) == POSITION_HOLD_STIFF_WEIGHTS[:2]
+        assert panel.q_x.handle.value == POSITION_HOLD_STIFF_WEIGHTS[0]  # the page shows it
+        assert mode_of(session.params_state().applied) == "paper"  # a preset sends nothing
+
+        raw.click(panel.apply._impl.uuid)
+        applied = wait_for(
+            lambda: (a := session.params_state().applied) and a.k_x != 0.0 and a,
+            15,
+            "the robot's PARAM_ACK with the stiff gains",
+        )
+        for name in ("k_x", "k_xdot", "k_phi", "k_phidot"):
+            assert getattr(applied, name) == pytest.approx(stiff[name], rel=1e-6)
+        assert (applied.q_x, applied.q_xdot, applied.r) == pytest.approx((1000.0, 100.0, 3.0))
+
+        raw.click(panel.preset_gentle._impl.uuid)
+        gentle = design_lqr(POSITION_HOLD_WEIGHTS, 3.0).gains
+        wait_for(lambda: f"{gentle['k_x']:.4f}" in panel.preview.content, 10, "the gentle preview")
+        assert (panel.q_x.good, panel.q_xdot.good) == POSITION_HOLD_WEIGHTS[:2]
     finally:
         raw.close()
