@@ -45,6 +45,10 @@ logger = logging.getLogger(__name__)
 
 #: The position-hold presets (q_x, q_xdot, q_phi, q_phidot; R = 3) and their trade-off,
 #: measured on the simulated robot (groundstation/design/README.md, "On the simulated robot").
+PRESETS: dict[str, tuple[float, ...]] = {
+    "gentle": POSITION_HOLD_WEIGHTS,
+    "stiff": POSITION_HOLD_STIFF_WEIGHTS,
+}
 PRESET_R = 3.0
 PRESETS_TEXT = (
     "_Presets (R = 3):_ **gentle** recovers from a push about as fast as the paper's robot "
@@ -145,7 +149,7 @@ class ClientPanel:
     def _show_hold_widgets(self, visible: bool) -> None:
         for g in (self.q_x, self.q_xdot, self.k_x, self.k_xdot):
             g.handle.visible = visible
-        for handle in (self.presets_text, self.preset_gentle, self.preset_stiff):
+        for handle in (self.presets_text, self.preset):
             handle.visible = visible
 
     def _build_tune(self, applied: Params) -> None:
@@ -164,8 +168,7 @@ class ClientPanel:
             self.q_x = self._slider(rules.Q_X, q_x)
             self.q_xdot = self._slider(rules.Q_XDOT, q_xdot)
             self.presets_text = gui.add_markdown(PRESETS_TEXT)
-            self.preset_gentle = gui.add_button("Preset: gentle")
-            self.preset_stiff = gui.add_button("Preset: stiff")
+            self.preset = gui.add_button_group("Preset", tuple(PRESETS))
             self.q11 = self._slider(rules.Q11, applied.q_phi)
             self.q22 = self._slider(rules.Q22, applied.q_phidot)
             self.r = self._slider(rules.R, applied.r)
@@ -300,8 +303,7 @@ class ClientPanel:
             self._on_value(g, lambda: None)
         self.live.on_update(lambda e: c.set_live(self.live.value) if e.client is not None else None)
         self._button(self.apply, self._apply)
-        self._button(self.preset_gentle, lambda: self._preset(POSITION_HOLD_WEIGHTS))
-        self._button(self.preset_stiff, lambda: self._preset(POSITION_HOLD_STIFF_WEIGHTS))
+        self._button(self.preset, lambda: self._preset(self.preset.value))
         self._button(self.revert, self._revert)
         self._button(self.save, lambda: c.command(Command.SAVE_PARAMS))
         self._button(self.apply_k, self._apply_k)
@@ -367,8 +369,12 @@ class ClientPanel:
         self._design_changed()
         self._update_k_preview()
 
-    def _preset(self, weights: tuple[float, ...]) -> None:
+    def _preset(self, name: object) -> None:
         """Set the design's sliders to a preset; Apply (or Live) sends it, as for a slider."""
+        weights = PRESETS.get(name) if isinstance(name, str) else None
+        if weights is None:  # a raw client can send anything
+            self.notice.content = f"**Refused:** preset {name!r} is not one of {', '.join(PRESETS)}"
+            return
         if self.control != POSITION_HOLD:
             self.notice.content = "**Refused:** the presets are for position hold"
             return

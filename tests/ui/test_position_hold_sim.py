@@ -136,14 +136,17 @@ def test_the_presets_set_the_design_and_apply_sends_it(station):
         session = station.session
         wait_for(lambda: session.snapshot().mode == Mode.READY, 60, "READY after calibration")
         # In the paper's mode the presets are hidden; a client clicking one anyway is told.
-        assert not panel.preset_stiff.visible
-        raw.click(panel.preset_stiff._impl.uuid)
+        preset = panel.preset._impl.uuid
+        assert not panel.preset.visible
+        raw.send_update(preset, "stiff")
         wait_for(lambda: "presets are for position hold" in panel.notice.content, 10, "refused")
         assert panel.q11.good == 1650.0  # nothing moved
 
         raw.send_update(panel.mode_switch._impl.uuid, MODE_LABELS["position_hold"])
-        wait_for(lambda: panel.preset_stiff.visible, 10, "the presets shown")
-        raw.click(panel.preset_stiff._impl.uuid)
+        wait_for(lambda: panel.preset.visible, 10, "the presets shown")
+        raw.send_update(preset, "turbo")  # no such button
+        wait_for(lambda: "preset 'turbo' is not one of" in panel.notice.content, 10, "junk")
+        raw.send_update(preset, "stiff")
         stiff = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0).gains
         wait_for(lambda: f"{stiff['k_x']:.4f}" in panel.preview.content, 10, "the stiff preview")
         assert (panel.q_x.good, panel.q_xdot.good) == POSITION_HOLD_STIFF_WEIGHTS[:2]
@@ -160,7 +163,7 @@ def test_the_presets_set_the_design_and_apply_sends_it(station):
             assert getattr(applied, name) == pytest.approx(stiff[name], rel=1e-6)
         assert (applied.q_x, applied.q_xdot, applied.r) == pytest.approx((1000.0, 100.0, 3.0))
 
-        raw.click(panel.preset_gentle._impl.uuid)
+        raw.send_update(preset, "gentle")
         gentle = design_lqr(POSITION_HOLD_WEIGHTS, 3.0).gains
         wait_for(lambda: f"{gentle['k_x']:.4f}" in panel.preview.content, 10, "the gentle preview")
         assert (panel.q_x.good, panel.q_xdot.good) == POSITION_HOLD_WEIGHTS[:2]
