@@ -56,6 +56,13 @@ class Reader:
             if self.telemetry and self.telemetry[-1].t_us * 1e-6 >= self.stop_t_s:
                 return
 
+    def wait_ready(self, wall_s: float = 60.0) -> None:
+        """Read until the firmware reports READY (boot and calibration done)."""
+        self.stop_t_s = float("inf")
+        deadline = time.monotonic() + wall_s
+        while not any(t.mode == Mode.READY for t in self.telemetry) and time.monotonic() < deadline:
+            self.pump(0.05)
+
     def run_until(self, t_s: float, wall_s: float = 120.0) -> None:
         self.stop_t_s = t_s
         self.pump(wall_s)
@@ -95,10 +102,7 @@ def armed_share_four_state(elf: Path) -> float:
     """Mean ARMED loop_us / period with the worst-case 4-state gains, over the budget window."""
     with SimulatedRobot(elf, config=SimConfig(seed=1), fast=True) as robot:
         rd = Reader(robot)
-        rd.stop_t_s = float("inf")
-        deadline = time.monotonic() + 60
-        while not any(t.mode == Mode.READY for t in rd.telemetry) and time.monotonic() < deadline:
-            rd.pump(0.05)
+        rd.wait_ready()
         rd.port.write(encode(msg.ParamSet(request_id=1, params=worst_case_four_state()), 0))
         rd.run_until(rd.t_s() + 0.5)  # applied within a few iterations
         rd.port.write(encode(msg.CommandMsg(request_id=2, command=int(Command.ARM), arg=0.0), 1))
@@ -125,10 +129,7 @@ def main() -> None:
 
     with SimulatedRobot(elf, config=SimConfig(seed=1), fast=True) as robot:
         rd = Reader(robot)
-        rd.stop_t_s = float("inf")
-        deadline = time.monotonic() + 60
-        while not any(t.mode == Mode.READY for t in rd.telemetry) and time.monotonic() < deadline:
-            rd.pump(0.05)
+        rd.wait_ready()
         t_ready = rd.t_s()
         rd.run_until(t_ready + args.seconds)
         loop_hz = rd.hello[-1].loop_hz if rd.hello else 500

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -363,11 +363,16 @@ class ClientPanel:
             # Expert entry starts from the design, not from a K_x = 0 that cannot hold x.
             p = self._c.preview_lqr4(*self._hold_values())
             if p.reason is None:
-                for g, value in ((self.k_x, p.k_x), (self.k_xdot, p.k_xdot)):
-                    g.good = g.rng.clamp(value)
-                    g.handle.value = g.good
+                self._write(((self.k_x, p.k_x), (self.k_xdot, p.k_xdot)))
         self._design_changed()
         self._update_k_preview()
+
+    @staticmethod
+    def _write(values: Iterable[tuple[_Guarded, float]]) -> None:
+        """Show these values in their widgets (clamped to range; the callbacks ignore it)."""
+        for g, value in values:
+            g.good = g.rng.clamp(value)
+            g.handle.value = g.good
 
     def _preset(self, name: object) -> None:
         """Set the design's sliders to a preset; Apply (or Live) sends it, as for a slider."""
@@ -378,11 +383,8 @@ class ClientPanel:
         if self.control != POSITION_HOLD:
             self.notice.content = "**Refused:** the presets are for position hold"
             return
-        for g, value in zip(
-            (self.q_x, self.q_xdot, self.q11, self.q22, self.r), (*weights, PRESET_R), strict=True
-        ):
-            g.good = g.rng.clamp(value)
-            g.handle.value = g.good
+        widgets = (self.q_x, self.q_xdot, self.q11, self.q22, self.r)
+        self._write(zip(widgets, (*weights, PRESET_R), strict=True))
         self.notice.content = ""
         self._design_changed()
 
@@ -434,24 +436,22 @@ class ClientPanel:
         # The widgets show what is being reverted to (their callbacks ignore our writes).
         mode = mode_of(sent)
         self.mode_switch.value = MODE_LABELS[mode]
-        for g, value in (
-            (self.k_x, sent.k_x),
-            (self.k_xdot, sent.k_xdot),
-            (self.q11, sent.q_phi),
-            (self.q22, sent.q_phidot),
-            (self.r, sent.r),
-            (self.k1, sent.k_phi),
-            (self.k2, sent.k_phidot),
-            (self.kf_q_angle, sent.kf_q_angle),
-            (self.kf_q_bias, sent.kf_q_bias),
-            (self.kf_r, sent.kf_r),
-        ):
-            g.good = g.rng.clamp(value)
-            g.handle.value = g.good
+        self._write(
+            (
+                (self.k_x, sent.k_x),
+                (self.k_xdot, sent.k_xdot),
+                (self.q11, sent.q_phi),
+                (self.q22, sent.q_phidot),
+                (self.r, sent.r),
+                (self.k1, sent.k_phi),
+                (self.k2, sent.k_phidot),
+                (self.kf_q_angle, sent.kf_q_angle),
+                (self.kf_q_bias, sent.kf_q_bias),
+                (self.kf_r, sent.kf_r),
+            )
+        )
         if mode == POSITION_HOLD:
-            for g, value in ((self.q_x, sent.q_x), (self.q_xdot, sent.q_xdot)):
-                g.good = g.rng.clamp(value)
-                g.handle.value = g.good
+            self._write(((self.q_x, sent.q_x), (self.q_xdot, sent.q_xdot)))
         self.control = mode
         self._show_hold_widgets(mode == POSITION_HOLD)
         self._update_preview()
