@@ -37,7 +37,8 @@ def run_export_command(path: Path, *, csv_dir: Path) -> None:
     console = Console(stderr=True)
     with open_recording(path) as recording:
         for note in recording.notes:
-            console.print(f"note: {note}", highlight=False)
+            # One line per note, whatever the terminal's width (scripts grep them).
+            console.print(f"note: {note}", highlight=False, soft_wrap=True)
         with Progress(
             TextColumn("exporting"),
             BarColumn(),

@@ -239,9 +239,11 @@ class Recording:
                 self._take_overview(attachment)
         self._spans = found.spans
         if unfinished:
+            # A file cut between two records has no reason beyond the missing footer.
+            why = f"; {found.stop_reason}" if found.stop_reason else ""
             self.notes.append(
                 f"unfinished recording (no footer): {self.message_count} messages readable, "
-                f"{found.good_end} of {self.size_bytes} bytes; {found.stop_reason}; "
+                f"{found.good_end} of {self.size_bytes} bytes{why}; "
                 f"run `groundstation salvage {self.path}`"
             )
         elif found.stop_reason and not found.data_end_seen:
