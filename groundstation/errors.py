@@ -15,6 +15,7 @@ __all__ = [
     "LinkError",
     "ProtocolError",
     "RecordError",
+    "RobotFileError",
     "SimError",
 ]
 
@@ -29,6 +30,10 @@ class DesignError(GroundstationError, ValueError):
 
 class RecordError(GroundstationError, ValueError):
     """An MCAP file that cannot be written or read as a session recording."""
+
+
+class RobotFileError(GroundstationError, ValueError):
+    """A robot file that cannot be read, or describes a robot that cannot exist or stand."""
 
 
 class SimError(GroundstationError, RuntimeError):
