@@ -128,6 +128,8 @@ class LiveApp:
         self.health.forget(client.client_id)
         with self._panels_lock:
             self._panels.pop(client.client_id, None)
+        if self.controller is not None:  # its previews would write into a gone page
+            self.controller.previews.discard(client.client_id)
 
     def panel(self, client_id: int) -> ClientPanel | None:
         """The controls of one client (tests)."""
@@ -142,10 +144,12 @@ class LiveApp:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the update thread (the caller stops the server)."""
+        """Stop the update thread and the previews (the caller stops the server)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        if self.controller is not None:
+            self.controller.close()
 
     def _run(self) -> None:
         period = 1.0 / TICK_HZ

@@ -5,7 +5,14 @@ viser's thread pool; the session calls :meth:`Controller.on_received` from
 its thread; the UI loop calls :meth:`Controller.tick`. One lock guards the
 state, and nothing is sent to the robot without passing ``rules`` and the
 design checks: a refused value never leaves the station, and the reason is
-kept for the page to show.
+kept for the page to show. Every value from a page goes through
+``rules.number`` (a ``str`` or ``bool`` is refused, never converted), and a
+refusal is one line, never a traceback.
+
+The LQR designs behind the previews and the live candidates run on one
+:class:`~groundstation.ui.preview_worker.PreviewWorker` thread
+(:attr:`Controller.previews`), newest request first-come, so that a slider
+drag never waits in front of a command.
 
 Parameter cycle: Apply sends the whole PARAMS set (the applied one with the
 edited fields replaced: every gain and weight of the chosen control mode, so
@@ -34,6 +41,7 @@ import msgspec
 from groundstation.errors import DesignError
 from groundstation.ui import rules
 from groundstation.ui.control_mode import MODE_LABELS, PAPER, POSITION_HOLD, ControlMode, mode_of
+from groundstation.ui.preview_worker import PreviewWorker
 from groundstation.ui.rules import Refused
 from protocol.messages import CommandAck, Event, ParamAck, Params, Telemetry
 from protocol.spec import PARAM_FIELDS, Command, EventCode, Mode, ParamStatus
@@ -189,8 +197,14 @@ class Controller:
         self._live = False
         self._live_period_s = live_period_s
         self._live_candidate: tuple[str, Params] | None = None
+        self._live_generation = 0  # a live design started before the last switch is stale
         self._last_live_send_s = -1e9
+        self.previews = PreviewWorker()
         self.revision = 0  # bumped on every visible change
+
+    def close(self) -> None:
+        """Stop the preview thread (what waits is dropped)."""
+        self.previews.close()
 
     @property
     def is_sim(self) -> bool:
@@ -520,32 +534,77 @@ class Controller:
                 self._history.append(previous)
             return text
 
-    def set_live(self, on: object) -> None:
-        """Live tuning: the newest candidate is sent as the acks allow."""
+    def set_live(self, on: object) -> str:
+        """Live tuning: the newest candidate is sent as the acks allow; returns the line."""
         with self._lock:
-            self._live = on is True
+            try:
+                self._live = rules.switch("Live", on)
+            except Refused as exc:
+                self._live = False
+                self._live_candidate = None
+                return self._reject(f"station refused: {exc}")
             self._live_candidate = None
+            self._live_generation += 1
             self.revision += 1
+            return "live on" if self._live else "live off"
 
     def live_lqr(self, q11: object, q22: object, r: object) -> None:
-        """A slider moved in live mode: remember the candidate for the next push."""
+        """A slider moved in live mode: design the candidate for the next push.
+
+        The values are checked here, at once; the design runs on the preview
+        thread (newest values only) and becomes the candidate when it is done.
+        """
         with self._lock:
             if not self._live:
                 return
             try:
-                self._live_candidate = ("live LQR", self._candidate_lqr(q11, q22, r))
+                a, b, c = rules.Q11.check(q11), rules.Q22.check(q22), rules.R.check(r)
             except Refused as exc:
                 self._live_candidate = None
                 self._reject(f"station refused: {exc}")
+                return
+            generation = self._live_generation
+        self.previews.submit(
+            "live", lambda: self._live_design("live LQR", generation, self.preview_lqr, (a, b, c))
+        )
 
     def live_lqr4(self, q_x: object, q_xdot: object, q11: object, q22: object, r: object) -> None:
-        """A slider moved in live mode with position hold chosen."""
+        """A slider moved in live mode with position hold chosen (designed as ``live_lqr``)."""
         with self._lock:
             if not self._live:
                 return
             try:
-                cand = self._candidate_lqr4(q_x, q_xdot, q11, q22, r)
-                self._live_candidate = ("live position hold", cand)
+                values = (
+                    rules.Q_X.check(q_x),
+                    rules.Q_XDOT.check(q_xdot),
+                    rules.Q11.check(q11),
+                    rules.Q22.check(q22),
+                    rules.R.check(r),
+                )
+            except Refused as exc:
+                self._live_candidate = None
+                self._reject(f"station refused: {exc}")
+                return
+            generation = self._live_generation
+        self.previews.submit(
+            "live",
+            lambda: self._live_design("live position hold", generation, self.preview_lqr4, values),
+        )
+
+    def _live_design(
+        self,
+        what: str,
+        generation: int,
+        design: Callable[..., GainPreview],
+        values: tuple[float, ...],
+    ) -> None:
+        """On the preview thread: the design outside the lock, then the candidate under it."""
+        preview = design(*values)
+        with self._lock:
+            if not self._live or generation != self._live_generation:
+                return  # live was switched off (or off and on) meanwhile
+            try:
+                self._live_candidate = (what, self._candidate(preview))
             except Refused as exc:
                 self._live_candidate = None
                 self._reject(f"station refused: {exc}")
@@ -621,6 +680,10 @@ class Controller:
         """Send a command if the robot's mode allows it; returns the outcome line."""
         with self._lock:
             self._drain()
+            if not isinstance(command, Command):
+                self._command_text = f"station refused: {command!r} is not a command"
+                self.revision += 1
+                return self._command_text
             try:
                 rules.check_command(command, self._mode)
                 if command == Command.SAVE_PARAMS and self._pending is not None:
@@ -643,7 +706,7 @@ class Controller:
             self._drain()
             return self._command_text
 
-    def nudge(self, distance_cm: object, direction: int) -> str:
+    def nudge(self, distance_cm: object, direction: object) -> str:
         """Move the position-hold setpoint by ``direction`` (+1 forward, -1 back) x the field.
 
         The distance is checked like every value (finite, within +-NUDGE_MAX_M), and
@@ -653,10 +716,7 @@ class Controller:
         with self._lock:
             self._drain()
             try:
-                if direction not in (1, -1):
-                    msg = f"NUDGE: direction {direction!r} is not +1 or -1"
-                    raise Refused(msg)
-                arg_cm = direction * rules.NUDGE_CM.check(distance_cm)
+                arg_cm = rules.direction("NUDGE", direction) * rules.NUDGE_CM.check(distance_cm)
                 if arg_cm == 0.0:
                     msg = "NUDGE of 0 cm moves nothing"
                     raise Refused(msg)

@@ -3,21 +3,64 @@
 A design that fails a check is not an exception here but a preview with a
 reason, because the panel shows the reason next to the sliders *before*
 anything can be sent.
+
+The LQR designs are remembered (the newest few hundred weight sets): the
+preview of a slider's value, the live candidate and the Apply of the same
+value then cost one design, and a drag back over values already seen none.
 """
 
 from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
 
 from groundstation.design.lqr import design_lqr, validate_gains
 from groundstation.design.model import model_for_states
 from groundstation.errors import DesignError
 from groundstation.ui.controller import GainPreview
 
+CACHE_SIZE = 256
+
 
 class StationDesigner:
-    """Continuous LQR of the paper's models: reduced (Tables 2 and 3) and full (position hold)."""
+    """Continuous LQR of the paper's models: reduced (Tables 2 and 3) and full (position hold).
+
+    Thread-safe: the preview thread, viser's callbacks and the UI loop share one.
+    """
+
+    def __init__(self, *, cache_size: int = CACHE_SIZE) -> None:
+        self._cache: OrderedDict[tuple[float, ...], GainPreview] = OrderedDict()
+        self._cache_size = cache_size
+        self._cache_lock = threading.Lock()
+        self.designs = 0  # LQR designs computed (not answered from the cache)
+
+    def _cached(self, key: tuple[float, ...], design: Callable[[], GainPreview]) -> GainPreview:
+        with self._cache_lock:
+            hit = self._cache.get(key)
+            if hit is not None:
+                self._cache.move_to_end(key)
+                return hit
+        result = design()  # outside the lock: a design takes milliseconds
+        with self._cache_lock:
+            self.designs += 1
+            self._cache[key] = result
+            while len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+        return result
 
     def lqr(self, q11: float, q22: float, r: float) -> GainPreview:
         """Design and check; ``reason`` set when the station would refuse it."""
+        return self._cached((q11, q22, r), lambda: self._lqr(q11, q22, r))
+
+    def lqr4(self, q_x: float, q_xdot: float, q11: float, q22: float, r: float) -> GainPreview:
+        """The 4-state design of the full model, ``Q = diag(q_x, q_xdot, Q11, Q22)``, R."""
+        return self._cached(
+            (q_x, q_xdot, q11, q22, r), lambda: self._lqr4(q_x, q_xdot, q11, q22, r)
+        )
+
+    @staticmethod
+    def _lqr(q11: float, q22: float, r: float) -> GainPreview:
         try:
             d = design_lqr((q11, q22), r)
         except DesignError as exc:
@@ -27,8 +70,8 @@ class StationDesigner:
             q11, q22, r, k1, k2, d.poles, d.stable, d.settling_time_s, d.cost_x0, d.P, None
         )
 
-    def lqr4(self, q_x: float, q_xdot: float, q11: float, q22: float, r: float) -> GainPreview:
-        """The 4-state design of the full model, ``Q = diag(q_x, q_xdot, Q11, Q22)``."""
+    @staticmethod
+    def _lqr4(q_x: float, q_xdot: float, q11: float, q22: float, r: float) -> GainPreview:
         try:
             d = design_lqr((q_x, q_xdot, q11, q22), r)
         except DesignError as exc:

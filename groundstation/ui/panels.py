@@ -8,6 +8,11 @@ given: viser routes a GUI message only to the sending client's own handles
 Every callback passes the value it got to the :class:`Controller`, which
 decides; widget ``min``/``max`` are only what the user sees. A refused value
 snaps the widget back and the reason is shown next to it.
+
+Callbacks return at once: the LQR preview and the Kalman preview are queued
+on the controller's preview thread (``Controller.previews``, one slot per
+client and preview, newest values only), which writes the result into the
+page when it is done.
 """
 
 from __future__ import annotations
@@ -132,6 +137,7 @@ class ClientPanel:
         self._kalman_preview = kalman_preview
         self._last_file = last_file
         self._shown: dict[int, str] = {}
+        self._switched = False  # the next preview also seeds and checks the expert gains
         gui = client.gui
         applied = controller.param_state().applied or Params.defaults()
         # The switch starts at what the robot runs; it only decides the next Apply.
@@ -277,18 +283,12 @@ class ClientPanel:
                 logger.info("refused %r for %s from client %s", bad, g.rng.label, event.client_id)
                 return
             self.notice.content = ""
-            then()
+            _guarded(then)
 
         g.handle.on_update(callback)
 
     def _button(self, handle: Any, action: Callable[[], object]) -> None:
-        def callback(event: viser.GuiEvent[Any]) -> None:
-            try:
-                action()
-            except Exception:  # a bug must not kill viser's worker; it is logged
-                logger.exception("UI action failed")
-
-        handle.on_click(callback)
+        handle.on_click(lambda event: _guarded(action))
 
     def _wire(self) -> None:
         c = self._c
@@ -301,7 +301,7 @@ class ClientPanel:
         self.mode_switch.on_update(self._on_mode_switch)
         for g in (self.kf_q_angle, self.kf_q_bias, self.kf_r, self.kf_window):
             self._on_value(g, lambda: None)
-        self.live.on_update(lambda e: c.set_live(self.live.value) if e.client is not None else None)
+        self.live.on_update(self._on_live)
         self._button(self.apply, self._apply)
         self._button(self.preset, lambda: self._preset(self.preset.value))
         self._button(self.revert, self._revert)
@@ -354,18 +354,20 @@ class ClientPanel:
         self.notice.content = ""
         self.set_control(mode)
 
+    def _on_live(self, event: viser.GuiEvent[Any]) -> None:
+        if event.client is not None:  # not our own write-back
+            _guarded(lambda: self._c.set_live(self.live.value))
+
     def set_control(self, mode: ControlMode) -> None:
-        """Show the widgets of ``mode``; the next Apply sends its design."""
+        """Show the widgets of ``mode``; the next Apply sends its design.
+
+        The preview thread designs it, then (in that order) seeds the expert
+        K_x, K_xdot from the design and checks the expert gains.
+        """
         self.control = mode
-        hold = mode == POSITION_HOLD
-        self._show_hold_widgets(hold)
-        if hold and self.k_x.good == 0.0 and self.k_xdot.good == 0.0:
-            # Expert entry starts from the design, not from a K_x = 0 that cannot hold x.
-            p = self._c.preview_lqr4(*self._hold_values())
-            if p.reason is None:
-                self._write(((self.k_x, p.k_x), (self.k_xdot, p.k_xdot)))
+        self._show_hold_widgets(mode == POSITION_HOLD)
+        self._switched = True
         self._design_changed()
-        self._update_k_preview()
 
     @staticmethod
     def _write(values: Iterable[tuple[_Guarded, float]]) -> None:
@@ -415,11 +417,24 @@ class ClientPanel:
             self._c.live_lqr(*self._lqr_values())
 
     def _update_preview(self) -> None:
-        if self.control == POSITION_HOLD:
+        """Queue the design preview; it reads the sliders when it runs (newest values)."""
+        self._c.previews.submit((self._client.client_id, "design"), self._run_preview)
+
+    def _run_preview(self) -> None:
+        """On the preview thread: design, show; after a mode switch also the expert gains."""
+        hold = self.control == POSITION_HOLD
+        if hold:
             p = self._c.preview_lqr4(*self._hold_values())
         else:
             p = self._c.preview_lqr(*self._lqr_values())
         self.preview.content = format_preview(p)
+        if not self._switched:
+            return
+        self._switched = False
+        if hold and p.reason is None and self.k_x.good == 0.0 and self.k_xdot.good == 0.0:
+            # Expert entry starts from the design, not from a K_x = 0 that cannot hold x.
+            self._write(((self.k_x, p.k_x), (self.k_xdot, p.k_xdot)))
+        self._update_k_preview()
 
     def _update_k_preview(self) -> None:
         if self.control == POSITION_HOLD:
@@ -465,12 +480,16 @@ class ClientPanel:
             self.kf_preview.content = "_Kalman preview is not available_"
             return
         self.kf_preview.content = "_running..._"
-        result = self._kalman_preview(
-            self.kf_q_angle.good, self.kf_q_bias.good, self.kf_r.good, self.kf_window.good
-        )
-        self.kf_preview.content = result.text
-        if result.curves is not None:
-            self.kf_plot.data = result.curves
+        run = self._kalman_preview
+        values = (self.kf_q_angle.good, self.kf_q_bias.good, self.kf_r.good, self.kf_window.good)
+
+        def job() -> None:  # filterpy over seconds of data: on the preview thread
+            result = run(*values)
+            self.kf_preview.content = result.text
+            if result.curves is not None:
+                self.kf_plot.data = result.curves
+
+        self._c.previews.submit((self._client.client_id, "kalman"), job)
 
     def _rec_start(self) -> None:
         if self._recorder is None:
@@ -546,6 +565,15 @@ class ClientPanel:
             if button.disabled != disabled:
                 button.disabled = disabled
         self._show(self.nudge_text, nudge_text(refusal, self._c.setpoint_m()))
+
+
+def _guarded(action: Callable[[], object]) -> None:
+    """Run a control's action; a bug is one log line, not a traceback in viser's pool."""
+    try:
+        action()
+    except Exception as exc:
+        logger.error("UI action failed: %s: %s", type(exc).__name__, exc)
+        logger.debug("UI action failed", exc_info=True)
 
 
 def nudge_text(refusal: str | None, setpoint_m: float | None) -> str:

@@ -10,8 +10,11 @@ viser, so the rules are unit-tested without a browser.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Final
+
+import numpy as np
 
 from protocol.messages import Params, position_hold
 from protocol.spec import NUDGE_MAX_M, PARAM_FIELDS, Command, Mode
@@ -21,6 +24,46 @@ _BOUNDS: Final = {p.name: (float(p.min), float(p.max)) for p in PARAM_FIELDS}
 
 class Refused(ValueError):
     """A value or command the station does not pass on; ``str()`` is the visible reason."""
+
+
+def number(label: str, value: object) -> float:
+    """``value`` as a finite float, or :class:`Refused` with a one-line reason.
+
+    The one coercion of every value a browser sends: only real numbers pass
+    (int, float, numpy's), never ``bool`` (``True`` would become 1) nor ``str``
+    (``"7.25"`` would become 7.25): a value of the wrong type is a client's
+    mistake or forgery, not a number to guess at.
+    """
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        shown = repr(value)
+        if len(shown) > 40:
+            shown = shown[:37] + "..."
+        msg = f"{label}: {shown} is not a number"
+        raise Refused(msg)
+    try:
+        v = float(value)
+    except (OverflowError, ValueError):  # an int beyond float's range
+        v = math.inf
+    if not math.isfinite(v):
+        msg = f"{label}: {v} is not finite"
+        raise Refused(msg)
+    return v
+
+
+def direction(label: str, value: object) -> int:
+    """``value`` as +1 or -1 (an int, not ``True``), or :class:`Refused`."""
+    if isinstance(value, bool) or not isinstance(value, int) or value not in (1, -1):
+        msg = f"{label}: direction {value!r} is not +1 or -1"
+        raise Refused(msg)
+    return int(value)
+
+
+def switch(label: str, value: object) -> bool:
+    """``value`` as an on/off switch: only ``True`` or ``False``, or :class:`Refused`."""
+    if not isinstance(value, bool):
+        msg = f"{label}: {value!r} is not on or off"
+        raise Refused(msg)
+    return value
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,13 +81,7 @@ class Range:
 
     def check(self, value: object) -> float:
         """``value`` as a float, or :class:`Refused` with a one-line reason."""
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            msg = f"{self.label}: {value!r} is not a number"
-            raise Refused(msg)
-        v = float(value)
-        if not math.isfinite(v):
-            msg = f"{self.label}: {v} is not finite"
-            raise Refused(msg)
+        v = number(self.label, value)
         lo, hi = self.lo, self.hi
         if self.param is not None:
             p_lo, p_hi = _BOUNDS[self.param]

@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 
 from groundstation.ui import rules
@@ -111,6 +112,7 @@ def test_live_mode_is_rate_limited_and_waits_for_acks():
     robot, c, clock = make(ack=False)
     c.set_live(True)
     c.live_lqr(1650.0, 25.0, 2.0)
+    assert c.previews.wait_idle(10.0)  # the candidate is designed on the preview thread
     c.tick()
     assert len(robot.sent_params) == 1
     # More slider moves while the first is unacked: nothing sent, newest kept.
@@ -118,6 +120,8 @@ def test_live_mode_is_rate_limited_and_waits_for_acks():
         c.live_lqr(q11, 25.0, 2.0)
         clock.t += 0.05
         c.tick()
+    assert c.previews.wait_idle(10.0)
+    c.tick()
     assert len(robot.sent_params) == 1
     # The ack arrives: the newest candidate goes out at the next allowed tick.
     robot.answer_params()
@@ -164,3 +168,81 @@ def test_ranges_take_the_tighter_of_widget_and_protocol_bounds():
         rules.K2.check(100.5)
     with pytest.raises(Refused, match="not finite"):
         rules.Q22.check(float("-inf"))
+
+
+# Every entry point that takes a page's value, with the value in each position.
+ENTRY_POINTS = {
+    "apply_lqr": (1650.0, 25.0, 3.0),
+    "apply_lqr4": (0.1, 0.0, 1650.0, 25.0, 3.0),
+    "apply_k": (29.7, 4.1),
+    "apply_k4": (-0.18, -1.08, 29.7, 4.1),
+    "apply_kalman": (0.001, 0.003, 0.03),
+    "nudge": (5.0,),
+    "sim_push": (1.0,),
+    "sim_tilt": (5.0,),
+    "preview_lqr": (1650.0, 25.0, 3.0),
+    "preview_lqr4": (0.1, 0.0, 1650.0, 25.0, 3.0),
+    "preview_k": (29.7, 4.1),
+    "preview_k4": (-0.18, -1.08, 29.7, 4.1),
+}
+NOT_NUMBERS = ["7.25", True, False, np.True_, None, [1.0], b"1", 1 + 2j, object()]
+
+
+def _calls():
+    for name, good in ENTRY_POINTS.items():
+        for i in range(len(good)):
+            yield name, good, i
+
+
+@pytest.mark.parametrize("bad", NOT_NUMBERS, ids=repr)
+@pytest.mark.parametrize("call", list(_calls()), ids=lambda c: f"{c[0]}[{c[2]}]")
+def test_a_value_that_is_not_a_number_never_becomes_a_parameter(call, bad, capsys, caplog):
+    name, good, position = call
+    robot, c, _ = make()
+    sent = (len(robot.sent_params), len(robot.sent_commands), robot.phi_dot_dps, robot.phi_deg)
+    args = list(good)
+    args[position] = bad
+    result = getattr(c, name)(*args, *((1,) if name == "nudge" else ()))
+    text = result.reason if name.startswith("preview") else result
+    assert "is not a number" in text
+    assert "\n" not in text
+    assert (
+        len(robot.sent_params),
+        len(robot.sent_commands),
+        robot.phi_dot_dps,
+        robot.phi_deg,
+    ) == sent
+    if not name.startswith("preview"):  # the line the page shows beside the control
+        shown = (
+            c.command_text if name in ("nudge", "sim_push", "sim_tilt") else c.param_state().text
+        )
+        assert shown == text
+    assert capsys.readouterr().err == ""
+    assert all(r.exc_info is None for r in caplog.records)
+
+
+def test_the_one_coercion_takes_numbers_of_every_kind_and_nothing_else():
+    assert rules.number("x", 3) == 3.0
+    assert rules.number("x", np.float32(0.5)) == 0.5
+    assert rules.number("x", np.int64(7)) == 7.0
+    assert rules.Q11.check(np.float64(1650.0)) == 1650.0
+    with pytest.raises(Refused, match=r"^x: inf is not finite$"):
+        rules.number("x", 10**400)  # beyond float: refused, not an OverflowError
+    with pytest.raises(
+        Refused, match=r"^x: 'aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa\.\.\. is not a number$"
+    ):
+        rules.number("x", "a" * 500)  # one short line, whatever the client sent
+    with pytest.raises(Refused, match="direction True is not"):
+        rules.direction("NUDGE", True)
+    with pytest.raises(Refused, match="'on' is not on or off"):
+        rules.switch("Live", "on")
+
+
+def test_a_nudge_direction_of_true_or_a_live_switch_of_a_string_is_refused():
+    robot, c, _ = make()
+    assert c.nudge(5.0, True) == "station refused: NUDGE: direction True is not +1 or -1"
+    assert c.set_live("yes") == "station refused: Live: 'yes' is not on or off"
+    assert not c.live
+    assert c.set_live(True) == "live on"
+    assert c.command("ARM") == "station refused: 'ARM' is not a command"
+    assert robot.sent_commands == []
