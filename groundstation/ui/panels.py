@@ -37,6 +37,7 @@ from groundstation.ui.control_mode import (
     mode_of,
 )
 from groundstation.ui.controller import Controller, GainPreview
+from groundstation.ui.dispatch import mark_safety
 from groundstation.ui.kalman import KalmanPreviewResult
 from groundstation.ui.rules import Refused
 from groundstation.ui.status import RecordingState
@@ -224,7 +225,8 @@ class ClientPanel:
         controller = self._c
         with self._tabs.add_tab("Robot", viser.Icon.ROBOT):
             self.arm = gui.add_button("Arm", color="red", icon=viser.Icon.PLAYER_PLAY)
-            self.disarm = gui.add_button("Disarm", icon=viser.Icon.PLAYER_STOP)
+            # Stops the motors: its click bypasses every queue (groundstation/ui/dispatch.py).
+            self.disarm = mark_safety(gui.add_button("Disarm", icon=viser.Icon.PLAYER_STOP))
             self.calibrate = gui.add_button("Calibrate", icon=viser.Icon.TARGET)
             self.reset_j = gui.add_button("Reset J", icon=viser.Icon.REFRESH)
             self.command_text = gui.add_markdown("")
