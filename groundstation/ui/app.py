@@ -89,7 +89,8 @@ class LiveApp:
         self._thread: threading.Thread | None = None
         self.governor = RateGovernor(max_hz=25.0, min_hz=2.0)
         self._lag = ClientLag(server)
-        self.health = ClientHealth()
+        # Only a client that may control reports its lag (it slows everyone's plots).
+        self.health = ClientHealth(enabled=self.controller is not None)
         self._p_cache: tuple[tuple[float, ...], np.ndarray | None] | None = None
         self.ticks = 0
 

@@ -10,6 +10,11 @@ per-client text field. A page that stops reporting is behind by the
 silence itself. A client that never reported (a script, not a browser) and
 a page in a background tab (whose timers the browser throttles on purpose)
 are not waited for.
+
+The plots are shared, so a report slows them for every browser: only a
+client that may control the robot is given the field (a read-only station
+builds it for nobody, and a read-only viewer's page is simply not waited
+for), and a report names no other client than the one that sent it.
 """
 
 from __future__ import annotations
@@ -89,16 +94,23 @@ class ClientHealth:
     ----------
     clock : callable
         Monotonic seconds (the UI loop's clock).
+    enabled : bool
+        False (a read-only station): no client gets the field, no report counts.
 
     """
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self, clock: Callable[[], float] = time.monotonic, *, enabled: bool = True
+    ) -> None:
         self._clock = clock
+        self.enabled = enabled
         self._reports: dict[int, HealthReport] = {}
         self._lock = threading.Lock()
 
     def attach(self, client: viser.ClientHandle) -> None:
-        """Give ``client`` its hidden report field and the probe that fills it."""
+        """Give ``client`` its hidden report field and the probe that fills it (if enabled)."""
+        if not self.enabled:
+            return
         field = client.gui.add_text("client health", initial_value="", visible=False)
         client_id = client.client_id
 
@@ -115,6 +127,8 @@ class ClientHealth:
 
     def observe(self, client_id: int, value: object) -> None:
         """Take one report (malformed ones are ignored: any client can send anything)."""
+        if not self.enabled:
+            return
         parsed = parse_report(value)
         if parsed is None:
             return
