@@ -43,13 +43,24 @@ class StationEvent:
 
 @dataclass(frozen=True, slots=True)
 class SimTruth:
-    """The simulated plant's true state at one step (simulation only)."""
+    """The simulated plant's true state at one step (simulation only).
+
+    The drive's fields (signed duties, motor currents, battery terminal voltage, the
+    force-equivalent acting on the plant) are the simulator's DC motor model's; with the
+    ideal force source the currents are 0 and ``v_batt_v`` the open-circuit voltage.
+    """
 
     t_sim_s: float
     phi_deg: float
     phi_dot_dps: float
     x_m: float
     x_dot_mps: float
+    duty_left: float = 0.0
+    duty_right: float = 0.0
+    i_left_a: float = 0.0
+    i_right_a: float = 0.0
+    v_batt_v: float = 0.0
+    u_delivered_n: float = 0.0
 
 
 class SessionListener(Protocol):

@@ -1,7 +1,7 @@
 # The simulated robot: robot-sim (host C, links the patched libsimavr.a
 # statically) and the harness's own test ELFs (avr-gcc).
 #
-#   make -C firmware/sim            build/robot-sim and build/tests/*.elf
+#   make -C firmware/sim            build/robot-sim, build/tests/*.elf, build/libsimphys.so
 #   make -C firmware/sim check      the harness self-test (TWI sequence and timing)
 #
 # The patched simulator comes from build-simavr.sh (Debian's simavr 1.6 with
@@ -18,8 +18,12 @@ CFLAGS   += -std=gnu11 -Wall -Wextra -Werror
 CPPFLAGS += -isystem $(SIMAVR)/sim -isystem $(SIMAVR)
 LDLIBS   += -lelf -lm -lpthread
 
-SRCS := src/main.c src/plant.c src/imu.c src/rng.c src/mpu6050.c src/motors.c \
-        src/pty_bridge.c src/control.c src/twi_monitor.c
+SRCS := src/main.c src/plant.c src/wip.c src/drive.c src/imu.c src/rng.c src/mpu6050.c \
+        src/motors.c src/pty_bridge.c src/control.c src/twi_monitor.c
+# The pure-C physics (no simavr), also as a shared library for the Python
+# tests (ctypes): the cart, the wheeled robot and its drive.
+PHYS_SRCS := src/plant.c src/wip.c src/drive.c
+PHYS_LIB  := $(BUILD)/libsimphys.so
 OBJS := $(SRCS:src/%.c=$(BUILD)/obj/%.o)
 
 AVR_CC     := avr-gcc
@@ -29,7 +33,7 @@ AVR_LDFLAGS := -Wl,--undefined=_mmcu,--section-start=.mmcu=0x910000
 TEST_ELFS := $(BUILD)/tests/twi_probe.elf $(BUILD)/tests/twi_probe_100k.elf \
              $(BUILD)/tests/uart_flood.elf
 
-all: $(BUILD)/robot-sim $(TEST_ELFS)
+all: $(BUILD)/robot-sim $(TEST_ELFS) $(PHYS_LIB)
 
 $(LIBSIMAVR): build-simavr.sh patches/avr_twi-timing-and-status.patch
 	./build-simavr.sh
@@ -41,6 +45,10 @@ $(BUILD)/obj/%.o: src/%.c $(wildcard src/*.h) $(LIBSIMAVR)
 
 $(BUILD)/robot-sim: $(OBJS) $(LIBSIMAVR)
 	$(CC) $(CFLAGS) -o $@ $(OBJS) $(LIBSIMAVR) $(LDLIBS)
+
+$(PHYS_LIB): $(PHYS_SRCS) $(wildcard src/*.h)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -fPIC -shared -o $@ $(PHYS_SRCS) -lm
 
 $(BUILD)/tests/%.elf: tests/%.c
 	@mkdir -p $(dir $@)
@@ -55,6 +63,6 @@ check: all
 	$(BUILD)/robot-sim --selftest $(BUILD)/tests/twi_probe.elf
 
 clean:
-	rm -rf $(BUILD)/obj $(BUILD)/robot-sim $(BUILD)/tests
+	rm -rf $(BUILD)/obj $(BUILD)/robot-sim $(BUILD)/tests $(PHYS_LIB)
 
 .PHONY: all check clean

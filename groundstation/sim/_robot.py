@@ -18,13 +18,20 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Literal, Self
+from typing import IO, TYPE_CHECKING, Any, Literal, Self
 
 from groundstation.errors import SimError
 from groundstation.listener import SimTruth
 from groundstation.sim._harness import ensure_firmware, ensure_harness
 
-__all__ = ["SimConfig", "SimulatedRobot", "TruthSample"]
+if TYPE_CHECKING:
+    from groundstation.robot import Robot
+
+__all__ = ["MotorModel", "SimConfig", "SimulatedRobot", "TruthSample"]
+
+MotorModel = Literal["dc", "ideal_force"]
+"""How the simulated wheels are driven: ``dc`` the wheeled robot on DC gear motors, an L298
+and a battery; ``ideal_force`` the paper's cart pushed by exactly signed duty x ``u_max_n``."""
 
 _log = logging.getLogger(__name__)
 
@@ -56,17 +63,46 @@ class SimConfig:
     l_imu_m
         Height of the MPU6050 above the axle.
     friction_nspm
-        Wheel friction b (N s/m), not given by the paper.
+        Rolling friction b (N s/m), not given by the paper.
     u_max_n, enc_cpr, wheel_radius_m
-        Force at full duty, encoder counts per wheel revolution, wheel radius.
+        Force at full duty (``ideal_force`` only), encoder counts per wheel revolution,
+        wheel radius.
     plant_hz
         RK4 step rate of the plant (>= 1000).
     motor_vnl_mps
-        DC motor model (back-EMF): no-load wheel speed, ~1.0 m/s for the 25GA370 at
-        34:1; 0 (default) applies u as the force exactly, as the paper's model does.
+        ``ideal_force`` only: a back-EMF, F = u_max (duty - v_rim / motor_vnl_mps);
+        0 (default) applies the force exactly, as the paper's model does.
     accel_gravity_only
         Idealised accelerometer that senses gravity only (no cart or body acceleration):
         what the Kalman design assumes. For comparison runs; False is the real chip.
+    motor_model
+        ``ideal_force`` (default for now): the paper's cart-pendulum pushed by the force
+        signed duty x ``u_max_n``, no wheel or rotor inertia, no reaction on the body.
+        ``dc``: the wheeled robot (motors in the body) on two DC gear motors, an L298 and
+        a battery, with the parameters below.
+    mass_body_kg, com_height_m, body_inertia_kg_m2
+        The body (pendulum): mass m, axle to its centre of mass l, pitch inertia I about
+        that centre (both models).
+    mass_base_kg
+        The base (wheels, motors, axle): mass M (both models).
+    wheel_inertia_kg_m2, rotor_inertia_kg_m2, gear_ratio, gear_eff
+        ``dc``: both wheels about the axle J_w, one motor's rotor J_r, motor turns per wheel
+        turn G, gearbox efficiency eta.
+    motor_r_ohm, motor_kt_nm_per_a
+        ``dc``: armature resistance R_a and torque constant k_t (= back-EMF constant, V s/rad).
+    motor_coulomb_nm, motor_viscous_nms
+        ``dc``: Coulomb friction (it sticks) and viscous friction (N m s/rad) at the motor shaft.
+    drop_v, drop_v_per_a
+        ``dc``: the L298's voltage drop up to 1 A and its growth above (V/A).
+    batt_v, batt_r_ohm
+        Battery open-circuit voltage and (``dc``) internal resistance: the terminal voltage
+        sags with the current.
+    batt_divider
+        V_batt / V_pin of the divider into ADC1 (PC1; AVcc = 5 V); 0: none wired (the pin
+        reads 0).
+
+    Defaults are ``groundstation/robots/paper.toml``'s values; :meth:`from_robot` takes them
+    from a robot file.
 
     """
 
@@ -88,6 +124,70 @@ class SimConfig:
     plant_hz: float = 1000.0
     motor_vnl_mps: float = 0.0
     accel_gravity_only: bool = False
+    motor_model: MotorModel = "ideal_force"
+    mass_body_kg: float = 0.285
+    mass_base_kg: float = 0.285
+    com_height_m: float = 0.0565
+    body_inertia_kg_m2: float = 0.003639165
+    wheel_inertia_kg_m2: float = 3.2e-5
+    rotor_inertia_kg_m2: float = 5.0e-7
+    gear_ratio: float = 34.0
+    gear_eff: float = 0.75
+    motor_r_ohm: float = 4.0
+    motor_kt_nm_per_a: float = 0.0107
+    motor_coulomb_nm: float = 0.0018
+    motor_viscous_nms: float = 2.0e-7
+    drop_v: float = 1.8
+    drop_v_per_a: float = 1.4
+    batt_v: float = 11.1
+    batt_r_ohm: float = 0.15
+    batt_divider: float = 4.0
+
+    @classmethod
+    def from_robot(cls, robot: Robot, **overrides: Any) -> SimConfig:
+        """The simulated ``robot`` (a loaded robot file); ``overrides`` replace any field.
+
+        The motor model stays this class's default unless overridden
+        (``motor_model="dc"``): the file describes the robot, not how to simulate it.
+
+        Raises
+        ------
+        TypeError
+            An override names no field of SimConfig.
+
+        """
+        unknown = sorted(set(overrides) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise TypeError(f"SimConfig has no field {', '.join(unknown)}")
+        b, base, mot, drv = robot.body, robot.base, robot.motor, robot.driver
+        fields: dict[str, Any] = {
+            "l_imu_m": b.imu_height_m,
+            "mass_body_kg": b.mass_kg,
+            "com_height_m": b.com_height_m,
+            "body_inertia_kg_m2": b.inertia_kg_m2,
+            "mass_base_kg": base.mass_kg,
+            "wheel_radius_m": base.wheel_radius_m,
+            "friction_nspm": base.friction_n_s_per_m,
+            "wheel_inertia_kg_m2": base.wheel_inertia_kg_m2,
+            "gear_ratio": mot.gear_ratio,
+            "rotor_inertia_kg_m2": mot.rotor_inertia_kg_m2,
+            "motor_r_ohm": mot.resistance_ohm,
+            "motor_kt_nm_per_a": mot.torque_constant_n_m_per_a,
+            "gear_eff": mot.gear_efficiency,
+            "motor_coulomb_nm": mot.coulomb_friction_n_m,
+            "motor_viscous_nms": mot.viscous_friction_n_m_s_per_rad,
+            "drop_v": drv.drop_v,
+            "drop_v_per_a": drv.drop_v_per_a,
+            "batt_v": robot.battery.voltage_v,
+            "batt_r_ohm": robot.battery.internal_resistance_ohm,
+            "batt_divider": robot.battery.divider_ratio,
+            "enc_cpr": robot.encoder.counts_per_rev,
+            "accel_density_ug": robot.imu.accel_noise_ug_per_rt_hz,
+            "gyro_density_mdps": robot.imu.gyro_noise_mdps_per_rt_hz,
+            "u_max_n": robot.control.u_max_n,
+        }
+        fields.update(overrides)
+        return cls(**fields)
 
     def args(self) -> list[str]:
         """The robot-sim options for this configuration."""
@@ -107,6 +207,24 @@ class SimConfig:
             f"--wheel-radius={self.wheel_radius_m}",
             f"--plant-hz={self.plant_hz}",
             f"--motor-vnl={self.motor_vnl_mps}",
+            f"--motor-model={self.motor_model}",
+            f"--mass-body={self.mass_body_kg!r}",
+            f"--mass-base={self.mass_base_kg!r}",
+            f"--com-height={self.com_height_m!r}",
+            f"--body-inertia={self.body_inertia_kg_m2!r}",
+            f"--wheel-inertia={self.wheel_inertia_kg_m2!r}",
+            f"--rotor-inertia={self.rotor_inertia_kg_m2!r}",
+            f"--gear-ratio={self.gear_ratio!r}",
+            f"--gear-eff={self.gear_eff!r}",
+            f"--motor-r={self.motor_r_ohm!r}",
+            f"--motor-kt={self.motor_kt_nm_per_a!r}",
+            f"--motor-coulomb={self.motor_coulomb_nm!r}",
+            f"--motor-viscous={self.motor_viscous_nms!r}",
+            f"--drop-v={self.drop_v!r}",
+            f"--drop-v-per-a={self.drop_v_per_a!r}",
+            f"--batt-v={self.batt_v!r}",
+            f"--batt-r={self.batt_r_ohm!r}",
+            f"--batt-divider={self.batt_divider!r}",
         ]
         if not self.hold:
             out.append("--no-hold")
@@ -119,7 +237,15 @@ class SimConfig:
 
 @dataclass(frozen=True, slots=True)
 class TruthSample:
-    """One record of the harness's truth stream (SI units, phi positive backward)."""
+    """One record of the harness's truth stream (SI units, phi positive backward).
+
+    ``u_n`` is the force on the cart (``ideal_force``) or the force-equivalent of the
+    motors' torque at the wheels, eta G k_t (i_left + i_right) / r (``dc``: zero when no
+    current flows); ``u_delivered_n`` is what acts on the plant, the Coulomb and viscous
+    friction included (wheel torque / r; equal to ``u_n`` for ``ideal_force``). Duties are
+    signed (-1..1, 0 when coasting or braking), currents positive forward, ``v_batt_v``
+    the battery's terminal voltage.
+    """
 
     t_sim_s: float
     phi_rad: float
@@ -131,6 +257,13 @@ class TruthSample:
     acc_angle_deg: float
     held: bool
     fallen: bool
+    duty_left: float = 0.0
+    duty_right: float = 0.0
+    i_left_a: float = 0.0
+    i_right_a: float = 0.0
+    v_batt_v: float = 0.0
+    u_delivered_n: float = 0.0
+    lifted: bool = False
 
     @classmethod
     def from_record(cls, r: dict[str, Any]) -> TruthSample:
@@ -146,6 +279,13 @@ class TruthSample:
             acc_angle_deg=float(r["acc_deg"]),
             held=bool(r["held"]),
             fallen=bool(r["fallen"]),
+            duty_left=float(r["duty_left"]),
+            duty_right=float(r["duty_right"]),
+            i_left_a=float(r["i_left"]),
+            i_right_a=float(r["i_right"]),
+            v_batt_v=float(r["v_batt"]),
+            u_delivered_n=float(r["u_delivered"]),
+            lifted=bool(r["lifted"]),
         )
 
     def to_sim_truth(self) -> SimTruth:
@@ -156,6 +296,12 @@ class TruthSample:
             phi_dot_dps=self.phi_dot_rps * _RAD_TO_DEG,
             x_m=self.x_m,
             x_dot_mps=self.x_dot_mps,
+            duty_left=self.duty_left,
+            duty_right=self.duty_right,
+            i_left_a=self.i_left_a,
+            i_right_a=self.i_right_a,
+            v_batt_v=self.v_batt_v,
+            u_delivered_n=self.u_delivered_n,
         )
 
 
@@ -432,6 +578,21 @@ class SimulatedRobot:
     def release(self) -> None:
         """Let go of the body now."""
         self.request("release")
+
+    def lift(self, tilt_deg: float | None = None) -> None:
+        """Hold the body in the air (at ``tilt_deg`` or where it is), the wheels free.
+
+        The motors then spin the wheels against their own friction and inertia only (a
+        robot on a stand); ``release()`` or ``reset()`` puts it down, the wheels stopped.
+        Only with ``motor_model="dc"``.
+
+        Raises
+        ------
+        SimError
+            The simulator runs the ideal force source (it has no wheels), or is gone.
+
+        """
+        self.request("lift" if tilt_deg is None else f"lift {tilt_deg!r}")
 
     def set_noise(self, accel_density_ug: float, gyro_density_mdps: float) -> None:
         """Change the white-noise densities (ug/sqrt(Hz), mdeg/s/sqrt(Hz))."""

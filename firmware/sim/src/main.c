@@ -2,10 +2,12 @@
  * main.c: robot-sim, the simulated balancing robot.
  *
  * Runs an unmodified ATmega328P ELF in the (patched) simavr core and wires
- * virtual hardware to it: an MPU6050 on TWI fed by the nonlinear
- * cart-pendulum plant (plant.h, imu.h), the L298 motor inputs and wheel
- * encoders (motors.h), UART0 on a pty (pty_bridge.h), and a scenario socket
- * (control.h). The plant steps in lock-step with the AVR cycle counter: one
+ * virtual hardware to it: an MPU6050 on TWI fed by the plant (imu.h): the
+ * wheeled inverted pendulum on DC gear motors, an L298 and a battery
+ * (wip.h, drive.h; --motor-model dc), or the paper's cart-pendulum pushed by
+ * an ideal force source (plant.h; --motor-model ideal_force); the L298
+ * motor inputs and wheel encoders (motors.h), the battery voltage on ADC1,
+ * UART0 on a pty (pty_bridge.h), and a scenario socket (control.h). The plant steps in lock-step with the AVR cycle counter: one
  * cycle timer every 1/plant_hz of simulated time, where simulated time =
  * AVR cycles / F_CPU, the clock of the firmware's t_us. Every 1 ms of
  * simulated time the pty and the socket are serviced and, unless free
@@ -28,19 +30,25 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "avr_adc.h"
 #include "avr_twi.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
 
 #include "control.h"
+#include "drive.h"
 #include "imu.h"
 #include "motors.h"
 #include "mpu6050.h"
 #include "plant.h"
 #include "pty_bridge.h"
 #include "twi_monitor.h"
+#include "wip.h"
 
 #define DEG (M_PI / 180.0)
+#define AVCC_MV 5000u         /* the ATmega328P's AVcc: the ADC reference the drive reads against */
+
+enum { MODEL_IDEAL_FORCE = 0, MODEL_DC = 1 };
 
 typedef struct options_t {
 	const char *elf;
@@ -55,15 +63,21 @@ typedef struct options_t {
 	double truth_hz;
 	double u_max_n, enc_cpr, wheel_radius_m;
 	double motor_vnl_mps;
+	int motor_model;          /* MODEL_IDEAL_FORCE or MODEL_DC */
+	double batt_divider;      /* V_batt / V_pin on ADC1; 0: not wired */
 	int selftest;
 	plant_params_t plant;
+	wip_params_t wip;         /* the DC model's wheels, rotors and drive (its body: plant) */
 	imu_params_t imu;
 } options_t;
 
 typedef struct sim_t {
 	options_t o;
 	avr_t *avr;
-	plant_t plant;
+	plant_t plant;            /* ideal_force: the cart-pendulum */
+	wip_t wip;                /* dc: the wheeled robot */
+	avr_irq_t *adc1;
+	uint32_t adc1_mv;         /* fed to simavr's ADC1 input */
 	imu_t imu;
 	mpu6050_t mpu;
 	twi_monitor_t twi;
@@ -75,7 +89,8 @@ typedef struct sim_t {
 	int io_every;             /* plant steps per 1 ms service */
 	int truth_every;          /* plant steps per truth record, 0 = off */
 	int held;
-	double force_n;
+	double force_n;           /* truth "u": the force (ideal) or the motors' torque at the wheels / r (dc) */
+	double delivered_n;       /* truth "u_delivered": what acts on the plant, friction included */
 	double hold_x_m;
 	/* pacing */
 	uint64_t wall0_ns;
@@ -158,11 +173,69 @@ static void pace(sim_t *s)
 	}
 }
 
-/* Accelerations now: zero while a hand holds the body still. */
+static int is_dc(const sim_t *s)
+{
+	return s->o.motor_model == MODEL_DC;
+}
+
+/* The active model's state, floor contact and parameters (for the IMU: g). */
+static const plant_state_t *state_now(const sim_t *s)
+{
+	return is_dc(s) ? &s->wip.s : &s->plant.s;
+}
+
+static int fallen_now(const sim_t *s)
+{
+	return is_dc(s) ? s->wip.fallen : s->plant.fallen;
+}
+
+static const plant_params_t *body_params(const sim_t *s)
+{
+	return is_dc(s) ? &s->wip.p.body : &s->plant.p;
+}
+
+static void set_state(sim_t *s, const plant_state_t *st)
+{
+	if (is_dc(s))
+		wip_set_state(&s->wip, st);
+	else
+		plant_set_state(&s->plant, st);
+}
+
+/* The wheels' angle relative to the body: what the encoders count. */
+static double wheel_rad_now(const sim_t *s)
+{
+	if (is_dc(s))
+		return wip_wheel_rel_rad(&s->wip);
+	return s->plant.s.x_m / s->o.wheel_radius_m + s->plant.s.phi_rad;
+}
+
+/* Accelerations now: zero while a hand holds the body still (or lifted). */
 static void accel_now(const sim_t *s, double *x_ddot, double *phi_ddot)
 {
-	*x_ddot = s->held ? 0.0 : s->plant.x_ddot_mps2;
-	*phi_ddot = s->held ? 0.0 : s->plant.phi_ddot_rps2;
+	int still = s->held || (is_dc(s) && s->wip.lifted);
+	*x_ddot = still ? 0.0 : (is_dc(s) ? s->wip.x_ddot_mps2 : s->plant.x_ddot_mps2);
+	*phi_ddot = still ? 0.0 : (is_dc(s) ? s->wip.phi_ddot_rps2 : s->plant.phi_ddot_rps2);
+}
+
+/* The battery's terminal voltage through the divider on ADC1 (PC1). simavr
+ * 1.6 converts mV to counts as mV * 1023 / AVcc (truncated) where the chip
+ * gives V * 1024 / AVcc: feed the smallest mV that simavr turns into the
+ * chip's count. */
+static void update_adc(sim_t *s)
+{
+	double v_batt = is_dc(s) ? s->wip.out.v_term_v : s->o.wip.drive.batt_v;
+	double pin_mv = s->o.batt_divider > 0.0 ? v_batt / s->o.batt_divider * 1000.0 : 0.0;
+	if (pin_mv < 0.0)
+		pin_mv = 0.0;
+	double counts = floor(pin_mv * 1024.0 / AVCC_MV);
+	if (counts > 1023.0)
+		counts = 1023.0;
+	uint32_t mv = (uint32_t)ceil(counts * AVCC_MV / 1023.0);
+	if (mv != s->adc1_mv) {
+		s->adc1_mv = mv;
+		avr_raise_irq(s->adc1, mv);
+	}
 }
 
 static void sample_sensors(sim_t *s)
@@ -170,7 +243,7 @@ static void sample_sensors(sim_t *s)
 	double duty = 0.5 * (fabs(s->motors.duty_left) + fabs(s->motors.duty_right));
 	double xdd, pdd;
 	accel_now(s, &xdd, &pdd);
-	imu_sample(&s->imu, &s->plant.p, &s->plant.s, xdd, pdd,
+	imu_sample(&s->imu, body_params(s), state_now(s), xdd, pdd,
 			duty, 1.0 / s->o.plant_hz, s->mpu.regs[MPU_REG_CONFIG],
 			s->mpu.regs[MPU_REG_GYRO_CONFIG], s->mpu.regs[MPU_REG_ACCEL_CONFIG]);
 	mpu6050_set_sample(&s->mpu, s->imu.raw);
@@ -178,16 +251,22 @@ static void sample_sensors(sim_t *s)
 
 static void emit_truth(sim_t *s)
 {
-	char line[320];
-	const plant_state_t *st = &s->plant.s;
+	char line[520];
+	const plant_state_t *st = state_now(s);
 	double xdd, pdd;
 	accel_now(s, &xdd, &pdd);
+	const drive_out_t *d = &s->wip.out;
+	int dc = is_dc(s);
 	snprintf(line, sizeof(line),
 		"{\"type\":\"truth\",\"t\":%.6f,\"phi\":%.7g,\"phi_dot\":%.7g,\"x\":%.7g,"
-		"\"x_dot\":%.7g,\"x_ddot\":%.7g,\"u\":%.5g,\"acc_deg\":%.6g,\"held\":%d,\"fallen\":%d}",
+		"\"x_dot\":%.7g,\"x_ddot\":%.7g,\"u\":%.5g,\"acc_deg\":%.6g,\"held\":%d,\"fallen\":%d,"
+		"\"duty_left\":%.5g,\"duty_right\":%.5g,\"i_left\":%.5g,\"i_right\":%.5g,"
+		"\"v_batt\":%.5g,\"u_delivered\":%.5g,\"lifted\":%d}",
 		sim_time_s(s), st->phi_rad, st->phi_dot_rps, st->x_m, st->x_dot_mps, xdd, s->force_n,
-		imu_true_acc_angle_deg(&s->imu, &s->plant.p, st, xdd, pdd),
-		s->held, s->plant.fallen);
+		imu_true_acc_angle_deg(&s->imu, body_params(s), st, xdd, pdd),
+		s->held, fallen_now(s), s->motors.duty_left, s->motors.duty_right,
+		dc ? d->i_a[0] : 0.0, dc ? d->i_a[1] : 0.0,
+		dc ? d->v_term_v : s->o.wip.drive.batt_v, s->delivered_n, dc ? s->wip.lifted : 0);
 	control_stream(&s->ctl, line);
 }
 
@@ -205,8 +284,10 @@ static void event(sim_t *s, const char *what)
 
 static void hold_at(sim_t *s, double tilt_deg)
 {
-	plant_state_t st = {tilt_deg * DEG, 0.0, s->plant.s.x_m, 0.0};
-	plant_set_state(&s->plant, &st);
+	if (is_dc(s))
+		wip_set_lifted(&s->wip, 0);
+	plant_state_t st = {tilt_deg * DEG, 0.0, state_now(s)->x_m, 0.0};
+	set_state(s, &st);
 	s->hold_x_m = st.x_m;
 	s->held = 1;
 }
@@ -255,22 +336,40 @@ static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *pa
 	(void)avr;
 	sim_t *s = (sim_t *)param;
 	double dt = 1.0 / s->o.plant_hz;
-	s->force_n = motors_force_n(&s->motors,
-			s->plant.s.x_dot_mps + s->o.wheel_radius_m * s->plant.s.phi_dot_rps);
-	if (s->held && s->force_n != 0.0) {
+	int driven;
+	if (is_dc(s)) {
+		motors_inputs(&s->motors, &s->wip.in);
+		driven = s->wip.in.mode[0] != DRIVE_COAST || s->wip.in.mode[1] != DRIVE_COAST;
+	} else {
+		s->force_n = motors_force_n(&s->motors,
+				s->plant.s.x_dot_mps + s->o.wheel_radius_m * s->plant.s.phi_dot_rps);
+		driven = s->force_n != 0.0;
+	}
+	if (s->held && driven) {
 		s->held = 0; /* the firmware drives the motors: it armed */
 		event(s, "released");
 	}
-	int was_fallen = s->plant.fallen;
+	int was_fallen = fallen_now(s);
 	if (s->held) {
-		plant_state_t st = {s->plant.s.phi_rad, 0.0, s->hold_x_m, 0.0};
-		plant_set_state(&s->plant, &st);
+		plant_state_t st = {state_now(s)->phi_rad, 0.0, s->hold_x_m, 0.0};
+		set_state(s, &st);
+	} else if (is_dc(s)) {
+		wip_step(&s->wip, dt);
 	} else {
 		plant_step(&s->plant, s->force_n, dt);
 	}
-	if (s->plant.fallen && !was_fallen)
+	if (is_dc(s)) {
+		const drive_params_t *dp = &s->wip.p.drive;
+		double i_sum = s->wip.out.i_a[0] + s->wip.out.i_a[1];
+		s->force_n = dp->gear_eff * dp->gear_ratio * dp->k_t_nm_per_a * i_sum / s->wip.p.r_m;
+		s->delivered_n = s->held ? 0.0 : s->wip.tau_nm / s->wip.p.r_m;
+	} else {
+		s->delivered_n = s->force_n;
+	}
+	if (fallen_now(s) && !was_fallen)
 		event(s, "fallen");
-	motors_encoders_update(&s->motors, s->plant.s.x_m, s->plant.s.phi_rad, s->step_cycles);
+	motors_encoders_update(&s->motors, wheel_rad_now(s), s->step_cycles);
+	update_adc(s);
 	sample_sensors(s);
 	s->steps++;
 	if (s->truth_every && s->steps % (uint64_t)s->truth_every == 0)
@@ -295,7 +394,7 @@ static int format_status(sim_t *s, char *out, int cap)
 		"\"wall_s\":%.3f,\"realtime_factor\":%.4f,\"sim_mhz\":%.3f,\"cpu_share\":%.4f,"
 		"\"max_lag_s\":%.4f,\"mpu_reads\":%u,\"avr_resets\":%u,\"enc_left\":%lld,\"enc_right\":%lld,"
 		"\"enc_left_on\":%d,\"enc_right_on\":%d",
-		sim_time_s(s), (unsigned long long)s->avr->cycle, s->held, s->plant.fallen,
+		sim_time_s(s), (unsigned long long)s->avr->cycle, s->held, fallen_now(s),
 		s->mpu.connected, s->pty.attached, (unsigned long long)s->pty.bytes_out,
 		(unsigned long long)s->pty.bytes_written, (unsigned long long)s->pty.bytes_dropped,
 		(unsigned long long)s->pty.bytes_in, (unsigned long long)s->pty.overflows,
@@ -346,31 +445,52 @@ static void handle(void *ctx, int id, char *line)
 			reply_error(s, id, "push while held: release first");
 			return;
 		}
-		plant_state_t st = s->plant.s;
+		if (is_dc(s) && s->wip.lifted) {
+			reply_error(s, id, "push while lifted: release first");
+			return;
+		}
+		plant_state_t st = *state_now(s);
 		st.phi_dot_rps += a;
-		plant_set_state(&s->plant, &st);
+		set_state(s, &st);
 		snprintf(extra, sizeof(extra), "\"phi_dot\":%.7g", st.phi_dot_rps);
 		reply(s, id, "push", extra);
 	} else if (!strcmp(cmd, "reset")) {
 		/* Picked up and put back at the set tilt; the encoders keep counting
 		 * from where they were (no edges for the jump). */
 		plant_state_t st = {s->o.tilt_deg * DEG, 0.0, 0.0, 0.0};
-		plant_set_state(&s->plant, &st);
-		motors_encoders_jump(&s->motors, 0.0, st.phi_rad);
+		if (is_dc(s))
+			wip_set_lifted(&s->wip, 0);
+		set_state(s, &st);
+		motors_encoders_jump(&s->motors, wheel_rad_now(s));
 		s->hold_x_m = 0.0;
 		s->held = s->o.hold;
 		reply(s, id, "reset", "");
 	} else if (!strcmp(cmd, "tilt") && n >= 2) {
 		s->o.tilt_deg = a;
-		plant_state_t st = {a * DEG, 0.0, s->plant.s.x_m, s->held ? 0.0 : s->plant.s.x_dot_mps};
-		plant_set_state(&s->plant, &st);
+		const plant_state_t *now = state_now(s);
+		int still = s->held || (is_dc(s) && s->wip.lifted);
+		plant_state_t st = {a * DEG, 0.0, now->x_m, still ? 0.0 : now->x_dot_mps};
+		set_state(s, &st);
 		reply(s, id, "tilt", "");
 	} else if (!strcmp(cmd, "hold")) {
 		hold_at(s, n >= 2 ? a : s->o.tilt_deg);
 		reply(s, id, "hold", "");
 	} else if (!strcmp(cmd, "release")) {
 		s->held = 0;
+		if (is_dc(s) && s->wip.lifted)
+			wip_set_lifted(&s->wip, 0); /* put down: the wheels stop at once */
 		reply(s, id, "release", "");
+	} else if (!strcmp(cmd, "lift")) {
+		/* Held in the air at DEG (default: where it is), the wheels free. */
+		if (!is_dc(s)) {
+			reply_error(s, id, "lift needs --motor-model dc (the ideal force source has no wheels)");
+			return;
+		}
+		s->held = 0;
+		plant_state_t st = {n >= 2 ? a * DEG : s->wip.s.phi_rad, 0.0, s->wip.s.x_m, 0.0};
+		wip_set_lifted(&s->wip, 1);
+		wip_set_state(&s->wip, &st);
+		reply(s, id, "lift", "");
 	} else if (!strcmp(cmd, "truth")) {
 		s->ctl.c[id].truth = n >= 2 && a > 0;
 		if (n >= 2)
@@ -403,7 +523,7 @@ static void handle(void *ctx, int id, char *line)
 		}
 		for (int w = 0; w < 2; w++)
 			if (w == 0 ? wl : wr)
-				motors_encoder_enable(&s->motors, w, on, s->plant.s.x_m, s->plant.s.phi_rad);
+				motors_encoder_enable(&s->motors, w, on, wheel_rad_now(s));
 		snprintf(extra, sizeof(extra), "\"left\":%d,\"right\":%d", s->motors.enc[0].enabled,
 			s->motors.enc[1].enabled);
 		reply(s, id, "encoders", extra);
@@ -442,16 +562,64 @@ static void usage(FILE *f)
 	      "  --bias-rw DPS       bias random walk, deg/s/sqrt(s) (default 0.005)\n"
 	      "  --vib G             accel vibration std at full duty (default 0)\n"
 	      "  --l-imu M           chip height above the axle (default 0.08)\n"
-	      "  --friction B        wheel friction b, N s/m (default 0.1)\n"
-	      "  --u-max N           force at full duty (default 10)\n"
-	      "  --enc-cpr N         encoder counts per wheel revolution (default 1496)\n"
-	      "  --wheel-radius M    (default 0.0325)\n"
-	      "  --motor-vnl MPS     DC motor model: no-load wheel speed (25GA370: ~1.0);\n"
-	      "                      default 0: the force is u exactly (ideal source)\n"
 	      "  --accel-gravity-only  idealised accelerometer: gravity only, no cart or body\n"
 	      "                      acceleration (what the Kalman design assumes; for comparison)\n"
+	      " the robot (defaults: groundstation/robots/paper.toml):\n"
+	      "  --mass-body KG      body (pendulum) mass m (default 0.285)\n"
+	      "  --mass-base KG      base (wheels, motors, axle) mass M (default 0.285)\n"
+	      "  --com-height M      axle to the body's centre of mass l (default 0.0565)\n"
+	      "  --body-inertia KGM2 body inertia about its centre of mass I (default 0.003639165)\n"
+	      "  --friction B        rolling friction b, N s/m (default 0.1)\n"
+	      "  --wheel-radius M    (default 0.0325)\n"
+	      "  --enc-cpr N         encoder counts per wheel revolution (default 1496)\n"
+	      "  --motor-model M     dc: the wheeled robot on DC gear motors, an L298 and a battery;\n"
+	      "                      ideal_force (default): the paper's cart pushed by\n"
+	      "                      F = signed duty * --u-max, no wheels, no reaction on the body\n"
+	      "  --u-max N           ideal_force: the force at full duty (default 10)\n"
+	      "  --motor-vnl MPS     ideal_force: a back-EMF, F = u_max (duty - v_rim / MPS); default 0\n"
+	      "  --wheel-inertia KGM2  dc: both wheels about the axle J_w (default 3.2e-5)\n"
+	      "  --rotor-inertia KGM2  dc: one motor's rotor J_r (default 5e-7)\n"
+	      "  --gear-ratio G      dc: motor turns per wheel turn (default 34)\n"
+	      "  --gear-eff ETA      dc: gearbox efficiency (default 0.75)\n"
+	      "  --motor-r OHM       dc: armature resistance (default 4.0)\n"
+	      "  --motor-kt NM_PER_A dc: torque constant = back-EMF constant (default 0.0107)\n"
+	      "  --motor-coulomb NM  dc: Coulomb friction at the shaft, sticks (default 0.0018)\n"
+	      "  --motor-viscous NMS dc: viscous friction at the shaft, N m s/rad (default 2e-7)\n"
+	      "  --drop-v V          dc: L298 drop up to 1 A (default 1.8)\n"
+	      "  --drop-v-per-a V_PER_A  dc: the drop's growth above 1 A (default 1.4)\n"
+	      "  --batt-v V          battery open-circuit voltage (default 11.1)\n"
+	      "  --batt-r OHM        dc: battery internal resistance (default 0.15)\n"
+	      "  --batt-divider R    V_batt / V_pin on ADC1 (PC1; AVcc 5 V); 0 = not wired (default 4)\n"
 	      "  --selftest          run until the first 14-byte TWI burst, check it, exit\n",
 	      f);
+}
+
+/* One numeric option: the whole argument must be a finite number. */
+static int number(const char *name, const char *arg, double *v)
+{
+	char *end = NULL;
+	errno = 0;
+	*v = strtod(arg, &end);
+	if (end == arg || *end != 0 || errno || !isfinite(*v)) {
+		fprintf(stderr, "robot-sim: --%s: not a number: '%s'\n", name, arg);
+		return -1;
+	}
+	return 0;
+}
+
+/* A range check of an option's value: lo < v (lo_open) or lo <= v, and v <= hi. */
+static int in_range(const char *name, double v, double lo, int lo_open, double hi)
+{
+	if (v < lo || (lo_open && v == lo) || v > hi) {
+		if (hi < INFINITY)
+			fprintf(stderr, "robot-sim: --%s must be in %c%g, %g], not %g\n", name,
+				lo_open ? '(' : '[', lo, hi, v);
+		else
+			fprintf(stderr, "robot-sim: --%s must be %s %g, not %g\n", name,
+				lo_open ? ">" : ">=", lo, v);
+		return -1;
+	}
+	return 0;
 }
 
 static int parse(int argc, char **argv, options_t *o)
@@ -459,11 +627,13 @@ static int parse(int argc, char **argv, options_t *o)
 	*o = (options_t){
 		.seed = 1, .tilt_deg = 5.0, .hold = 1, .speed = 1.0, .plant_hz = 1000.0,
 		.u_max_n = 10.0, .enc_cpr = 1496.0, .wheel_radius_m = 0.0325,
-		.plant = plant_default_params(), .imu = imu_default_params(),
+		.motor_model = MODEL_IDEAL_FORCE, .batt_divider = 4.0,
+		.plant = plant_default_params(), .wip = wip_default_params(), .imu = imu_default_params(),
 	};
 	enum { O_PTY = 256, O_CTL, O_SEED, O_TILT, O_NOHOLD, O_SPEED, O_FAST, O_DUR, O_PHZ,
 		O_THZ, O_AD, O_GD, O_GB, O_RW, O_VIB, O_LIMU, O_B, O_UMAX, O_CPR, O_WR, O_SELF,
-		O_VNL, O_GRAV, O_HELP };
+		O_VNL, O_GRAV, O_MODEL, O_MB, O_MM, O_COM, O_BI, O_JW, O_JR, O_G, O_ETA, O_RA, O_KT,
+		O_COUL, O_VISC, O_DROP, O_DROPA, O_BV, O_BR, O_DIV, O_HELP };
 	static const struct option opts[] = {
 		{"pty-link", 1, 0, O_PTY}, {"control", 1, 0, O_CTL}, {"seed", 1, 0, O_SEED},
 		{"tilt", 1, 0, O_TILT}, {"no-hold", 0, 0, O_NOHOLD}, {"speed", 1, 0, O_SPEED},
@@ -472,11 +642,29 @@ static int parse(int argc, char **argv, options_t *o)
 		{"gyro-density", 1, 0, O_GD}, {"gyro-bias", 1, 0, O_GB}, {"bias-rw", 1, 0, O_RW},
 		{"vib", 1, 0, O_VIB}, {"l-imu", 1, 0, O_LIMU}, {"friction", 1, 0, O_B},
 		{"u-max", 1, 0, O_UMAX}, {"enc-cpr", 1, 0, O_CPR}, {"wheel-radius", 1, 0, O_WR},
-		{"motor-vnl", 1, 0, O_VNL}, {"accel-gravity-only", 0, 0, O_GRAV}, {"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
+		{"motor-vnl", 1, 0, O_VNL}, {"accel-gravity-only", 0, 0, O_GRAV},
+		{"motor-model", 1, 0, O_MODEL}, {"mass-body", 1, 0, O_MB}, {"mass-base", 1, 0, O_MM},
+		{"com-height", 1, 0, O_COM}, {"body-inertia", 1, 0, O_BI},
+		{"wheel-inertia", 1, 0, O_JW}, {"rotor-inertia", 1, 0, O_JR},
+		{"gear-ratio", 1, 0, O_G}, {"gear-eff", 1, 0, O_ETA}, {"motor-r", 1, 0, O_RA},
+		{"motor-kt", 1, 0, O_KT}, {"motor-coulomb", 1, 0, O_COUL},
+		{"motor-viscous", 1, 0, O_VISC}, {"drop-v", 1, 0, O_DROP},
+		{"drop-v-per-a", 1, 0, O_DROPA}, {"batt-v", 1, 0, O_BV}, {"batt-r", 1, 0, O_BR},
+		{"batt-divider", 1, 0, O_DIV},
+		{"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
 	};
-	int c;
-	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
-		double v = optarg ? strtod(optarg, NULL) : 0.0;
+	drive_params_t *dp = &o->wip.drive;
+	int c, idx = -1;
+	while ((c = getopt_long(argc, argv, "", opts, &idx)) != -1) {
+		double v = 0.0;
+		if (optarg && c != O_PTY && c != O_CTL && c != O_SEED && c != O_MODEL) {
+			const char *name = "?";
+			for (int i = 0; opts[i].name; i++)
+				if (opts[i].val == c)
+					name = opts[i].name;
+			if (number(name, optarg, &v))
+				return -1;
+		}
 		switch (c) {
 		case O_PTY: o->pty_link = optarg; break;
 		case O_CTL: o->control_path = optarg; break;
@@ -500,6 +688,34 @@ static int parse(int argc, char **argv, options_t *o)
 		case O_WR: o->wheel_radius_m = v; break;
 		case O_VNL: o->motor_vnl_mps = v; break;
 		case O_GRAV: o->imu.gravity_only = 1; break;
+		case O_MODEL:
+			if (!strcmp(optarg, "dc")) {
+				o->motor_model = MODEL_DC;
+			} else if (!strcmp(optarg, "ideal_force")) {
+				o->motor_model = MODEL_IDEAL_FORCE;
+			} else {
+				fprintf(stderr, "robot-sim: --motor-model must be dc or ideal_force, not '%s'\n",
+					optarg);
+				return -1;
+			}
+			break;
+		case O_MB: o->plant.m_kg = v; break;
+		case O_MM: o->plant.M_kg = v; break;
+		case O_COM: o->plant.l_m = v; break;
+		case O_BI: o->plant.I_kgm2 = v; break;
+		case O_JW: o->wip.j_w_kgm2 = v; break;
+		case O_JR: o->wip.j_r_kgm2 = v; break;
+		case O_G: dp->gear_ratio = v; break;
+		case O_ETA: dp->gear_eff = v; break;
+		case O_RA: dp->r_a_ohm = v; break;
+		case O_KT: dp->k_t_nm_per_a = v; break;
+		case O_COUL: dp->coulomb_nm = v; break;
+		case O_VISC: dp->viscous_nms = v; break;
+		case O_DROP: dp->drop_v = v; break;
+		case O_DROPA: dp->drop_v_per_a = v; break;
+		case O_BV: dp->batt_v = v; break;
+		case O_BR: dp->batt_r_ohm = v; break;
+		case O_DIV: o->batt_divider = v; break;
 		case O_SELF: o->selftest = 1; o->speed = 0; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: usage(stderr); return -1;
@@ -518,6 +734,28 @@ static int parse(int argc, char **argv, options_t *o)
 		fprintf(stderr, "robot-sim: --u-max, --enc-cpr, --wheel-radius must be > 0, --speed >= 0\n");
 		return -1;
 	}
+	/* Physical bounds: a bad robot is one line, never a silent NaN plant. */
+	if (in_range("mass-body", o->plant.m_kg, 0, 1, INFINITY)
+		|| in_range("mass-base", o->plant.M_kg, 0, 1, INFINITY)
+		|| in_range("com-height", o->plant.l_m, 0, 1, INFINITY)
+		|| in_range("body-inertia", o->plant.I_kgm2, 0, 0, INFINITY)
+		|| in_range("friction", o->plant.b_nspm, 0, 0, INFINITY)
+		|| in_range("wheel-inertia", o->wip.j_w_kgm2, 0, 0, INFINITY)
+		|| in_range("rotor-inertia", o->wip.j_r_kgm2, 0, 0, INFINITY)
+		|| in_range("gear-ratio", dp->gear_ratio, 1, 0, INFINITY)
+		|| in_range("gear-eff", dp->gear_eff, 0, 1, 1)
+		|| in_range("motor-r", dp->r_a_ohm, 0, 1, INFINITY)
+		|| in_range("motor-kt", dp->k_t_nm_per_a, 0, 1, INFINITY)
+		|| in_range("motor-coulomb", dp->coulomb_nm, 0, 0, INFINITY)
+		|| in_range("motor-viscous", dp->viscous_nms, 0, 0, INFINITY)
+		|| in_range("drop-v", dp->drop_v, 0, 0, INFINITY)
+		|| in_range("drop-v-per-a", dp->drop_v_per_a, 0, 0, INFINITY)
+		|| in_range("batt-v", dp->batt_v, 0, 1, INFINITY)
+		|| in_range("batt-r", dp->batt_r_ohm, 0, 0, INFINITY)
+		|| in_range("batt-divider", o->batt_divider, 0, 0, INFINITY))
+		return -1;
+	o->wip.body = o->plant;
+	o->wip.r_m = o->wheel_radius_m;
 	return 0;
 }
 
@@ -550,14 +788,20 @@ int main(int argc, char **argv)
 
 	plant_state_t st0 = {s->o.tilt_deg * DEG, 0.0, 0.0, 0.0};
 	plant_init(&s->plant, &s->o.plant, &st0);
+	wip_init(&s->wip, &s->o.wip, &st0);
 	s->held = s->o.hold;
 	imu_init(&s->imu, &s->o.imu, s->o.seed);
 	mpu6050_init(s->avr, &s->mpu, MPU6050_ADDR);
 	mpu6050_attach(s->avr, &s->mpu, AVR_IOCTL_TWI_GETIRQ(0));
 	twi_monitor_init(s->avr, &s->twi, AVR_IOCTL_TWI_GETIRQ(0));
-	motors_init(s->avr, &s->motors, s->o.u_max_n, s->o.enc_cpr, s->o.wheel_radius_m);
+	motors_init(s->avr, &s->motors, s->o.u_max_n, s->o.enc_cpr);
 	s->motors.vnl_mps = s->o.motor_vnl_mps;
-	motors_encoders_jump(&s->motors, 0.0, st0.phi_rad);
+	motors_encoders_jump(&s->motors, wheel_rad_now(s));
+	/* The ADC's references: AVcc (and Vcc) at 5 V; AREF is not wired. */
+	s->avr->avcc = s->avr->vcc = AVCC_MV;
+	s->adc1 = avr_io_getirq(s->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1);
+	s->adc1_mv = UINT32_MAX;
+	update_adc(s);
 	if (pty_bridge_init(s->avr, &s->pty, '0') != 0) {
 		fprintf(stderr, "robot-sim: cannot open a pty: %s\n", strerror(errno));
 		return 1;

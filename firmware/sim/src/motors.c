@@ -56,6 +56,30 @@ static double wheel_force(const motors_t *m, int dir, double duty, double v_rel_
 	return m->u_max_n * (*signed_duty - v_rel_mps / m->vnl_mps);
 }
 
+void motors_inputs(motors_t *m, drive_in_t *in)
+{
+	struct avr_t *avr = m->avr;
+	double d[2] = {enable_duty(avr, 7, R_OCR0A, 6), enable_duty(avr, 5, R_OCR0B, 5)};
+	int dir[2] = {
+		direction(out_bit(avr, R_PORTD, R_DDRD, 7), out_bit(avr, R_PORTB, R_DDRB, 0)),
+		direction(out_bit(avr, R_PORTB, R_DDRB, 1), out_bit(avr, R_PORTB, R_DDRB, 2)),
+	};
+	for (int k = 0; k < 2; k++) {
+		if (d[k] > 0.0 && (dir[k] == 1 || dir[k] == -1)) {
+			in->mode[k] = DRIVE_ON;
+			in->duty[k] = dir[k] * d[k];
+		} else if (d[k] > 0.0 && dir[k] == 2) {
+			in->mode[k] = DRIVE_BRAKE;
+			in->duty[k] = d[k];
+		} else {
+			in->mode[k] = DRIVE_COAST; /* enable off, or both inputs low */
+			in->duty[k] = 0.0;
+		}
+	}
+	m->duty_left = in->mode[0] == DRIVE_ON ? in->duty[0] : 0.0;
+	m->duty_right = in->mode[1] == DRIVE_ON ? in->duty[1] : 0.0;
+}
+
 double motors_force_n(motors_t *m, double v_rel_mps)
 {
 	struct avr_t *avr = m->avr;
@@ -116,18 +140,16 @@ static avr_cycle_count_t edge_timer(struct avr_t *avr, avr_cycle_count_t when, v
 	return e->emitted == e->target ? 0 : when + e->spacing;
 }
 
-static double counts_of(const motors_t *m, const encoder_t *e, double x_m, double phi_rad)
+static double counts_of(const motors_t *m, const encoder_t *e, double wheel_rad)
 {
-	return (x_m / m->wheel_radius_m + phi_rad) / (2.0 * M_PI) * m->enc_cpr + e->offset;
+	return wheel_rad / (2.0 * M_PI) * m->enc_cpr + e->offset;
 }
 
-void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
-		double wheel_radius_m)
+void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr)
 {
 	m->avr = avr;
 	m->u_max_n = u_max_n;
 	m->enc_cpr = enc_cpr;
-	m->wheel_radius_m = wheel_radius_m;
 	m->duty_left = m->duty_right = 0.0;
 	m->vnl_mps = 0.0;
 	m->ext_c = m->ext_d = 0;
@@ -161,13 +183,13 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr,
 	}
 }
 
-void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_count_t step_cycles)
+void motors_encoders_update(motors_t *m, double wheel_rad, avr_cycle_count_t step_cycles)
 {
 	for (int w = 0; w < 2; w++) {
 		encoder_t *e = &m->enc[w];
 		if (!e->enabled)
 			continue;
-		int64_t target = (int64_t)floor(counts_of(m, e, x_m, phi_rad));
+		int64_t target = (int64_t)floor(counts_of(m, e, wheel_rad));
 		int64_t n = target - e->emitted;
 		e->target = target;
 		if (n == 0)
@@ -180,20 +202,20 @@ void motors_encoders_update(motors_t *m, double x_m, double phi_rad, avr_cycle_c
 	}
 }
 
-void motors_encoders_jump(motors_t *m, double x_m, double phi_rad)
+void motors_encoders_jump(motors_t *m, double wheel_rad)
 {
 	/* Keep the pins where they are: shift the offset so that (x, phi) maps
 	 * to the count already emitted (the robot was lifted, not rolled). */
 	for (int w = 0; w < 2; w++) {
 		encoder_t *e = &m->enc[w];
 		e->offset = 0.0;
-		e->offset = (double)e->emitted + 0.5 - counts_of(m, e, x_m, phi_rad);
+		e->offset = (double)e->emitted + 0.5 - counts_of(m, e, wheel_rad);
 		avr_cycle_timer_cancel(m->avr, edge_timer, e);
 		e->target = e->emitted;
 	}
 }
 
-void motors_encoder_enable(motors_t *m, int wheel, int enabled, double x_m, double phi_rad)
+void motors_encoder_enable(motors_t *m, int wheel, int enabled, double wheel_rad)
 {
 	encoder_t *e = &m->enc[wheel];
 	if (!enabled) {
@@ -202,7 +224,7 @@ void motors_encoder_enable(motors_t *m, int wheel, int enabled, double x_m, doub
 		e->target = e->emitted;
 	} else if (!e->enabled) {
 		e->offset = 0.0;
-		e->offset = (double)e->emitted + 0.5 - counts_of(m, e, x_m, phi_rad);
+		e->offset = (double)e->emitted + 0.5 - counts_of(m, e, wheel_rad);
 	}
 	e->enabled = enabled;
 }
