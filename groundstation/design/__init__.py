@@ -1,6 +1,8 @@
 """Gain design and filter preview for the paper's balancing robot.
 
-``model`` holds the paper's plant (Table 1) and its linear models, ``lqr``
+``model`` holds the paper's plant (Table 1) and its linear models (the
+paper's cart-pendulum and the wheeled robot), ``robot_design`` designs from a
+robot file (its model and its ``[control]`` weights), ``lqr``
 designs and validates gains with python-control, ``kalman_preview`` runs a
 candidate Kalman tuning over recorded IMU data with filterpy, ``friction``
 identifies the cart friction ``b`` from a recording, ``bounds`` reads the
@@ -24,9 +26,14 @@ from groundstation.design.lqr import design_lqr as design_lqr
 from groundstation.design.lqr import validate_gains as validate_gains
 from groundstation.design.model import DEFAULT_FRICTION_N_S_PER_M as DEFAULT_FRICTION_N_S_PER_M
 from groundstation.design.model import PAPER_PLANT as PAPER_PLANT
+from groundstation.design.model import Dynamics as Dynamics
 from groundstation.design.model import LinearModel as LinearModel
 from groundstation.design.model import PlantParams as PlantParams
+from groundstation.design.model import WheeledParams as WheeledParams
 from groundstation.design.model import full_model as full_model
 from groundstation.design.model import model_for_states as model_for_states
 from groundstation.design.model import reduced_model as reduced_model
+from groundstation.design.model import wheeled_model as wheeled_model
 from groundstation.design.report import design_to_dict as design_to_dict
+from groundstation.design.robot_design import design_for_robot as design_for_robot
+from groundstation.design.robot_design import robot_model as robot_model

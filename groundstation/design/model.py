@@ -1,12 +1,17 @@
-"""The paper's linearised cart-pendulum: plant parameters and state-space models.
+"""The robot's linear models: the paper's cart-pendulum and the wheeled robot.
 
-This module owns the numbers of the paper's Table 1 and the two linear models
+This module owns the numbers of the paper's Table 1 and the linear models
 built from them:
 
 * the reduced model of eqs. (17)/(19), states ``[phi, phi_dot]``, which the
-  paper designs its gains for (Tables 2 and 3), and
+  paper designs its gains for (Tables 2 and 3),
 * the full model of eq. (15), states ``[x, x_dot, phi, phi_dot]``, with the
-  viscous friction ``b`` of eq. (1), for position hold (issue 9).
+  viscous friction ``b`` of eq. (1), for position hold, and
+* the wheeled inverted pendulum (:func:`wheeled_model`, 2 or 4 states): the
+  motors sit in the body, so their torque turns the wheels and its reaction
+  turns the body, and the rotors spin at ``G`` times the wheels' speed
+  relative to the body. Its parameters (:class:`WheeledParams`) come from a
+  robot file; the derivation (Lagrange) is in ``README.md`` here.
 
 Signs follow the hardware contract: ``x`` positive forward, ``u`` the
 horizontal force on the cart in N (positive drives the robot forward), ``phi``
@@ -34,8 +39,8 @@ Errata of the paper that this module corrects (see ``NOTES.md``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
 
 import control
 import numpy as np
@@ -43,15 +48,24 @@ from numpy.typing import NDArray
 
 from groundstation.errors import DesignError
 
+if TYPE_CHECKING:
+    from groundstation.robot import Robot
+
 __all__ = [
     "DEFAULT_FRICTION_N_S_PER_M",
     "PAPER_PLANT",
+    "Dynamics",
     "LinearModel",
     "PlantParams",
+    "WheeledParams",
     "full_model",
     "model_for_states",
     "reduced_model",
+    "wheeled_model",
 ]
+
+Dynamics = Literal["cart", "wheeled"]
+"""Which plant a linear model describes: the paper's cart-pendulum or the wheeled robot."""
 
 FloatArray = NDArray[np.float64]
 
@@ -129,6 +143,97 @@ PAPER_PLANT = PlantParams()
 """Table 1 of the paper with the default friction ``b``."""
 
 
+@dataclass(frozen=True, slots=True)
+class WheeledParams:
+    r"""Parameters of the wheeled inverted pendulum: the body and base plus the drive train.
+
+    Parameters
+    ----------
+    body_base : PlantParams
+        Masses ``M`` (base), ``m`` (body), ``l``, ``L``, ``I``, ``g`` and the
+        rolling friction ``b``: the same numbers the cart model reads.
+    r : float
+        Wheel radius, m.
+    G : float
+        Gear ratio (motor turns per wheel turn), >= 1.
+    J_r : float
+        Inertia of one motor's rotor about its axis, kg m^2 (there are two).
+    J_w : float
+        Inertia of both wheels about the axle, kg m^2.
+
+    Raises
+    ------
+    DesignError
+        If a value is not finite, ``r`` is not positive, ``G < 1``, or an
+        inertia is negative.
+
+    """
+
+    body_base: PlantParams = field(default_factory=PlantParams)
+    r: float = 0.0325
+    G: float = 1.0
+    J_r: float = 0.0
+    J_w: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("r", "G", "J_r", "J_w"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise DesignError(f"plant parameter {name} = {value} is not finite")
+        if self.r <= 0.0:
+            raise DesignError(f"plant wheel radius r = {self.r} m must be > 0")
+        if self.G < 1.0:
+            raise DesignError(f"plant gear ratio G = {self.G} must be >= 1")
+        for name in ("J_r", "J_w"):
+            if getattr(self, name) < 0.0:
+                raise DesignError(f"plant inertia {name} = {getattr(self, name)} must be >= 0")
+
+    @classmethod
+    def from_robot(cls, robot: Robot) -> WheeledParams:
+        """The parameters of a robot file (``g`` = 9.8 m/s^2 as Table 1)."""
+        from groundstation.robot import GRAVITY_M_S2
+
+        body, base, motor = robot.body, robot.base, robot.motor
+        return cls(
+            body_base=PlantParams(
+                M=base.mass_kg,
+                m=body.mass_kg,
+                l=body.com_height_m,
+                g=GRAVITY_M_S2,
+                L=body.height_m,
+                I=body.inertia_kg_m2,
+                b=base.friction_n_s_per_m,
+            ),
+            r=base.wheel_radius_m,
+            G=motor.gear_ratio,
+            J_r=motor.rotor_inertia_kg_m2,
+            J_w=base.wheel_inertia_kg_m2,
+        )
+
+    @property
+    def a(self) -> float:
+        """``M + m + (J_w + 2 G^2 J_r) / r^2`` (kg): the mass ``x_ddot`` sees."""
+        p = self.body_base
+        return p.M + p.m + (self.J_w + 2.0 * self.G**2 * self.J_r) / self.r**2
+
+    @property
+    def c(self) -> float:
+        """``m l - 2 G (G - 1) J_r / r`` (kg m): the coupling of ``x_ddot`` and ``phi_ddot``."""
+        p = self.body_base
+        return p.m * p.l - 2.0 * self.G * (self.G - 1.0) * self.J_r / self.r
+
+    @property
+    def d(self) -> float:
+        """``I + m l^2 + 2 (G - 1)^2 J_r`` (kg m^2): the inertia ``phi_ddot`` sees."""
+        p = self.body_base
+        return p.I + p.m * p.l**2 + 2.0 * (self.G - 1.0) ** 2 * self.J_r
+
+    @property
+    def determinant(self) -> float:
+        """``a d - c^2`` (kg^2 m^2), the mass matrix's determinant (> 0 for any real robot)."""
+        return self.a * self.d - self.c**2
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class LinearModel:
     """A continuous linear plant ``x_dot = A x + B u``, ``y = C x`` with named states.
@@ -147,10 +252,12 @@ class LinearModel:
         The PARAMS field that carries each state's gain (``k_phi``, ...).
     weight_fields : tuple of str
         The PARAMS field that carries each state's LQR weight (``q_phi``, ...).
-    plant : PlantParams
+    plant : PlantParams or WheeledParams
         The parameters the matrices were computed from.
     kind : {"reduced", "full"}
-        Which of the paper's models this is.
+        Which states: ``reduced`` ``[phi, phi_dot]``, ``full`` ``[x, x_dot, phi, phi_dot]``.
+    dynamics : {"cart", "wheeled"}, optional
+        The paper's cart-pendulum (default) or the wheeled robot.
 
     """
 
@@ -160,12 +267,14 @@ class LinearModel:
     states: tuple[str, ...]
     gain_fields: tuple[str, ...]
     weight_fields: tuple[str, ...]
-    plant: PlantParams
+    plant: PlantParams | WheeledParams
     kind: Literal["reduced", "full"]
+    dynamics: Dynamics = "cart"
 
     def _key(self) -> tuple[object, ...]:
         return (
             self.kind,
+            self.dynamics,
             self.states,
             self.gain_fields,
             self.weight_fields,
@@ -332,4 +441,101 @@ def model_for_states(n_states: int, plant: PlantParams = PAPER_PLANT) -> LinearM
         return reduced_model(plant)
     if n_states == 4:
         return full_model(plant)
+    raise DesignError(f"the model has 2 or 4 states, not {n_states}")
+
+
+def wheeled_model(robot_or_params: Robot | WheeledParams, n_states: int) -> LinearModel:
+    r"""The wheeled inverted pendulum, linearised about upright at rest.
+
+    Motors in the body, wheels rolling without slip, ``u`` the motors' total
+    torque at the wheels over ``r`` (force-equivalent, N):
+
+    .. math::
+
+        a \ddot x - c \ddot\phi = u - b \dot x, \qquad
+        d \ddot\phi - c \ddot x - m g l \phi = u r
+
+    with :attr:`WheeledParams.a`, ``c``, ``d``. Solved for the accelerations,
+    with ``D = a d - c^2``:
+
+    .. math::
+
+        \ddot x = \frac{-d b \dot x + c m g l \phi + (d + c r) u}{D}, \qquad
+        \ddot\phi = \frac{-c b \dot x + a m g l \phi + (c + a r) u}{D}
+
+    so ``a21 = m g l / (d - c^2 / a)`` and ``b2 = (r + c / a) / (d - c^2 / a)``.
+    The 2-state model is the ``phi`` subsystem without the friction's
+    coupling, exactly as :func:`reduced_model` is for the cart. With
+    ``J_r = J_w = 0`` and ``r -> 0`` the equations are the cart's eq. (15).
+
+    Parameters
+    ----------
+    robot_or_params : Robot or WheeledParams
+        A robot file (:func:`groundstation.robot.load_robot`) or parameters.
+    n_states : {2, 4}
+        ``[phi, phi_dot]`` or ``[x, x_dot, phi, phi_dot]``.
+
+    Returns
+    -------
+    LinearModel
+        ``dynamics = "wheeled"``, ``plant`` the :class:`WheeledParams`.
+
+    Raises
+    ------
+    DesignError
+        For a number of states other than 2 or 4.
+
+    Examples
+    --------
+    The paper's Table 1 on massless wheels and rotors, then ``paper.toml``:
+
+    >>> model = wheeled_model(WheeledParams(), 2)
+    >>> round(float(model.A[1, 0]), 4), round(float(model.B[1, 0]), 4)
+    (38.5447, 14.8386)
+    >>> from groundstation.robot import load_robot
+    >>> model = wheeled_model(load_robot(), 2)
+    >>> round(float(model.A[1, 0]), 2), round(float(model.B[1, 0]), 2)
+    (29.02, 3.98)
+
+    """
+    params = (
+        robot_or_params
+        if isinstance(robot_or_params, WheeledParams)
+        else WheeledParams.from_robot(robot_or_params)
+    )
+    p = params.body_base
+    a, c, d, r = params.a, params.c, params.d, params.r
+    det = params.determinant
+    gravity = p.m * p.g * p.l
+    if n_states == 2:
+        return LinearModel(
+            A=_frozen([[0.0, 1.0], [a * gravity / det, 0.0]]),
+            B=_frozen([[0.0], [(c + a * r) / det]]),
+            C=_frozen([[1.0, 0.0]]),
+            states=("phi_rad", "phi_dot_rad_s"),
+            gain_fields=("k_phi", "k_phidot"),
+            weight_fields=("q_phi", "q_phidot"),
+            plant=params,
+            kind="reduced",
+            dynamics="wheeled",
+        )
+    if n_states == 4:
+        return LinearModel(
+            A=_frozen(
+                [
+                    [0.0, 1.0, 0.0, 0.0],
+                    [0.0, -d * p.b / det, c * gravity / det, 0.0],
+                    [0.0, 0.0, 0.0, 1.0],
+                    [0.0, -c * p.b / det, a * gravity / det, 0.0],
+                ]
+            ),
+            B=_frozen([[0.0], [(d + c * r) / det], [0.0], [(c + a * r) / det]]),
+            C=_frozen([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]),
+            states=("x_m", "x_dot_m_s", "phi_rad", "phi_dot_rad_s"),
+            gain_fields=("k_x", "k_xdot", "k_phi", "k_phidot"),
+            weight_fields=("q_x", "q_xdot", "q_phi", "q_phidot"),
+            plant=params,
+            kind="full",
+            dynamics="wheeled",
+        )
     raise DesignError(f"the model has 2 or 4 states, not {n_states}")

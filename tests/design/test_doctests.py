@@ -14,6 +14,7 @@ import pytest
         "groundstation.design.model",
         "groundstation.design.lqr",
         "groundstation.design.kalman_preview",
+        "groundstation.design.robot_design",
     ],
 )
 def test_examples(module: str) -> None:
