@@ -147,8 +147,23 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
     host: Annotated[str, typer.Option(help="Interface to serve the UI on.")] = "127.0.0.1",
     http_port: Annotated[int, typer.Option(help="HTTP port of the UI.")] = 8080,
     allow_remote: Annotated[
-        bool, typer.Option("--allow-remote", help="Allow a --host other than loopback.")
+        bool,
+        typer.Option(
+            "--allow-remote",
+            help="Allow a --host other than loopback; every client then needs the printed token.",
+        ),
     ] = False,
+    token_file: Annotated[
+        Path | None,
+        typer.Option(
+            help="With --allow-remote: the token (first line) instead of a new random one "
+            "(or set GROUNDSTATION_TOKEN)."
+        ),
+    ] = None,
+    remote_name: Annotated[
+        list[str] | None,
+        typer.Option(help="With --allow-remote: a host name remote browsers use (repeatable)."),
+    ] = None,
     read_only: Annotated[
         bool, typer.Option("--read-only", help="Serve the dashboard without any control.")
     ] = False,
@@ -171,6 +186,8 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
         read_only=read_only,
         record_dir=record,
         duration_s=duration,
+        token_file=token_file,
+        remote_names=tuple(remote_name or ()),
     )
 
 

@@ -41,6 +41,8 @@ class StationOptions:
     host: str = "127.0.0.1"
     http_port: int = 8080
     allow_remote: bool = False
+    token: str | None = None  # with allow_remote: every client must bring it
+    remote_names: tuple[str, ...] = ()  # Host names remote browsers use for this machine
     read_only: bool = False
     record_dir: Path | None = None  # record every session into it from the start
     recordings_dir: Path = DEFAULT_RECORD_DIR  # where Start recording writes without record_dir
@@ -73,7 +75,13 @@ class LiveStation:
 
         o = self.options
         # The port first: a busy port must fail before a simulator starts.
-        self.server, self.address = start_server(o.host, o.http_port, allow_remote=o.allow_remote)
+        self.server, self.address = start_server(
+            o.host,
+            o.http_port,
+            allow_remote=o.allow_remote,
+            token=o.token,
+            remote_names=o.remote_names,
+        )
         if o.serial is None:
             from groundstation.sim import SimulatedRobot
 
@@ -161,27 +169,47 @@ def run_ui_command(
     read_only: bool,
     record_dir: Path | None,
     duration_s: float | None = None,
+    token_file: Path | None = None,
+    remote_names: tuple[str, ...] = (),
 ) -> None:
     """``groundstation ui``: serve the live UI until Ctrl-C (or ``duration_s``).
+
+    With ``allow_remote`` every client needs a token: read from ``token_file``,
+    else from the environment (``GROUNDSTATION_TOKEN``), else a new random one;
+    the printed URL carries it.
 
     Raises
     ------
     GroundstationError
-        One line: both ``--serial`` and ``--sim``, a busy port, a refused host, no robot.
+        One line: both ``--serial`` and ``--sim``, a busy port, a refused host, no robot,
+        an unusable token.
 
     """
+    import os
     import signal
 
+    from groundstation.ui.guard import TokenError, load_token
     from groundstation.ui.server import UiError
 
     if serial is not None and sim:
         msg = "choose one of --serial PORT and --sim"
         raise UiError(msg)
+    if (token_file is not None or remote_names) and not allow_remote:
+        msg = "--token-file and --remote-name are for --allow-remote"
+        raise UiError(msg)
+    token: str | None = None
+    if allow_remote:
+        try:
+            token, _source = load_token(token_file, dict(os.environ))
+        except TokenError as exc:
+            raise UiError(str(exc)) from None
     options = StationOptions(
         serial=serial,
         host=host,
         http_port=http_port,
         allow_remote=allow_remote,
+        token=token,
+        remote_names=remote_names,
         read_only=read_only,
         record_dir=record_dir,
     )
@@ -208,10 +236,10 @@ def _serve(
         robot = "simulated robot" if serial is None else serial
         mode = ", read-only" if read_only else ""
         sys.stderr.write(f"groundstation: {robot} live on {station.address.url}{mode}\n")
-        if not station.address.host.startswith("127.") and station.address.host != "localhost":
+        if options.allow_remote:
             sys.stderr.write(
-                "groundstation: warning: the UI is reachable from other machines and has no "
-                "authentication\n"
+                "groundstation: warning: the UI is reachable from other machines; its only "
+                "authentication is the token in that URL (every client needs it)\n"
             )
         if station.recording is not None and record_dir is not None:
             sys.stderr.write(f"groundstation: recording into {record_dir}\n")
