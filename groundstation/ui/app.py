@@ -29,6 +29,7 @@ from groundstation.ui.panels import ClientPanel, KalmanPreviewer, RecorderContro
 from groundstation.ui.plots import WINDOW_S, ClientLag, LivePlots
 from groundstation.ui.rate import RateGovernor
 from groundstation.ui.robot3d import Pose, RobotScene
+from groundstation.ui.sim_supervisor import SimNotice
 from groundstation.ui.status import RecordingState, format_log, format_status
 
 logger = logging.getLogger(__name__)
@@ -74,6 +75,7 @@ class LiveApp:
         recorder: RecorderControl | None = None,
         kalman_preview: KalmanPreviewer | None = None,
         last_file: Callable[[], Path | None] = lambda: None,
+        sim_notice: Callable[[], SimNotice | None] | None = None,
     ) -> None:
         self.server = server
         self.model = model
@@ -83,6 +85,7 @@ class LiveApp:
         self._recorder = recorder
         self._kalman_preview = kalman_preview
         self._last_file = last_file
+        self._sim_notice = sim_notice
         self._panels: dict[int, ClientPanel] = {}
         self._panels_lock = threading.Lock()
         self._stop = threading.Event()
@@ -100,6 +103,8 @@ class LiveApp:
         self.scene = RobotScene(server.scene)
         self.plots = LivePlots(server, sim=options.sim)
         self.status_md = server.gui.add_markdown("**Mode:** starting", order=0)
+        # The simulator's supervisor: a restart is said here, under the status, for a while.
+        self.sim_md = server.gui.add_markdown("", order=0.5, visible=False)
         if self.controller is None:
             server.gui.add_markdown("_Read-only view: this station serves no controls._", order=1)
         with server.gui.add_folder("Log", order=100, expand_by_default=False):
@@ -209,12 +214,20 @@ class LiveApp:
                     st, rec, now_s=self.model.now_s(), sim=self.options.sim
                 )
                 self.log_md.content = format_log(st)
+                self._show_sim_notice()
                 with self._panels_lock:
                     panels = list(self._panels.values())
                 for p in panels:
                     p.refresh()
         self._lag.mark(now)
         self.ticks += 1
+
+    def _show_sim_notice(self) -> None:
+        notice = self._sim_notice() if self._sim_notice is not None else None
+        text = sim_notice_text(notice, time.time())
+        if text != self.sim_md.content:
+            self.sim_md.content = text
+            self.sim_md.visible = bool(text)
 
     def _j_opt(self, st: object) -> float | None:
         """x0'Px0 for the state at the last ARM, with P of the applied weights."""
@@ -242,3 +255,22 @@ class LiveApp:
             return None
         x0 = np.array((0.0, 0.0, *arm) if hold else arm)
         return float(x0 @ p_matrix @ x0)
+
+
+#: How long the page keeps saying that the simulator was restarted.
+SIM_NOTICE_S = 60.0
+
+
+def sim_notice_text(notice: SimNotice | None, now_s: float) -> str:
+    """The simulator's line under the status ('' when there is nothing to say).
+
+    A stop or a failed restart stays until the simulator is back; the restart
+    itself is shown for ``SIM_NOTICE_S``.
+    """
+    if notice is None:
+        return ""
+    if notice.level == "info" and now_s - notice.t_s > SIM_NOTICE_S:
+        return ""
+    clock = time.strftime("%H:%M:%S", time.localtime(notice.t_s))
+    badge = "**Simulator:**" if notice.level == "info" else "**Simulator DOWN:**"
+    return f"{badge} {notice.text} ({clock})"

@@ -25,8 +25,8 @@ if TYPE_CHECKING:
     import viser
 
     from groundstation.session import Session
-    from groundstation.sim import SimulatedRobot
     from groundstation.ui.recording import SessionRecording
+    from groundstation.ui.sim_supervisor import SimSupervisor
 
 logger = logging.getLogger(__name__)
 
@@ -55,7 +55,7 @@ class LiveStation:
 
     def __init__(self, options: StationOptions) -> None:
         self.options = options
-        self.sim: SimulatedRobot | None = None
+        self.sim: SimSupervisor | None = None  # restarts a simulator that died
         self.session: Session | None = None
         self.recording: SessionRecording | None = None
         self.server: viser.ViserServer | None = None
@@ -84,8 +84,13 @@ class LiveStation:
         )
         if o.serial is None:
             from groundstation.sim import SimulatedRobot
+            from groundstation.ui.sim_supervisor import SimNotice, SimSupervisor
 
-            self.sim = SimulatedRobot(seed=o.sim_seed)
+            def sim_notice(notice: SimNotice) -> None:  # into the log panel and the recording
+                if self.session is not None:
+                    self.session.emit(notice.level, "sim", "sim_restart", notice.text)
+
+            self.sim = SimSupervisor(lambda: SimulatedRobot(seed=o.sim_seed), notify=sim_notice)
             port = self.sim.port
         else:
             port = o.serial
@@ -117,6 +122,7 @@ class LiveStation:
             recorder=self.recording,
             kalman_preview=kalman,
             last_file=self.recording.last_file,
+            sim_notice=(lambda: sim.notice) if (sim := self.sim) is not None else None,
         )
         self.app.start()
 
