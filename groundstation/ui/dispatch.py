@@ -362,7 +362,9 @@ class Dispatcher:
         if click:
             if lane.clicks >= PARKED_CLICKS_MAX:
                 lane.dropped_rate += 1
-                self._refuse(lane, "GuiUpdateMessage", f"{label!r} clicked over the budget")
+                self._refuse(
+                    lane, "GuiUpdateMessage", f"{label!r} clicked over the budget", count=False
+                )
                 return
             lane.clicks += 1
             lane.parked[("click", id(message))] = message
@@ -446,7 +448,7 @@ class Dispatcher:
         _forget_safety(client_id)
         if lane.refused or lane.dropped_rate or lane.dropped_disconnect or lane.dropped_full:
             logger.warning(
-                "client %d left: %d messages refused, %d over the budget, "
+                "client %d left: %d messages refused, %d dropped over the budget or queue, "
                 "%d waiting callbacks dropped",
                 client_id,
                 lane.refused,
@@ -509,7 +511,9 @@ class Dispatcher:
                     self._ready.append(lane)
                     self._cv.notify()
         if full:
-            self._refuse(lane, "callback", f"{what!r}: {self.pending_max} already waiting")
+            self._refuse(
+                lane, "callback", f"{what!r}: {self.pending_max} already waiting", count=False
+            )
         return future
 
     def _work(self) -> None:
