@@ -103,8 +103,11 @@ static double torque(wip_t *w, const affine_t *f, drive_out_t *out)
 	double tau_em = out->tau_wheel_nm[0] + out->tau_wheel_nm[1];
 	if (w->stuck)
 		return -f->k0 / f->k1; /* what keeps w_rel' = 0 (checked against the limit) */
-	int dir = f->w_rel > 0.0 ? 1 : (f->w_rel < 0.0 ? -1 : w->slip_dir);
-	return tau_em - coulomb_limit(w) * dir;
+	/* The friction's direction is that of the step's start (slip_dir): a
+	 * sign flipping between the RK4 stages would average to nonsense (a
+	 * wheel slowing to a stop would never reach zero). A crossing within
+	 * the step is caught after it. */
+	return tau_em - coulomb_limit(w) * w->slip_dir;
 }
 
 static void deriv(wip_t *w, const ystate_t *y, ystate_t *dy, double *tau, drive_out_t *out)
@@ -145,8 +148,10 @@ static void decide_stuck(wip_t *w)
 	ystate_t y = ystate(w);
 	affine_t f;
 	affine(w, &y, &f);
-	if (!w->stuck && f.w_rel != 0.0)
+	if (!w->stuck && f.w_rel != 0.0) {
+		w->slip_dir = f.w_rel > 0.0 ? 1 : -1;
 		return;
+	}
 	drive_out_t out;
 	drive_solve(&w->p.drive, &w->in, f.w_rel, w->region, &out);
 	double tau_em = out.tau_wheel_nm[0] + out.tau_wheel_nm[1];

@@ -67,7 +67,7 @@ typedef struct wip_t {
 	int fallen;               /* the body lies on the floor */
 	int lifted;               /* held in the air: the wheels spin freely */
 	int stuck;                /* the Coulomb friction holds the wheels to the body */
-	int slip_dir;             /* +-1: the way the wheels broke away (relative speed still 0) */
+	int slip_dir;             /* +-1: the way the wheels slip over this step (the friction opposes it) */
 	int region[2];            /* drive_solve's hint */
 	drive_in_t in;            /* the L298's inputs (set by the caller, held over a step) */
 	/* at the current state and inputs: */

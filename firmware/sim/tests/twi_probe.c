@@ -12,8 +12,12 @@
  * TWBR = PROBE_TWBR (default 12: 400 kHz; twi_probe_100k.elf: 72).
  * cyc = CPU cycles from the START request to the STOP (Timer1 at clk/1).
  * The W, P and I lines repeat every 250 ms (for a reader attached late).
- * Reads "M <signed duty -255..255>\n" on UART0 and drives both L298 channels
- * (OCR0A/OCR0B + direction pins) as the hardware contract says.
+ * Reads on UART0:
+ *   "M <signed duty -255..255>\n"  drives both L298 channels (OCR0A/OCR0B + direction
+ *                                  pins) as the hardware contract says;
+ *   "N <left> <right>\n"           the same per wheel;
+ *   "B <duty 0..255>\n"            brakes both (IN1 = IN2 = 1, enable at the duty);
+ *   "A\n"                          answers "A <counts>": ADC1 (PC1) against AVcc.
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -174,22 +178,56 @@ static void print_codes(char tag, uint16_t cyc)
 	printf(" cyc=%u err=%u\n", cyc, err);
 }
 
-static void motors(int16_t duty)
+static uint8_t magnitude(int16_t duty)
 {
-	uint8_t d = (uint8_t)(duty < 0 ? (duty < -255 ? 255 : -duty) : (duty > 255 ? 255 : duty));
-	OCR0A = d;
-	OCR0B = d;
-	/* left IN1 = PD7, IN2 = PB0; right IN3 = PB1, IN4 = PB2 */
-	if (duty > 0) {
+	return (uint8_t)(duty < 0 ? (duty < -255 ? 255 : -duty) : (duty > 255 ? 255 : duty));
+}
+
+/* left IN1 = PD7, IN2 = PB0; right IN3 = PB1, IN4 = PB2 */
+static void motors2(int16_t left, int16_t right)
+{
+	OCR0A = magnitude(left);
+	OCR0B = magnitude(right);
+	if (left > 0) {
 		PORTD |= (1 << PD7);
-		PORTB = (uint8_t)((PORTB & ~((1 << PB0) | (1 << PB2))) | (1 << PB1));
-	} else if (duty < 0) {
+		PORTB &= (uint8_t)~(1 << PB0);
+	} else if (left < 0) {
 		PORTD &= (uint8_t)~(1 << PD7);
-		PORTB = (uint8_t)((PORTB & ~(1 << PB1)) | (1 << PB0) | (1 << PB2));
+		PORTB |= (1 << PB0);
 	} else {
 		PORTD &= (uint8_t)~(1 << PD7);
-		PORTB &= (uint8_t)~((1 << PB0) | (1 << PB1) | (1 << PB2));
+		PORTB &= (uint8_t)~(1 << PB0);
 	}
+	if (right > 0)
+		PORTB = (uint8_t)((PORTB & ~(1 << PB2)) | (1 << PB1));
+	else if (right < 0)
+		PORTB = (uint8_t)((PORTB & ~(1 << PB1)) | (1 << PB2));
+	else
+		PORTB &= (uint8_t)~((1 << PB1) | (1 << PB2));
+}
+
+static void motors(int16_t duty)
+{
+	motors2(duty, duty);
+}
+
+static void brake(int16_t duty)
+{
+	OCR0A = magnitude(duty);
+	OCR0B = magnitude(duty);
+	PORTD |= (1 << PD7);
+	PORTB |= (1 << PB0) | (1 << PB1) | (1 << PB2);
+}
+
+/* One conversion of ADC1 against AVcc (REFS0), clk/128. */
+static uint16_t adc1(void)
+{
+	ADMUX = (1 << REFS0) | 1;
+	ADCSRA = (1 << ADEN) | (1 << ADSC) | (1 << ADPS2) | (1 << ADPS1) | (1 << ADPS0);
+	for (uint16_t n = 0; (ADCSRA & (1 << ADSC)) && n < 60000u; n++)
+		;
+	uint8_t lo = ADCL;
+	return (uint16_t)(((uint16_t)ADCH << 8) | lo);
 }
 
 int main(void)
@@ -279,8 +317,18 @@ again:
 		printf("D %lu %d %d %d %d %d %d %d%s\n", (unsigned long)(t_ms2 * 2), v[0], v[1], v[2],
 			v[3], v[4], v[5], v[6], err ? " E" : "");
 		if (rx_ready) {
-			if (rx_line[0] == 'M')
-				motors((int16_t)atoi((const char *)rx_line + 1));
+			const char *arg = (const char *)rx_line + 1;
+			if (rx_line[0] == 'M') {
+				motors((int16_t)atoi(arg));
+			} else if (rx_line[0] == 'N') {
+				char *end;
+				int16_t left = (int16_t)strtol(arg, &end, 10);
+				motors2(left, (int16_t)strtol(end, NULL, 10));
+			} else if (rx_line[0] == 'B') {
+				brake((int16_t)atoi(arg));
+			} else if (rx_line[0] == 'A') {
+				printf("A %u\n", adc1());
+			}
 			rx_ready = 0;
 		}
 	}
