@@ -45,39 +45,77 @@ def _two_or_four(value: int) -> int:
     return value
 
 
+def _wheeled_or_cart(value: str) -> str:
+    if value not in ("wheeled", "cart"):
+        raise typer.BadParameter(f"--model must be wheeled or cart, not {value!r}")
+    return value
+
+
+def _two_or_four_or_file(value: int | None) -> int | None:
+    return None if value is None else _two_or_four(value)
+
+
 @app.command()
 def design(  # noqa: PLR0917 (typer maps each option to a parameter)
-    q11: Annotated[float, typer.Option(help="LQR weight on phi (rad^2).")] = 1650.0,
-    q22: Annotated[float, typer.Option(help="LQR weight on phi_dot ((rad/s)^2).")] = 25.0,
-    r: Annotated[float, typer.Option(help="LQR weight on u.")] = 3.0,
+    robot: Annotated[
+        Path | None,
+        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
+    ] = None,
+    model: Annotated[
+        str,
+        typer.Option(
+            callback=_wheeled_or_cart,
+            help="wheeled: the two-wheeled robot; cart: the paper's cart-pendulum "
+            "(reproduces its Tables 2 and 3).",
+        ),
+    ] = "wheeled",
+    q11: Annotated[
+        float | None, typer.Option(help="LQR weight on phi (rad^2); default the file's.")
+    ] = None,
+    q22: Annotated[
+        float | None, typer.Option(help="LQR weight on phi_dot ((rad/s)^2); default the file's.")
+    ] = None,
+    r: Annotated[float | None, typer.Option(help="LQR weight on u; default the file's.")] = None,
     rate: Annotated[
         float | None, typer.Option(help="Design a discrete LQR at this loop rate (Hz).")
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     states: Annotated[
-        int,
+        int | None,
         typer.Option(
-            callback=_two_or_four,
-            help="2: the paper's model of (phi, phi_dot); 4: eq. (15), with x and x_dot.",
+            callback=_two_or_four_or_file,
+            help="2: (phi, phi_dot); 4: with x and x_dot. Default: 4 if the file weights "
+            "position (q_x or q_xdot > 0), else 2.",
         ),
-    ] = 2,
+    ] = None,
     qx: Annotated[
-        float | None, typer.Option(help="LQR weight on x (m^2), 4 states; default 0.1.")
+        float | None,
+        typer.Option(
+            "--q-x", "--qx", help="LQR weight on x (m^2), 4 states; default the file's, else 0.1."
+        ),
     ] = None,
     qxdot: Annotated[
-        float | None, typer.Option(help="LQR weight on x_dot ((m/s)^2), 4 states; default 0.")
+        float | None,
+        typer.Option(
+            "--q-xdot",
+            "--qxdot",
+            help="LQR weight on x_dot ((m/s)^2), 4 states; default the file's, else 0.",
+        ),
     ] = None,
     b: Annotated[
-        float | None, typer.Option(help="Cart friction b (N s/m), 4 states; default 0.1.")
+        float | None,
+        typer.Option(help="Rolling friction b (N s/m), 4 states; default the file's."),
     ] = None,
     tilt_deg: Annotated[
         float, typer.Option(help="Initial tilt (deg) for the optimal cost x0'Px0.")
     ] = 5.0,
 ) -> None:
-    """Design LQR gains for the paper's model and check them."""
+    """Design LQR gains for a robot file's model (default: the paper's robot) and check them."""
     from groundstation.design.report import run_design_command
 
     run_design_command(
+        robot_path=robot,
+        model="cart" if model == "cart" else "wheeled",
         q11=q11,
         q22=q22,
         r=r,

@@ -1,8 +1,11 @@
 """The ``groundstation design`` command's output: a rich table or one JSON object.
 
-This module owns how a design is shown; the design itself comes from
-:mod:`groundstation.design.lqr`. A failing design raises
-:class:`~groundstation.errors.DesignError`, which the CLI turns into its
+This module owns how a design is shown and how the command's options
+override a robot file's ``[control]`` weights; the design itself comes from
+:mod:`groundstation.design.lqr` on the model of
+:mod:`groundstation.design.robot_design`. A failing design raises
+:class:`~groundstation.errors.DesignError` and a bad robot file
+:class:`~groundstation.errors.RobotFileError`, which the CLI turns into its
 one-line error and exit code 1.
 """
 
@@ -11,13 +14,16 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import asdict, replace
+from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 
-from groundstation.design.lqr import POSITION_HOLD_WEIGHTS, LqrDesign, design_lqr
-from groundstation.design.model import PAPER_PLANT, model_for_states
+from groundstation.design.lqr import LqrDesign, design_lqr
+from groundstation.design.model import Dynamics
+from groundstation.design.robot_design import robot_model, robot_states, robot_weights
 from groundstation.errors import DesignError
+from groundstation.robot import Robot, load_robot
 
 __all__ = ["design_to_dict", "run_design_command"]
 
@@ -26,7 +32,7 @@ def _pair(value: complex) -> list[float]:
     return [value.real, value.imag]
 
 
-def design_to_dict(design: LqrDesign) -> dict[str, object]:
+def design_to_dict(design: LqrDesign, robot: Robot | None = None) -> dict[str, object]:
     """A JSON-ready view of a design.
 
     Complex poles are ``[re, im]`` pairs. ``poles`` are in the s-plane
@@ -37,6 +43,8 @@ def design_to_dict(design: LqrDesign) -> dict[str, object]:
     ----------
     design : LqrDesign
         A design from :func:`~groundstation.design.lqr.design_lqr`.
+    robot : Robot, optional
+        The robot file it was designed from.
 
     Returns
     -------
@@ -48,11 +56,17 @@ def design_to_dict(design: LqrDesign) -> dict[str, object]:
         ``poles_s``, ``damping``, ``natural_freq_rad_s``,
         ``settling_time_s``, ``initial_tilt_deg``, ``cost_x0``, ``P``,
         ``stable``, ``checks`` (list of ``{name, passed, detail}``), ``model``
-        (``kind``, ``A``, ``B``, ``plant``).
+        (``kind``, ``dynamics``, ``A``, ``B``, ``plant``), ``model_name``
+        (``"wheeled"`` or ``"cart"``), and with a robot ``robot_name`` and
+        ``robot_file``.
 
     """
     model = design.model
-    return {
+    robot_keys: dict[str, object] = (
+        {} if robot is None else {"robot_name": robot.name, "robot_file": str(robot.path)}
+    )
+    return robot_keys | {
+        "model_name": model.dynamics,
         "states": model.n_states,
         "state_names": list(design.states),
         "gain_fields": list(design.gain_fields),
@@ -75,6 +89,7 @@ def design_to_dict(design: LqrDesign) -> dict[str, object]:
         "checks": [asdict(c) for c in design.checks],
         "model": {
             "kind": model.kind,
+            "dynamics": model.dynamics,
             "A": model.A.tolist(),
             "B": model.B.tolist(),
             "plant": asdict(model.plant),
@@ -88,10 +103,11 @@ def _fmt_complex(value: complex) -> str:
     return f"{value.real:.4f} {'+' if value.imag >= 0 else '-'} {abs(value.imag):.4f}j"
 
 
-def _render(design: LqrDesign, console: Console) -> None:
+def _render(design: LqrDesign, robot: Robot, console: Console) -> None:
     kind = f"discrete at {design.rate_hz:g} Hz" if design.rate_hz else "continuous"
     table = Table(
-        title=f"LQR design: {design.model.kind} model ({design.model.n_states} states), {kind}"
+        title=f"LQR design for robot {robot.name!r}: {design.model.dynamics} model "
+        f"({design.model.n_states} states), {kind}"
     )
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -121,14 +137,36 @@ def _render(design: LqrDesign, console: Console) -> None:
     console.print(checks)
 
 
+def _weights(
+    robot: Robot,
+    n_states: int,
+    *,
+    q11: float | None,
+    q22: float | None,
+    r: float | None,
+    qx: float | None,
+    qxdot: float | None,
+) -> tuple[tuple[float, ...], float]:
+    """The file's ``Q`` diagonal and ``R``, each replaced by its option when given.
+
+    For 4 states without position weights in the file: the gentle preset's ``q_x``, ``q_xdot``.
+    """
+    file_q, file_r = robot_weights(robot, n_states)
+    given = (qx, qxdot, q11, q22) if n_states == 4 else (q11, q22)
+    q = tuple(f if g is None else g for f, g in zip(file_q, given, strict=True))
+    return q, file_r if r is None else r
+
+
 def run_design_command(
     *,
-    q11: float,
-    q22: float,
-    r: float,
-    rate_hz: float | None,
     as_json: bool,
-    states: int = 2,
+    robot_path: Path | None = None,
+    model: Dynamics = "wheeled",
+    q11: float | None = None,
+    q22: float | None = None,
+    r: float | None = None,
+    rate_hz: float | None = None,
+    states: int | None = None,
     qx: float | None = None,
     qxdot: float | None = None,
     b: float | None = None,
@@ -138,22 +176,32 @@ def run_design_command(
 
     Parameters
     ----------
-    q11, q22 : float
-        Weights on ``phi`` and ``phi_dot`` (the paper's Q(1,1), Q(2,2)).
-    r : float
-        Input weight R.
-    rate_hz : float or None
-        Discrete design at this loop rate; None for continuous (the paper).
     as_json : bool
         Print one JSON object (see :func:`design_to_dict`) instead of tables.
+    robot_path : pathlib.Path, optional
+        The robot file; default the paper's robot
+        (:data:`~groundstation.robot.DEFAULT_ROBOT_FILE`).
+    model : {"wheeled", "cart"}, optional
+        The wheeled robot (default) or the paper's cart-pendulum on the
+        file's numbers (which reproduces the paper's Tables 2 and 3).
+    q11, q22 : float, optional
+        Weights on ``phi`` and ``phi_dot`` (the paper's Q(1,1), Q(2,2));
+        default the file's ``[control]``.
+    r : float, optional
+        Input weight R; default the file's.
+    rate_hz : float or None
+        Discrete design at this loop rate; None for continuous (the paper).
     states : {2, 4}, optional
-        2: the paper's reduced model; 4: the full model of eq. (15) with friction.
+        2: ``[phi, phi_dot]``; 4: with ``x`` and ``x_dot``. Default 4 when
+        the file weights position (``q_x`` or ``q_xdot`` > 0), else 2.
     qx, qxdot : float, optional
-        Weights on ``x`` and ``x_dot`` (4 states only); default
-        :data:`~groundstation.design.lqr.POSITION_HOLD_WEIGHTS`.
+        Weights on ``x`` and ``x_dot`` (4 states only); default the file's,
+        or the gentle preset
+        (:data:`~groundstation.design.lqr.POSITION_HOLD_WEIGHTS`) when the
+        file has none.
     b : float, optional
-        Cart friction in N s/m (4 states only); default
-        :data:`~groundstation.design.model.DEFAULT_FRICTION_N_S_PER_M`.
+        Rolling friction in N s/m (4 states only); default the file's
+        ``base.friction_n_s_per_m``.
     tilt_deg : float, optional
         Initial tilt for ``x0'Px0``.
 
@@ -161,30 +209,32 @@ def run_design_command(
     ------
     DesignError
         For a design that must not be sent, or options that do not fit ``states``.
+    RobotFileError
+        For a robot file that cannot be read or describes no real robot.
 
     """
-    if states == 2:
+    if states is not None and states not in (2, 4):
+        raise DesignError(f"--states must be 2 or 4, not {states}")
+    robot = load_robot(robot_path)
+    n_states = robot_states(robot) if states is None else states
+    if n_states == 2:
         extra = [
-            name for name, v in (("--qx", qx), ("--qxdot", qxdot), ("--b", b)) if v is not None
+            name for name, v in (("--q-x", qx), ("--q-xdot", qxdot), ("--b", b)) if v is not None
         ]
         if extra:
-            raise DesignError(f"{', '.join(extra)} only apply to the 4-state model (--states 4)")
-        q: tuple[float, ...] = (q11, q22)
-        plant = PAPER_PLANT
-    elif states == 4:
-        q = (
-            POSITION_HOLD_WEIGHTS[0] if qx is None else qx,
-            POSITION_HOLD_WEIGHTS[1] if qxdot is None else qxdot,
-            q11,
-            q22,
-        )
-        plant = PAPER_PLANT if b is None else replace(PAPER_PLANT, b=b)
-    else:
-        raise DesignError(f"--states must be 2 or 4, not {states}")
+            raise DesignError(f"{', '.join(extra)} only applies to the 4-state model (--states 4)")
+    q, r_value = _weights(robot, n_states, q11=q11, q22=q22, r=r, qx=qx, qxdot=qxdot)
+    plant_robot = (
+        robot if b is None else replace(robot, base=replace(robot.base, friction_n_s_per_m=b))
+    )
     design = design_lqr(
-        q, r, model=model_for_states(states, plant), rate_hz=rate_hz, initial_tilt_deg=tilt_deg
+        q,
+        r_value,
+        model=robot_model(plant_robot, n_states, model),
+        rate_hz=rate_hz,
+        initial_tilt_deg=tilt_deg,
     )
     if as_json:
-        sys.stdout.write(json.dumps(design_to_dict(design)) + "\n")
+        sys.stdout.write(json.dumps(design_to_dict(design, robot)) + "\n")
     else:
-        _render(design, Console())
+        _render(design, robot, Console())
