@@ -11,6 +11,8 @@ robot, which shows that the messages are the real thing.
 
 from __future__ import annotations
 
+import http.client
+import logging
 import os
 import signal
 import subprocess
@@ -272,3 +274,218 @@ def test_no_client_can_open_a_share_tunnel(
         assert attempts == [], f"a client made the station open a tunnel to {attempts}"
     finally:
         client.close()
+
+
+# -- origin, host and token -----------------------------------------------------------
+
+
+def http_get(
+    address: tuple[str, int], host: str, *, path: str = "/", headers: dict[str, str] | None = None
+) -> tuple[int, dict[str, str], bytes]:
+    """One raw GET with exactly the Host given (http.client would add its own)."""
+    conn = http.client.HTTPConnection(*address, timeout=10)
+    try:
+        conn.putrequest("GET", path, skip_host=True, skip_accept_encoding=True)
+        conn.putheader("Host", host)
+        for key, value in (headers or {}).items():
+            conn.putheader(key, value)
+        conn.endheaders()
+        r = conn.getresponse()
+        return r.status, {k.lower(): v for k, v in r.getheaders()}, r.read()
+    finally:
+        conn.close()
+
+
+def refused_status(url: str, **kwargs: Any) -> int:
+    """The HTTP status a websocket opening gets; fails if it is accepted."""
+    from websockets.exceptions import InvalidStatus
+
+    try:
+        client = WsClient(url, **kwargs)
+    except InvalidStatus as exc:
+        return int(exc.response.status_code)
+    client.close()
+    raise AssertionError(f"the websocket to {url} with {kwargs} was accepted")
+
+
+def test_foreign_origin_and_host_get_nothing_and_the_own_page_works(
+    robot: PtyRobot, make_station: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    station = make_station(robot, read_only=False)
+    assert station.address is not None
+    port = station.address.port
+    own = f"127.0.0.1:{port}"
+    with caplog.at_level(logging.WARNING, logger="groundstation.ui.guard"):
+        # A cross-site websocket (any page the operator visits) and a page on another port.
+        assert refused_status(station.address.url, origin="http://evil.example") == 403
+        assert refused_status(station.address.url, origin="http://127.0.0.1:9") == 403
+        # DNS rebinding: the attacker's name in Host, for the page and for the websocket.
+        status, headers, body = http_get(("127.0.0.1", port), f"evil.example:{port}")
+        assert status == 403 and b"<html" not in body.lower()
+        assert refused_status(
+            station.address.url,
+            origin=f"http://evil.example:{port}",
+            headers={"Host": f"evil.example:{port}"},
+        ) in (400, 403)
+    lines = [r.getMessage() for r in caplog.records if r.name == "groundstation.ui.guard"]
+    assert len(lines) == 4, lines  # one line each
+    assert "Origin 'http://evil.example' is not this station's page" in lines[0]
+    # Nothing reached the robot, no client was registered.
+    assert station.server.get_clients() == {}
+    assert station_actions(robot) == []
+    # The station's own page: served, never framed; its own origin gets the controls.
+    status, headers, body = http_get(("127.0.0.1", port), own)
+    assert status == 200 and b"<html" in body.lower()
+    assert headers["x-frame-options"] == "DENY"
+    assert headers["content-security-policy"] == "frame-ancestors 'none'"
+    client = WsClient(station.address.url, origin=f"http://{own}")
+    try:
+        wait_until(lambda: client.uuid_of("Disarm"), 30.0, "the controls on the own origin")
+    finally:
+        client.close()
+
+
+def test_a_remote_station_gives_nothing_without_its_token(robot: PtyRobot, tmp_path: Path) -> None:
+    token = "pr00f-t0ken-of-the-remote-station"
+    with LiveStation(
+        StationOptions(
+            serial=str(robot.port_path),
+            host="127.0.0.2",  # another address than the operator's loopback
+            http_port=0,
+            allow_remote=True,
+            token=token,
+            recordings_dir=tmp_path / "recordings",
+        )
+    ) as station:
+        assert station.address is not None
+        port = station.address.port
+        base = station.address.base_url
+        assert station.address.url == f"{base}/?token={token}"
+        host = f"127.0.0.2:{port}"
+        for path in ("/", "/?token=wrong", "/index.html"):
+            status, _, body = http_get(("127.0.0.2", port), host, path=path)
+            assert status == 401 and b"<html" not in body.lower(), path
+        assert refused_status(base) == 401
+        assert refused_status(base, headers={"Cookie": "groundstation_token=wrong"}) == 401
+        assert station.server.get_clients() == {}
+        # The printed URL: the page, and the cookie its websocket (opened without the
+        # query) will carry.
+        status, headers, body = http_get(("127.0.0.2", port), host, path=f"/?token={token}")
+        assert status == 200 and b"<html" in body.lower()
+        assert headers["set-cookie"] == (
+            f"groundstation_token={token}; Path=/; HttpOnly; SameSite=Strict"
+        )
+        by_cookie = WsClient(
+            base, origin=f"http://{host}", headers={"Cookie": f"groundstation_token={token}"}
+        )
+        by_query = WsClient(station.address.url)
+        try:
+            wait_until(lambda: by_cookie.uuid_of("Disarm"), 30.0, "the controls (cookie)")
+            wait_until(lambda: by_query.uuid_of("Disarm"), 30.0, "the controls (query)")
+        finally:
+            by_cookie.close()
+            by_query.close()
+
+
+def test_cli_allow_remote_prints_a_token_url_and_reads_a_fixed_one(
+    robot: PtyRobot, tmp_path: Path
+) -> None:
+    proc = run_station(
+        "--serial", str(robot.port_path), "--host", "127.0.0.2", "--allow-remote",
+        "--http-port", "0", cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        lines = read_until(proc, " live on ")
+        url = lines[-1].split(" live on ")[1].split()[0].rstrip(",")
+        assert url.startswith("http://127.0.0.2:") and "/?token=" in url
+        token = url.split("/?token=")[1]
+        assert len(token) >= 32
+        port = int(url.split("/?")[0].rsplit(":", 1)[1])
+        assert http_get(("127.0.0.2", port), f"127.0.0.2:{port}")[0] == 401
+        assert http_get(("127.0.0.2", port), f"127.0.0.2:{port}", path=f"/?token={token}")[0] == 200
+        read_until(proc, "authentication is the token")
+    finally:
+        finish(proc)
+    fixed = "a-fixed-token-from-a-file-123"
+    (tmp_path / "token").write_text(fixed + "\n")
+    proc = run_station(
+        "--serial", str(robot.port_path), "--host", "127.0.0.2", "--allow-remote",
+        "--token-file", str(tmp_path / "token"), "--http-port", "0", cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        lines = read_until(proc, " live on ")
+        assert lines[-1].rstrip().endswith(f"/?token={fixed}")
+    finally:
+        finish(proc)
+    (tmp_path / "token").write_text("short\n")
+    bad = run_station(
+        "--serial", str(robot.port_path), "--allow-remote",
+        "--token-file", str(tmp_path / "token"), "--http-port", "0", cwd=tmp_path,
+    )  # fmt: skip
+    _, err = bad.communicate(timeout=60)
+    assert bad.returncode == 1
+    assert err.strip().splitlines() == [
+        f"groundstation: the token file {tmp_path / 'token'} holds a token of 5 characters; "
+        "use 16 or more"
+    ]
+
+
+# -- read-only viewers ----------------------------------------------------------------
+
+
+def test_read_only_clients_cannot_slow_the_plots_or_grow_memory(
+    robot: PtyRobot, make_station: Any
+) -> None:
+    station = make_station(robot, read_only=True)
+    assert station.address is not None
+    viewers = [WsClient(station.address.url) for _ in range(2)]
+    try:
+        elements = viewers[0].wait_elements(3)
+        assert "client health" not in {p.get("label") for p in elements.values()}
+        time.sleep(1.0)
+        rss_before = _rss_bytes(os.getpid())
+        part = b"\0" * (900 * 1024)
+        report = '{"seq": 1, "late_ms": 60000, "fps": 0.1, "hidden": false}'
+        for i, uuid in enumerate(list(elements) * 4):
+            viewers[0].send_update(uuid, report)  # a fake "my page lags a minute"
+            viewers[0].send(
+                {
+                    "type": "FileTransferStartUpload",
+                    "source_component_uuid": uuid,
+                    "transfer_uuid": f"t{i}",
+                    "filename": "x.bin",
+                    "mime_type": "application/octet-stream",
+                    "part_count": 2,
+                    "size_bytes": 2 * len(part),
+                }
+            )
+            viewers[0].send(
+                {
+                    "type": "FileTransferPart",
+                    "source_component_uuid": uuid,
+                    "transfer_uuid": f"t{i}",
+                    "part_index": 0,
+                    "content": part,
+                }
+            )
+        sent_mb = 4 * len(elements) * len(part) / 1e6
+        time.sleep(3.0)
+        assert sent_mb > 30
+        assert station.app.health.reports() == {}
+        assert station.app.governor.rate_hz == pytest.approx(25.0)  # the plots' full rate
+        assert _rss_bytes(os.getpid()) - rss_before < 16e6
+        gui = station.server.gui
+        assert gui._current_file_upload_states == {}
+        for client in station.server.get_clients().values():
+            assert client.gui._current_file_upload_states == {}
+    finally:
+        for v in viewers:
+            v.close()
+
+
+def _rss_bytes(pid: int) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    raise AssertionError("no VmRSS")

@@ -15,14 +15,22 @@ import msgspec
 import viser
 import zstandard
 from websockets.sync.client import connect
-from websockets.typing import Subprotocol
+from websockets.typing import Origin, Subprotocol
 
 
 class RawClient:
-    def __init__(self, url: str) -> None:
+    def __init__(
+        self, url: str, *, origin: str | None = None, headers: dict[str, str] | None = None
+    ) -> None:
         ws_url = url.replace("http://", "ws://")
         protocol = Subprotocol(f"viser-v{viser.__version__}")
-        self._ws = connect(ws_url, subprotocols=[protocol], max_size=None)
+        self._ws = connect(
+            ws_url,
+            subprotocols=[protocol],
+            max_size=None,
+            origin=Origin(origin) if origin is not None else None,
+            additional_headers=headers,
+        )
         self.messages: list[dict[str, Any]] = []
         self._lock = threading.Lock()
         self._closed = False
