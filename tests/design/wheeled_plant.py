@@ -111,18 +111,49 @@ def closed_form_accelerations(
 ) -> FloatArray:
     """The README's nonlinear model: ``a x'' - c(phi) phi'' = u - b x' - m l sin(phi) phi'^2``,
     ``d phi'' - c(phi) x'' = u r + m g l sin(phi)``."""
+    _, x_ddot, _, phi_ddot = derivative(p, (float(q[0]), float(v[0]), float(q[1]), float(v[1])), u)
+    return np.array([x_ddot, phi_ddot])
+
+
+State = tuple[float, float, float, float]  # x (m), x_dot (m/s), phi (rad), phi_dot (rad/s)
+
+
+def derivative(p: WheeledParams, state: State, u: float) -> State:
+    """The nonlinear model's state derivative, in scalars (fast enough for long runs)."""
     s = p.body_base
-    _, phi = q
-    x_dot, phi_dot = v
+    _, x_dot, phi, phi_dot = state
     c_phi = s.m * s.l * math.cos(phi) - 2.0 * p.G * (p.G - 1.0) * p.J_r / p.r
-    mass = np.array([[p.a, -c_phi], [-c_phi, p.d]])
-    rhs = np.array(
-        [
-            u - s.b * x_dot - s.m * s.l * math.sin(phi) * phi_dot**2,
-            u * p.r + s.m * s.g * s.l * math.sin(phi),
-        ]
+    a, d = p.a, p.d
+    rhs1 = u - s.b * x_dot - s.m * s.l * math.sin(phi) * phi_dot**2
+    rhs2 = u * p.r + s.m * s.g * s.l * math.sin(phi)
+    det = a * d - c_phi * c_phi
+    # [[a, -c], [-c, d]] [x'', phi''] = [rhs1, rhs2]
+    x_ddot = (d * rhs1 + c_phi * rhs2) / det
+    phi_ddot = (c_phi * rhs1 + a * rhs2) / det
+    return (x_dot, x_ddot, phi_dot, phi_ddot)
+
+
+def rk4_step(p: WheeledParams, state: State, u: float, h: float) -> State:
+    """One RK4 step of length h with u held (a zero-order hold, as the firmware's PWM)."""
+
+    def shifted(k: State, f: float) -> State:
+        return (
+            state[0] + f * k[0],
+            state[1] + f * k[1],
+            state[2] + f * k[2],
+            state[3] + f * k[3],
+        )
+
+    k1 = derivative(p, state, u)
+    k2 = derivative(p, shifted(k1, 0.5 * h), u)
+    k3 = derivative(p, shifted(k2, 0.5 * h), u)
+    k4 = derivative(p, shifted(k3, h), u)
+    return (
+        state[0] + h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+        state[1] + h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+        state[2] + h / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]),
+        state[3] + h / 6.0 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]),
     )
-    return np.asarray(np.linalg.solve(mass, rhs), dtype=np.float64)
 
 
 def numerical_linearisation(p: WheeledParams) -> tuple[FloatArray, FloatArray]:
