@@ -136,7 +136,7 @@ class SimConfig:
     motor_r_ohm: float = 4.0
     motor_kt_nm_per_a: float = 0.0107
     motor_coulomb_nm: float = 0.0018
-    motor_viscous_nms: float = 2.0e-7
+    motor_viscous_nms: float = 3.1e-7
     drop_v: float = 1.8
     drop_v_per_a: float = 1.4
     batt_v: float = 11.1

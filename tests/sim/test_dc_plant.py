@@ -20,7 +20,7 @@ pytestmark = pytest.mark.sim
 # groundstation/robots/paper.toml
 M_BASE, M_BODY, L_COM, I_BODY, G_ACC = 0.285, 0.285, 0.0565, 0.003639165, 9.8
 R_W, J_W, J_R, GEAR = 0.0325, 3.2e-5, 5.0e-7, 34.0
-R_A, K_T, ETA, T_C, B_V = 4.0, 0.0107, 0.75, 0.0018, 2.0e-7
+R_A, K_T, ETA, T_C, B_V = 4.0, 0.0107, 0.75, 0.0018, 3.1e-7
 DROP, DROP_PER_A, V_B, R_INT = 1.8, 1.4, 11.1, 0.15
 DT = 1e-3
 

@@ -11,7 +11,7 @@ drive_params_t drive_default_params(void)
 		.gear_ratio = 34.0,
 		.gear_eff = 0.75,
 		.coulomb_nm = 0.0018,
-		.viscous_nms = 2.0e-7,
+		.viscous_nms = 3.1e-7,
 		.drop_v = 1.8,
 		.drop_v_per_a = 1.4,
 		.batt_v = 11.1,

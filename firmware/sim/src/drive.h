@@ -30,7 +30,7 @@ typedef struct drive_params_t {
 	double gear_ratio;        /* G, motor turns per wheel turn: 34 */
 	double gear_eff;          /* eta: 0.75 */
 	double coulomb_nm;        /* Coulomb friction at the motor shaft: 0.0018 */
-	double viscous_nms;       /* viscous friction at the motor shaft, N m s/rad: 2e-7 */
+	double viscous_nms;       /* viscous friction at the motor shaft, N m s/rad: 3.1e-7 */
 	double drop_v;            /* L298 drop (source + sink) up to 1 A: 1.8 */
 	double drop_v_per_a;      /* its growth above 1 A, V/A: 1.4 */
 	double batt_v;            /* battery open-circuit voltage: 11.1 */

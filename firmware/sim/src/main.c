@@ -584,7 +584,7 @@ static void usage(FILE *f)
 	      "  --motor-r OHM       dc: armature resistance (default 4.0)\n"
 	      "  --motor-kt NM_PER_A dc: torque constant = back-EMF constant (default 0.0107)\n"
 	      "  --motor-coulomb NM  dc: Coulomb friction at the shaft, sticks (default 0.0018)\n"
-	      "  --motor-viscous NMS dc: viscous friction at the shaft, N m s/rad (default 2e-7)\n"
+	      "  --motor-viscous NMS dc: viscous friction at the shaft, N m s/rad (default 3.1e-7)\n"
 	      "  --drop-v V          dc: L298 drop up to 1 A (default 1.8)\n"
 	      "  --drop-v-per-a V_PER_A  dc: the drop's growth above 1 A (default 1.4)\n"
 	      "  --batt-v V          battery open-circuit voltage (default 11.1)\n"

@@ -1,0 +1,264 @@
+"""The DC-motor robot through the whole harness: the probe ELF's pins in, truth, encoders, ADC1 out.
+
+The probe (``firmware/sim/tests/twi_probe.c``) drives the L298 pins as the hardware
+contract says (``M``, ``N``, ``B``) and reads ADC1 against AVcc (``A``); what comes out
+is checked against the motor and battery equations solved here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import serial
+from scipy.optimize import brentq
+
+from groundstation.errors import SimError
+from groundstation.sim import SimConfig, SimulatedRobot, TruthSample
+
+pytestmark = pytest.mark.sim
+
+DC = SimConfig(motor_model="dc", hold=True, tilt_deg=5.0)
+
+
+def _wait_truth(robot: SimulatedRobot, t_min_s: float, rate_hz: float = 1000.0) -> TruthSample:
+    for sample in robot.truth_samples(rate_hz, timeout_s=5.0):
+        if sample.t_sim_s >= t_min_s:
+            robot.stream_truth(0)
+            return sample
+    raise AssertionError("no truth record")
+
+
+def _now(robot: SimulatedRobot) -> float:
+    return float(robot.status()["t"])
+
+
+def _settle(robot: SimulatedRobot, dt_s: float) -> TruthSample:
+    return _wait_truth(robot, _now(robot) + dt_s)
+
+
+def _send(port: serial.Serial, line: str) -> None:
+    port.write(line.encode() + b"\n")
+    port.flush()
+
+
+def _adc_counts(port: serial.Serial) -> int:
+    port.reset_input_buffer()
+    _send(port, "A")
+    deadline = time.monotonic() + 10.0
+    buf = b""
+    while time.monotonic() < deadline:
+        buf += port.read(4096)
+        for line in buf.split(b"\n"):
+            parts = line.split()
+            if len(parts) == 2 and parts[0] == b"A" and parts[1].isdigit():
+                return int(parts[1])
+    raise AssertionError("no A line from the probe")
+
+
+def _drive(cfg: SimConfig, duty: float, w_rel_rps: float, n_driven: int = 2) -> tuple[float, float]:
+    """(i, V_t) of the L298 model for ``n_driven`` wheels at the same duty, solved here."""
+
+    def residual(i: float) -> float:
+        v_t = cfg.batt_v - cfg.batt_r_ohm * n_driven * duty * i
+        drop = cfg.drop_v + cfg.drop_v_per_a * max(0.0, abs(i) - 1.0)
+        return (
+            cfg.motor_r_ohm * i
+            + cfg.motor_kt_nm_per_a * cfg.gear_ratio * w_rel_rps
+            - duty * (v_t - drop)
+        )
+
+    i = brentq(residual, -20.0, 20.0, xtol=1e-12)
+    return i, cfg.batt_v - cfg.batt_r_ohm * n_driven * duty * i
+
+
+@pytest.fixture
+def probe_dc(probe_elf: Path) -> Iterator[tuple[SimulatedRobot, serial.Serial]]:
+    with SimulatedRobot(probe_elf, config=DC, fast=True) as robot:
+        port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
+        try:
+            yield robot, port
+        finally:
+            port.close()
+
+
+def test_ideal_force_reports_no_current_and_the_open_circuit_battery(probe_elf: Path) -> None:
+    cfg = SimConfig(hold=False, tilt_deg=1.0)
+    assert cfg.motor_model == "ideal_force"  # still the default
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
+        _send(port, "M 100")
+        s = _settle(robot, 0.2)
+        counts = _adc_counts(port)
+        port.close()
+        with pytest.raises(SimError, match="lift needs --motor-model dc"):
+            robot.lift()
+    assert s.u_n == pytest.approx(100 / 255 * 10.0, rel=1e-3)
+    assert s.u_delivered_n == s.u_n
+    assert (s.i_left_a, s.i_right_a) == (0.0, 0.0)
+    assert s.v_batt_v == pytest.approx(11.1)
+    assert s.duty_left == pytest.approx(100 / 255, rel=1e-4)
+    assert counts == math.floor(11.1 / 4.0 / 5.0 * 1024)  # 568
+
+
+def test_held_until_the_motors_drive_then_the_currents_follow_the_motor_model(
+    probe_dc: tuple[SimulatedRobot, serial.Serial],
+) -> None:
+    robot, port = probe_dc
+    held = _settle(robot, 0.2)
+    assert held.held
+    assert (held.u_n, held.u_delivered_n, held.i_left_a) == (0.0, 0.0, 0.0)
+    assert held.v_batt_v == pytest.approx(DC.batt_v)
+    _send(port, "M 150")
+    robot.wait_event("released", timeout_s=10)
+    s = _settle(robot, 0.05)
+    duty = 150 / 255
+    assert s.duty_left == pytest.approx(duty, rel=1e-4)
+    assert s.duty_right == pytest.approx(duty, rel=1e-4)
+    # the wheels' speed relative to the body, from the truth's state
+    w_rel = s.x_dot_mps / DC.wheel_radius_m + s.phi_dot_rps
+    assert w_rel > 1.0  # spinning up
+    i, v_t = _drive(DC, duty, w_rel)
+    assert s.i_left_a == pytest.approx(i, rel=2e-3)
+    assert s.i_right_a == pytest.approx(i, rel=2e-3)
+    assert s.v_batt_v == pytest.approx(v_t, rel=1e-4)
+    # u: both motors' torque at the wheels / r; u_delivered: less the shaft friction
+    eta_g = DC.gear_eff * DC.gear_ratio
+    u_motor = eta_g * DC.motor_kt_nm_per_a * 2 * i / DC.wheel_radius_m
+    assert s.u_n == pytest.approx(u_motor, rel=3e-3)
+    friction = eta_g * 2 * (DC.motor_coulomb_nm + DC.motor_viscous_nms * DC.gear_ratio * w_rel)
+    assert s.u_delivered_n == pytest.approx(u_motor - friction / DC.wheel_radius_m, rel=3e-3)
+    # a forward drive leans the body back (the motors' reaction) and rolls the robot forward
+    assert s.phi_rad > math.radians(5.0)
+    assert s.x_dot_mps > 0.0
+
+
+def test_each_wheel_has_its_own_duty_and_current(
+    probe_dc: tuple[SimulatedRobot, serial.Serial],
+) -> None:
+    robot, port = probe_dc
+    robot.lift()
+    _send(port, "N 120 -60")
+    s = _settle(robot, 0.02)
+    assert s.lifted
+    assert s.duty_left == pytest.approx(120 / 255, rel=1e-4)
+    assert s.duty_right == pytest.approx(-60 / 255, rel=1e-4)
+    assert s.i_left_a > 0.0 > s.i_right_a
+    _send(port, "B 255")
+    braking = _settle(robot, 0.02)
+    assert (braking.duty_left, braking.duty_right) == (0.0, 0.0)
+    assert braking.v_batt_v == pytest.approx(DC.batt_v)  # a shorted motor draws nothing
+
+
+def _wheel_rps(robot: SimulatedRobot, cpr: int, dt_s: float) -> float:
+    a = robot.status()
+    time.sleep(0.0)
+    t_end = a["t"] + dt_s
+    while (b := robot.status())["t"] < t_end:
+        time.sleep(0.01)
+    return (b["enc_left"] - a["enc_left"]) / cpr * 2 * math.pi / (b["t"] - a["t"])
+
+
+def _no_load_rps(cfg: SimConfig, duty: float) -> float:
+    """A lifted wheel's steady speed: k_t i = Coulomb + viscous at the shaft."""
+
+    def residual(w: float) -> float:
+        i, _ = _drive(cfg, duty, w)
+        return (
+            cfg.motor_kt_nm_per_a * i
+            - cfg.motor_coulomb_nm
+            - cfg.motor_viscous_nms * (cfg.gear_ratio * w)
+        )
+
+    return float(brentq(residual, 0.0, 60.0, xtol=1e-12))
+
+
+def test_a_lifted_wheel_stays_still_below_the_friction_and_reaches_the_no_load_speed(
+    probe_dc: tuple[SimulatedRobot, serial.Serial],
+) -> None:
+    robot, port = probe_dc
+    robot.lift(0.0)
+    # breakaway duty: the stall torque equals the Coulomb friction (~18/255 here)
+    _send(port, "M 12")
+    _settle(robot, 0.1)
+    before = robot.status()
+    s = _settle(robot, 0.5)
+    after = robot.status()
+    assert s.lifted
+    assert s.i_left_a > 0.0  # current flows, the wheel does not turn
+    assert after["enc_left"] == before["enc_left"]
+    assert after["enc_right"] == before["enc_right"]
+    _send(port, "M 255")
+    _settle(robot, 0.6)  # the lifted wheels' time constant is ~25 ms
+    rps = _wheel_rps(robot, DC.enc_cpr, 1.0)
+    assert rps == pytest.approx(_no_load_rps(DC, 1.0), rel=5e-3)
+    # the body stays in the hand: nothing moves but the wheels
+    s = _settle(robot, 0.01)
+    assert (s.x_m, s.x_dot_mps, s.phi_dot_rps) == (0.0, 0.0, 0.0)
+    # put down, the wheels stop at once and the robot drives off
+    robot.release()
+    s = _settle(robot, 0.05)
+    assert not s.lifted
+    assert s.x_dot_mps > 0.0
+
+
+def test_the_battery_sags_under_current_and_adc1_reads_it_through_the_divider(
+    probe_elf: Path,
+) -> None:
+    cfg = dataclasses.replace(DC, batt_r_ohm=2.0)  # a weak battery: the sag is many counts
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
+        rest = _adc_counts(port)
+        robot.lift(0.0)
+        _send(port, "M 255")
+        _settle(robot, 0.5)
+        loaded = _settle(robot, 0.01)
+        counts = _adc_counts(port)
+        after = _settle(robot, 0.01)
+        port.close()
+    assert rest == math.floor(cfg.batt_v / cfg.batt_divider / 5.0 * 1024)
+    i = loaded.i_left_a + loaded.i_right_a
+    assert i > 0.2
+    assert loaded.v_batt_v == pytest.approx(cfg.batt_v - cfg.batt_r_ohm * i, rel=1e-4)
+    # the chip's count of V_t / divider against AVcc = 5 V (steady: the same before and after)
+    expect = {
+        math.floor(v / cfg.batt_divider / 5.0 * 1024) for v in (loaded.v_batt_v, after.v_batt_v)
+    }
+    assert counts in expect
+    assert counts < rest
+
+
+def test_no_divider_reads_zero(probe_elf: Path) -> None:
+    cfg = dataclasses.replace(DC, batt_divider=0.0)
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
+        counts = _adc_counts(port)
+        port.close()
+    assert counts == 0
+
+
+def test_motors_off_the_gearboxes_hold_the_wheels_and_the_robot_falls_whole(
+    probe_elf: Path,
+) -> None:
+    cfg = dataclasses.replace(DC, hold=False, tilt_deg=2.0)
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        first = _settle(robot, 0.01)
+        enc0 = robot.status()["enc_left"]
+        robot.wait_event("fallen", timeout_s=20)
+        enc1 = robot.status()["enc_left"]
+        last = _settle(robot, 0.01)
+    assert last.fallen
+    assert last.x_m < first.x_m  # rolled backward with the body
+    assert abs(enc1 - enc0) <= 1  # the wheels never turned relative to the body
+    assert (last.i_left_a, last.u_n) == (0.0, 0.0)
+
+
+def test_a_bad_robot_option_is_one_line(probe_elf: Path) -> None:
+    with pytest.raises(SimError, match=r"--gear-eff must be in \(0, 1\], not 1.5"):
+        SimulatedRobot(probe_elf, config=dataclasses.replace(DC, gear_eff=1.5), fast=True)
+    with pytest.raises(SimError, match=r"--mass-body must be > 0, not -0\.1"):
+        SimulatedRobot(probe_elf, config=dataclasses.replace(DC, mass_body_kg=-0.1), fast=True)
