@@ -3,8 +3,11 @@
 ``SimulatedRobot`` starts ``firmware/sim/build/robot-sim`` (building it if
 needed) with a firmware ELF, exposes the UART as a pty path that pyserial
 opens exactly like ``/dev/ttyUSB0``, and talks to the harness's scenario
-socket: hold/release, push, reset, tilt, noise, IMU unplug, encoders off/on
+socket: hold/release, lift, push, reset, tilt, noise, IMU unplug, encoders off/on
 (``set_encoders``), and the ground-truth stream (``groundstation.listener.SimTruth``).
+``SimConfig`` picks the plant (``motor_model``: the wheeled robot on DC motors, or the
+paper's cart on an ideal force source) and its physical values
+(``SimConfig.from_robot`` reads them from a robot file).
 See ``firmware/sim/README.md`` for the harness and its socket protocol.
 """
 
@@ -20,6 +23,7 @@ from groundstation.sim._harness import (
 from groundstation.sim._harness import (
     ensure_harness as ensure_harness,
 )
+from groundstation.sim._robot import MotorModel as MotorModel
 from groundstation.sim._robot import SimConfig as SimConfig
 from groundstation.sim._robot import SimulatedRobot as SimulatedRobot
 from groundstation.sim._robot import TruthSample as TruthSample
@@ -31,6 +35,7 @@ __all__ = [
     "DEFAULT_ELF",
     "HARNESS",
     "HeadlessSummary",
+    "MotorModel",
     "Push",
     "SimConfig",
     "SimulatedRobot",

@@ -262,3 +262,39 @@ def test_a_bad_robot_option_is_one_line(probe_elf: Path) -> None:
         SimulatedRobot(probe_elf, config=dataclasses.replace(DC, gear_eff=1.5), fast=True)
     with pytest.raises(SimError, match=r"--mass-body must be > 0, not -0\.1"):
         SimulatedRobot(probe_elf, config=dataclasses.replace(DC, mass_body_kg=-0.1), fast=True)
+
+
+def test_the_imu_is_given_the_wheeled_robots_true_accelerations(
+    probe_dc: tuple[SimulatedRobot, serial.Serial],
+) -> None:
+    """x'' and phi'' by central differences of the truth's speeds, into the chip's kinematics."""
+    robot, port = probe_dc
+    _send(port, "M 200")
+    robot.wait_event("released", timeout_s=10)
+    t0 = _now(robot)
+    samples: list[TruthSample] = []
+    for s in robot.truth_samples(1000.0, timeout_s=5.0):
+        if s.t_sim_s > t0 + 0.02:
+            samples.append(s)
+        if len(samples) >= 60:
+            break
+    robot.stream_truth(0)
+    g, h = 9.8, DC.l_imu_m
+    checked = 0
+    for prev, s, nxt in zip(samples, samples[1:], samples[2:], strict=False):
+        dt = nxt.t_sim_s - prev.t_sim_s
+        if abs(dt - 2e-3) > 1e-6:
+            continue  # a record lost to the stream: no difference across the gap
+        x_ddot = (nxt.x_dot_mps - prev.x_dot_mps) / dt
+        phi_ddot = (nxt.phi_dot_rps - prev.phi_dot_rps) / dt
+        assert s.x_ddot_mps2 == pytest.approx(x_ddot, rel=2e-3, abs=1e-3)
+        phi, w2 = s.phi_rad, s.phi_dot_rps**2
+        fx = s.x_ddot_mps2 - h * (phi_ddot * math.cos(phi) - w2 * math.sin(phi))
+        fz = g - h * (phi_ddot * math.sin(phi) + w2 * math.cos(phi))
+        ax = fx * math.cos(phi) + fz * math.sin(phi)
+        az = -fx * math.sin(phi) + fz * math.cos(phi)
+        assert s.acc_angle_deg == pytest.approx(math.degrees(math.atan2(ax, az)), abs=0.02)
+        checked += 1
+    assert checked > 40
+    # the wheels accelerate the robot hard: the accelerometer's angle is far from the tilt
+    assert abs(samples[0].acc_angle_deg - math.degrees(samples[0].phi_rad)) > 5.0
