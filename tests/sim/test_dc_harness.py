@@ -90,6 +90,7 @@ def test_ideal_force_reports_no_current_and_the_open_circuit_battery(probe_elf: 
     cfg = SimConfig(hold=False, tilt_deg=1.0)
     assert cfg.motor_model == "ideal_force"  # still the default
     with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        assert robot.ready["motor_model"] == "ideal_force"
         port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
         _send(port, "M 100")
         s = _settle(robot, 0.2)
@@ -109,6 +110,7 @@ def test_held_until_the_motors_drive_then_the_currents_follow_the_motor_model(
     probe_dc: tuple[SimulatedRobot, serial.Serial],
 ) -> None:
     robot, port = probe_dc
+    assert robot.ready["motor_model"] == "dc"
     held = _settle(robot, 0.2)
     assert held.held
     assert (held.u_n, held.u_delivered_n, held.i_left_a) == (0.0, 0.0, 0.0)

@@ -251,7 +251,7 @@ static void sample_sensors(sim_t *s)
 
 static void emit_truth(sim_t *s)
 {
-	char line[520];
+	char line[640];
 	const plant_state_t *st = state_now(s);
 	double xdd, pdd;
 	accel_now(s, &xdd, &pdd);
@@ -310,6 +310,7 @@ static void on_avr_reset(avr_t *avr)
 	for (int w = 0; w < 2; w++)
 		s->motors.enc[w].target = s->motors.enc[w].emitted;
 	avr_cycle_timer_register(avr, s->step_cycles, plant_tick, s);
+	s->adc1_mv = UINT32_MAX; /* feed ADC1 again at the next step */
 	s->resets++;
 }
 
@@ -838,11 +839,13 @@ int main(int argc, char **argv)
 	double dt = 1.0 / s->o.plant_hz;
 	printf("{\"type\":\"ready\",\"pty\":\"%s\",\"link\":\"%s\",\"control\":\"%s\",\"mcu\":\"%s\","
 	       "\"f_cpu\":%u,\"plant_hz\":%.0f,\"seed\":%llu,\"tilt_deg\":%.3f,"
-	       "\"sigma_accel_lsb\":%.4f,\"sigma_gyro_lsb\":%.4f,\"dlpf_cfg_assumed\":3}\n",
+	       "\"sigma_accel_lsb\":%.4f,\"sigma_gyro_lsb\":%.4f,\"dlpf_cfg_assumed\":3,"
+	       "\"motor_model\":\"%s\"}\n",
 	       s->pty.slave_path, s->o.pty_link ? s->o.pty_link : "",
 	       s->o.control_path ? s->o.control_path : "", fw.mmcu, fw.frequency, s->o.plant_hz,
 	       (unsigned long long)s->o.seed, s->o.tilt_deg,
-	       imu_expected_sigma_lsb(&s->imu, 0, 3, dt), imu_expected_sigma_lsb(&s->imu, 1, 3, dt));
+	       imu_expected_sigma_lsb(&s->imu, 0, 3, dt), imu_expected_sigma_lsb(&s->imu, 1, 3, dt),
+	       is_dc(s) ? "dc" : "ideal_force");
 	fflush(stdout);
 
 	s->start_ns = now_ns();
