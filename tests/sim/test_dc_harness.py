@@ -300,3 +300,31 @@ def test_the_imu_is_given_the_wheeled_robots_true_accelerations(
     assert checked > 40
     # the wheels accelerate the robot hard: the accelerometer's angle is far from the tilt
     assert abs(samples[0].acc_angle_deg - math.degrees(samples[0].phi_rad)) > 5.0
+
+
+def test_push_reset_and_tilt_act_on_the_wheeled_robot(probe_elf: Path) -> None:
+    cfg = dataclasses.replace(DC, hold=False, tilt_deg=0.0)
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        reply = robot.request("push 1.0")
+        # upright at rest (an equilibrium): phi_dot is exactly the impulse
+        assert reply["phi_dot"] == pytest.approx(1.0, abs=1e-9)
+        # the push turned the wheels relative to the body; the gearboxes' friction stops that
+        # within a few ms (the relative speed's inertia is the rotors' ~1e-3 kg m^2 at the wheel)
+        after = _settle(robot, 0.05)
+        w_rel = after.x_dot_mps / cfg.wheel_radius_m + after.phi_dot_rps
+        assert w_rel == pytest.approx(0.0, abs=1e-5)  # zero to the truth's 7 digits
+        assert after.phi_dot_rps > 0.5  # the body, locked to the wheels, still swings back
+        robot.lift(10.0)
+        lifted = _settle(robot, 0.01)
+        assert lifted.lifted
+        assert lifted.phi_rad == pytest.approx(math.radians(10.0))
+        with pytest.raises(SimError, match="push while lifted"):
+            robot.push(1.0)
+        robot.set_tilt(3.0)
+        robot.reset()
+        back = _settle(robot, 0.01)
+    # put back on the floor at the set tilt (not held: the config's hold is off), falling again
+    assert not back.lifted
+    assert not back.held
+    assert back.phi_rad == pytest.approx(math.radians(3.0), abs=math.radians(0.05))
+    assert abs(back.x_m) < 1e-4
