@@ -111,6 +111,9 @@ class Recording:
     session, session_end : dict of str to str
         The ``session`` metadata record (written at start) and ``session_end``
         (at finish); empty when absent.
+    robot, sim : dict of str to str
+        The ``robot`` metadata record (``name``, ``toml``: the robot file's text) and,
+        from the simulator, ``sim`` (``motor_model`` and its options); empty when absent.
     overview : Overview or None
         The ``overview.json`` attachment, or one rebuilt from the messages
         (``overview.rebuilt``); see ``load_overview``.
@@ -130,6 +133,8 @@ class Recording:
         self.message_count = 0
         self.session: dict[str, str] = {}
         self.session_end: dict[str, str] = {}
+        self.robot: dict[str, str] = {}
+        self.sim: dict[str, str] = {}
         self.overview: Overview | None = None
         self.library = ""
         self.attachments: list[str] = []
@@ -181,7 +186,7 @@ class Recording:
             self.start_ns = stats.message_start_time
             self.end_ns = stats.message_end_time
         for index in summary.metadata_indexes:
-            if index.name in {"session", "session_end"}:
+            if index.name in {"session", "session_end", "robot", "sim"}:
                 try:
                     self._take_metadata(read_metadata(self._file, index))
                 except Exception as exc:
@@ -206,6 +211,10 @@ class Recording:
             self.session = dict(record.metadata)
         elif record.name == "session_end":
             self.session_end = dict(record.metadata)
+        elif record.name == "robot":
+            self.robot = dict(record.metadata)
+        elif record.name == "sim":
+            self.sim = dict(record.metadata)
 
     def _take_overview(self, attachment: Attachment) -> None:
         try:

@@ -53,6 +53,7 @@ from groundstation.record._schemas import (
     Vector3,
 )
 from groundstation.record.overview import OVERVIEW_MEDIA_TYPE, OVERVIEW_NAME, OverviewBuilder
+from groundstation.robot.geometry import RobotGeometry
 from protocol.messages import CommandAck, Event, Hello, ParamAck, Params, Telemetry
 from protocol.spec import (
     MODE_NAMES,
@@ -74,9 +75,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "PART_SUFFIX",
-    "ROBOT_BODY_DEPTH_M",
-    "ROBOT_BODY_HEIGHT_M",
-    "ROBOT_BODY_WIDTH_M",
     "Recorder",
     "default_recording_path",
     "install_sigterm_handler",
@@ -88,13 +86,6 @@ PART_SUFFIX: Final = ".part"
 CHUNK_SIZE_BYTES: Final = 512 * 1024
 """Uncompressed bytes per chunk: about one second of the full topic mix."""
 
-ROBOT_BODY_HEIGHT_M: Final = 0.113
-"""The paper's L (Table 1): the body box's height above the axle."""
-ROBOT_BODY_WIDTH_M: Final = 0.15
-"""Not in the paper: the distance between the wheels' inner faces (assumed)."""
-ROBOT_BODY_DEPTH_M: Final = 0.05
-"""Not in the paper (assumed)."""
-WHEEL_WIDTH_M: Final = 0.026
 """Not in the paper (assumed: a 25GA370-class hobby wheel)."""
 
 PAPER_MODEL: Final[dict[str, float]] = {
@@ -226,6 +217,12 @@ class Recorder:
         ``/tf`` rate (robot clock); the other topics keep every frame.
     overwrite : bool
         Replace an existing file of that name.
+    metadata : mapping, optional
+        More metadata records by name, each a mapping of strings: ``robot`` (``name``,
+        ``toml``: the robot file's text) and, in simulation, ``sim`` (``motor_model``
+        and the simulator's options).
+    geometry : RobotGeometry, optional
+        The robot's drawn shape for ``/scene`` (default: the default robot file's).
 
     Examples
     --------
@@ -244,6 +241,8 @@ class Recorder:
         fsync_interval_s: float = 5.0,
         tf_rate_hz: float = 50.0,
         overwrite: bool = False,
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+        geometry: RobotGeometry | None = None,
     ) -> None:
         final = Path(path)
         if final.suffix != ".mcap":
@@ -293,6 +292,9 @@ class Recorder:
         self._firmware: str | None = None
         self._param_hash: int | None = None
         self._session_info = self._session_metadata(session_info or {})
+        # Further metadata records, e.g. ``robot`` (the robot file) and ``sim``.
+        self._metadata = {name: dict(record) for name, record in (metadata or {}).items()}
+        self._geometry = geometry if geometry is not None else RobotGeometry.default()
         try:
             self._writer = self._start()
         except (OSError, ValueError) as exc:
@@ -337,6 +339,8 @@ class Recorder:
         )
         writer.start(profile="", library=f"groundstation/{STATION_VERSION} {LIBRARY_IDENTIFIER}")
         writer.add_metadata("session", self._session_info)
+        for name, record in self._metadata.items():
+            writer.add_metadata(name, record)
         # Every channel goes into the first chunk: a channel registered later would
         # sit in a chunk that a crash can lose, orphaning its earlier messages.
         channels: dict[str, int] = {}
@@ -587,7 +591,8 @@ class Recorder:
         # Cylinders' axes are z: turn them 90 deg about x so that they lie along the axle (y).
         axle = {"x": math.sqrt(0.5), "y": 0.0, "z": 0.0, "w": math.sqrt(0.5)}
         radius = self._wheel_radius_m
-        wheel_y = ROBOT_BODY_WIDTH_M / 2 + WHEEL_WIDTH_M / 2
+        shape = self._geometry
+        wheel_y = shape.body_width_m / 2 + shape.wheel_width_m / 2
 
         def entity(frame: str, ident: str, **primitives: list[dict[str, Any]]) -> dict[str, Any]:
             lists = {
@@ -615,10 +620,14 @@ class Recorder:
 
         body = {
             "pose": {
-                "position": {"x": 0.0, "y": 0.0, "z": ROBOT_BODY_HEIGHT_M / 2},
+                "position": {"x": 0.0, "y": 0.0, "z": shape.body_height_m / 2},
                 "orientation": identity,
             },
-            "size": {"x": ROBOT_BODY_DEPTH_M, "y": ROBOT_BODY_WIDTH_M, "z": ROBOT_BODY_HEIGHT_M},
+            "size": {
+                "x": shape.body_depth_m,
+                "y": shape.body_width_m,
+                "z": shape.body_height_m,
+            },
             "color": {"r": r, "g": g, "b": b, "a": 0.9},
         }
         wheels = [
@@ -627,7 +636,7 @@ class Recorder:
                     "position": {"x": 0.0, "y": side * wheel_y, "z": 0.0},
                     "orientation": axle,
                 },
-                "size": {"x": 2 * radius, "y": 2 * radius, "z": WHEEL_WIDTH_M},
+                "size": {"x": 2 * radius, "y": 2 * radius, "z": shape.wheel_width_m},
                 "bottom_scale": 1.0,
                 "top_scale": 1.0,
                 "color": {"r": 0.15, "g": 0.15, "b": 0.15, "a": 1.0},

@@ -39,6 +39,8 @@ class SessionSummary:
     message_count: int
     topics: dict[str, int]
     firmware_version: str | None
+    robot_name: str | None
+    motor_model: str | None
     frames_lost: int | None
     frames_lost_source: str | None
     crc_errors: int | None
@@ -86,6 +88,8 @@ class SessionSummary:
             f"recorded      {self.start_utc or 'n/a'}, {self.duration_s:.3f} s, "
             f"{self.message_count} messages",
             f"firmware      {self.firmware_version or 'n/a'}",
+            f"robot         {self.robot_name or 'n/a (no robot file recorded)'}"
+            + (f", simulated ({self.motor_model})" if self.motor_model else ""),
             "topics        "
             + (", ".join(f"{t} {n}" for t, n in sorted(self.topics.items())) or "none"),
             f"frames lost   {'n/a' if self.frames_lost is None else self.frames_lost}"
@@ -180,6 +184,8 @@ def summarize(recording: Recording) -> SessionSummary:
         message_count=recording.message_count,
         topics={t.topic: t.count for t in recording.topics.values()},
         firmware_version=firmware,
+        robot_name=recording.robot.get("name"),
+        motor_model=recording.sim.get("motor_model"),
         frames_lost=frames_lost,
         frames_lost_source=lost_source,
         crc_errors=crc_errors,

@@ -1,4 +1,4 @@
-"""The 3D view: the robot at the paper's dimensions, a ghost at the true pose, the ground.
+"""The 3D view: the robot at its robot file's dimensions, a ghost at the true pose, the ground.
 
 Scene conventions (viser): Z up, quaternions ``wxyz``, children posed
 relative to their parent (``/robot/body`` under ``/robot``). Robot
@@ -18,13 +18,8 @@ from dataclasses import dataclass
 
 import viser
 
-# Paper Table 1: L = 0.113 m (body), l = L/2 the centre of mass above the axle.
-BODY_HEIGHT_M = 0.113
-BODY_DEPTH_M = 0.045  # not in the paper: a plausible chassis plate stack
-BODY_WIDTH_M = 0.13
-WHEEL_RADIUS_M = 0.0325  # protocol default wheel_radius_m (65 mm wheels)
-WHEEL_WIDTH_M = 0.026
-IMU_HEIGHT_M = 0.08  # sim default l_imu_m
+from groundstation.robot.geometry import RobotGeometry
+
 GRID_SECTION_M = 0.25
 
 # No shadows anywhere: they cost a second render pass per frame, too much for
@@ -56,9 +51,10 @@ class Pose:
 class RobotScene:
     """The shared 3D scene (``server.scene``: every client sees the same robot)."""
 
-    def __init__(self, scene: viser.SceneApi, *, wheel_radius_m: float = WHEEL_RADIUS_M) -> None:
+    def __init__(self, scene: viser.SceneApi, *, geometry: RobotGeometry | None = None) -> None:
         self._scene = scene
-        self._wheel_radius_m = wheel_radius_m
+        self._geometry = g = geometry if geometry is not None else RobotGeometry.default()
+        self._wheel_radius_m = g.wheel_radius_m
         scene.set_up_direction("+z")
         self._grid = scene.add_grid(
             "/ground/grid",
@@ -90,14 +86,15 @@ class RobotScene:
 
     def _build(self, name: str, *, color: tuple[int, int, int], opacity: float | None) -> _Parts:
         s = self._scene
+        g = self._geometry
         r = self._wheel_radius_m
         root = s.add_frame(name, show_axes=False, position=(0.0, 0.0, r))
         body = s.add_frame(f"{name}/body", show_axes=False)
         s.add_box(
             f"{name}/body/shell",
             color=color,
-            dimensions=(BODY_DEPTH_M, BODY_WIDTH_M, BODY_HEIGHT_M),
-            position=(0.0, 0.0, BODY_HEIGHT_M / 2),
+            dimensions=(g.body_depth_m, g.body_width_m, g.body_height_m),
+            position=(0.0, 0.0, g.body_height_m / 2),
             opacity=opacity,
             cast_shadow=False,
             receive_shadow=False,
@@ -106,7 +103,7 @@ class RobotScene:
             f"{name}/body/imu",
             color=(230, 170, 30),
             dimensions=(0.02, 0.016, 0.004),
-            position=(BODY_DEPTH_M / 2 + 0.002, 0.0, IMU_HEIGHT_M),
+            position=(g.body_depth_m / 2 + 0.002, 0.0, g.imu_height_m),
             opacity=opacity,
             cast_shadow=False,
             receive_shadow=False,
@@ -116,12 +113,12 @@ class RobotScene:
             wheel = s.add_frame(
                 f"{name}/wheel_{side}",
                 show_axes=False,
-                position=(0.0, y * (BODY_WIDTH_M + WHEEL_WIDTH_M) / 2 * 1.05, 0.0),
+                position=(0.0, y * (g.body_width_m + g.wheel_width_m) / 2 * 1.05, 0.0),
             )
             s.add_cylinder(
                 f"{name}/wheel_{side}/tire",
                 radius=r,
-                height=WHEEL_WIDTH_M,
+                height=g.wheel_width_m,
                 color=(30, 30, 30),
                 wxyz=_AXLE_WXYZ,
                 opacity=opacity,
@@ -132,7 +129,7 @@ class RobotScene:
             s.add_box(
                 f"{name}/wheel_{side}/spoke",
                 color=(240, 240, 240),
-                dimensions=(0.006, WHEEL_WIDTH_M * 1.05, r * 1.9),
+                dimensions=(0.006, g.wheel_width_m * 1.05, r * 1.9),
                 opacity=opacity,
                 cast_shadow=False,
                 receive_shadow=False,
