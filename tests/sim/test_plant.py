@@ -1,4 +1,9 @@
-"""The simulated plant: paper eq. (3), (6) with Table 1, against closed forms and invariants."""
+"""The ideal-force plant: paper eq. (3), (6) with Table 1, against closed forms and invariants.
+
+Every config names ``motor_model="ideal_force"``: these are the paper's cart-pendulum pushed
+by an exact force, whatever the simulator's default (the wheeled robot on DC motors is
+``test_dc_plant.py`` and ``test_dc_harness.py``).
+"""
 
 from __future__ import annotations
 
@@ -52,7 +57,7 @@ def test_table1_gives_the_papers_model() -> None:
 
 def test_free_fall_from_small_tilt_follows_the_linearisation() -> None:
     tilt_deg = 1.0
-    cfg = SimConfig(hold=False, tilt_deg=tilt_deg, friction_nspm=0.1)
+    cfg = SimConfig(motor_model="ideal_force", hold=False, tilt_deg=tilt_deg, friction_nspm=0.1)
     with SimulatedRobot("firmware/sim/build/tests/twi_probe.elf", config=cfg, fast=True) as robot:
         samples = _collect(robot, 1000.0, 0.45)
     assert len(samples) > 200
@@ -85,7 +90,7 @@ def _momentum(s: TruthSample) -> float:
 
 
 def test_energy_and_momentum_are_conserved_without_friction() -> None:
-    cfg = SimConfig(hold=False, tilt_deg=5.0, friction_nspm=0.0)
+    cfg = SimConfig(motor_model="ideal_force", hold=False, tilt_deg=5.0, friction_nspm=0.0)
     with SimulatedRobot("firmware/sim/build/tests/twi_probe.elf", config=cfg, fast=True) as robot:
         samples = _collect(robot, 500.0, 1.0)
     falling = [s for s in samples if not s.fallen and abs(s.phi_rad) < math.radians(79)]
@@ -101,7 +106,7 @@ def test_energy_and_momentum_are_conserved_without_friction() -> None:
 
 
 def test_push_changes_phi_dot_by_the_impulse() -> None:
-    cfg = SimConfig(hold=False, tilt_deg=0.0)
+    cfg = SimConfig(motor_model="ideal_force", hold=False, tilt_deg=0.0)
     with SimulatedRobot("firmware/sim/build/tests/twi_probe.elf", config=cfg, fast=True) as robot:
         reply = robot.request("push 1.0")
         # upright at rest (an equilibrium): phi_dot is exactly the impulse
@@ -114,7 +119,7 @@ def test_push_changes_phi_dot_by_the_impulse() -> None:
 
 
 def test_held_until_the_motors_drive_then_force_follows_the_duty() -> None:
-    cfg = SimConfig(hold=True, tilt_deg=5.0)
+    cfg = SimConfig(motor_model="ideal_force", hold=True, tilt_deg=5.0)
     with SimulatedRobot("firmware/sim/build/tests/twi_probe.elf", config=cfg, fast=True) as robot:
         port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
         held = _collect(robot, 200.0, 0.3)
