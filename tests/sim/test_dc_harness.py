@@ -87,8 +87,7 @@ def probe_dc(probe_elf: Path) -> Iterator[tuple[SimulatedRobot, serial.Serial]]:
 
 
 def test_ideal_force_reports_no_current_and_the_open_circuit_battery(probe_elf: Path) -> None:
-    cfg = SimConfig(hold=False, tilt_deg=1.0)
-    assert cfg.motor_model == "ideal_force"  # still the default
+    cfg = SimConfig(motor_model="ideal_force", hold=False, tilt_deg=1.0)
     with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
         assert robot.ready["motor_model"] == "ideal_force"
         port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
