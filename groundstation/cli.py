@@ -160,10 +160,18 @@ def salvage(
         bool, typer.Option(help="Rewrite a complete file too (damaged data section).")
     ] = False,
 ) -> None:
-    """Turn an unfinished recording (killed, truncated) into a valid MCAP file."""
+    """Turn an unfinished or damaged recording into a valid MCAP file, keeping all that is intact.
+
+    Damaged chunks are skipped and reported (byte range, time range, messages
+    per topic where known); the source is never changed, and a .part is
+    deleted only when nothing in it was damaged. Exit code 3: a valid file
+    was written but damaged data was skipped (the source is kept).
+    """
     from groundstation.record.commands import run_salvage_command
 
-    run_salvage_command(path, output=output, overwrite=overwrite, force=force)
+    code = run_salvage_command(path, output=output, overwrite=overwrite, force=force)
+    if code:
+        raise SystemExit(code)
 
 
 @app.command()

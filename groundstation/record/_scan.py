@@ -47,6 +47,8 @@ class RecordScan:
         self.finished = False
         self.stop_reason: str | None = None
         self.good_bytes = 0
+        self.damaged = False
+        """Bad data stopped the scan (not the plain end of a cut file)."""
 
     def __iter__(self) -> Iterator[McapRecord]:
         reader = StreamReader(self._f, validate_crcs=True, record_size_limit=max(self._size, 1))
@@ -59,6 +61,7 @@ class RecordScan:
         except Exception as exc:
             text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             self.stop_reason = f"bad data after byte {self.good_bytes}: {text}"
+            self.damaged = True
             _log.debug("scan stopped", exc_info=True)
         else:
             self.finished = True

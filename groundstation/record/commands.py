@@ -1,7 +1,8 @@
 """The ``inspect``, ``export`` and ``salvage`` commands behind ``groundstation.cli``.
 
 Output goes to stdout (the commands' job); errors are ``RecordError`` with one
-line, which ``cli.main`` prints and turns into exit code 1.
+line, which ``cli.main`` prints and turns into exit code 1. ``salvage``
+returns 3 when it had to skip damaged data (``SALVAGE_DAMAGED_EXIT``).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Final
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -19,7 +21,12 @@ from groundstation.record.reader import open_recording
 from groundstation.record.salvage import salvage
 from groundstation.record.summary import summarize
 
-__all__ = ["run_export_command", "run_inspect_command", "run_salvage_command"]
+__all__ = [
+    "SALVAGE_DAMAGED_EXIT",
+    "run_export_command",
+    "run_inspect_command",
+    "run_salvage_command",
+]
 
 
 def run_inspect_command(path: Path, *, as_json: bool) -> None:
@@ -63,16 +70,41 @@ def run_export_command(path: Path, *, csv_dir: Path) -> None:
         raise RecordError(msg)
 
 
+SALVAGE_DAMAGED_EXIT: Final = 3
+"""``salvage`` wrote a valid file but skipped damaged data (reported; the source is kept)."""
+
+
 def run_salvage_command(
     path: Path, *, output: Path | None, overwrite: bool, force: bool = False
-) -> None:
-    """``groundstation salvage PATH [--output FILE] [--overwrite] [--force]``."""
+) -> int:
+    """``groundstation salvage PATH [--output FILE] [--overwrite] [--force]``.
+
+    Returns
+    -------
+    int
+        The exit code: 0 when everything that reached the disk intact was
+        recovered (a killed recording's cut tail is not damage), 3
+        (``SALVAGE_DAMAGED_EXIT``) when damaged data was skipped; the loss
+        report is on stdout and the source is kept.
+
+    Raises
+    ------
+    RecordError
+        One line (exit code 1): unreadable, not MCAP, nothing to recover, the
+        output exists or cannot be written (a full disk leaves nothing behind).
+
+    """
     report = salvage(path, output, overwrite=overwrite, force=force)
     sys.stdout.write(report.line() + "\n")
     if report.stop_reason:
         sys.stdout.write(f"stopped: {report.stop_reason}\n")
     for topic, count in sorted(report.topics.items()):
         sys.stdout.write(f"  {topic} {count}\n")
+    for line in report.repaired:
+        sys.stdout.write(f"repaired: {line}\n")
+    for line in report.loss_lines():
+        sys.stdout.write(line + "\n")
     if report.output is None:
         msg = f"{path}: nothing to recover"
         raise RecordError(msg)
+    return SALVAGE_DAMAGED_EXIT if report.damaged else 0

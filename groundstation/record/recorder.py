@@ -6,8 +6,11 @@ to the OS every ``flush_interval_s`` (``Writer.flush()``), and fsyncs every
 ``fsync_interval_s``; so ``kill -9`` loses at most the last second, and
 ``salvage`` turns the ``.part`` into a valid file. ``close()`` (also on
 ``with`` exit, at interpreter exit, on Ctrl-C or SIGTERM once
-``install_sigterm_handler`` ran, and on a write error) writes the overview
-attachment and the summary, then renames the file to ``NAME.mcap``.
+``install_sigterm_handler`` ran) writes the overview attachment and the
+summary, then renames the file to ``NAME.mcap``. A write error (a full
+disk, EIO, the file or its directory removed) ends the recording at once:
+it logs one line, ``failure`` says why with the salvage command,
+``on_failure`` is called, and the ``.part`` keeps all that was flushed.
 
 Topics, fields and units: ``_schemas.py`` and ARCHITECTURE.md. Frames:
 ``world`` -> ``base`` (the axle: wheel travel ``x_m`` along x, at wheel
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import errno
 import json
 import logging
 import math
@@ -28,13 +32,14 @@ import signal
 import threading
 import time
 import weakref
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
 from types import FrameType, TracebackType
 from typing import TYPE_CHECKING, Any, Final, Self
 
 import msgspec
+from mcap.records import Channel, Schema
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from groundstation import __version__ as STATION_VERSION
@@ -78,6 +83,7 @@ __all__ = [
     "Recorder",
     "default_recording_path",
     "install_sigterm_handler",
+    "station_channels",
 ]
 
 _log = logging.getLogger(__name__)
@@ -134,6 +140,30 @@ def _name(table: dict[int, str], value: int) -> str:
 
 def _time(t_ns: int) -> Time:
     return Time(t_ns // _NS, t_ns % _NS)
+
+
+def station_channels() -> tuple[dict[int, Schema], dict[int, Channel]]:
+    """The schemas and channels, with their ids, that every ``Recorder`` registers at start.
+
+    Salvage gives them back to a recording whose first chunk (where the
+    writer puts them) was damaged, so that its later messages keep their topics.
+    """
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    for spec in TOPICS:
+        schema = Schema(
+            id=len(schemas) + 1, name=spec.schema_name, encoding="jsonschema", data=spec.schema
+        )
+        schemas[schema.id] = schema
+        channel = Channel(
+            id=len(channels) + 1,
+            topic=spec.topic,
+            message_encoding="json",
+            schema_id=schema.id,
+            metadata={},
+        )
+        channels[channel.id] = channel
+    return schemas, channels
 
 
 def default_recording_path(directory: str | os.PathLike[str], prefix: str = "session") -> Path:
@@ -217,6 +247,9 @@ class Recorder:
         ``/tf`` rate (robot clock); the other topics keep every frame.
     overwrite : bool
         Replace an existing file of that name.
+    on_failure : callable, optional
+        Called once (from the thread that met it, the lock not held) when a
+        write error ends the recording early; ``failure`` then says why.
     metadata : mapping, optional
         More metadata records by name, each a mapping of strings: ``robot`` (``name``,
         ``toml``: the robot file's text) and, in simulation, ``sim`` (``motor_model``
@@ -241,6 +274,7 @@ class Recorder:
         fsync_interval_s: float = 5.0,
         tf_rate_hz: float = 50.0,
         overwrite: bool = False,
+        on_failure: Callable[[Recorder], None] | None = None,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
         geometry: RobotGeometry | None = None,
     ) -> None:
@@ -267,6 +301,10 @@ class Recorder:
         self._closed = False
         self._dirty = False
         self._error: BaseException | None = None
+        self._failure: str | None = None
+        self._failure_reason: str | None = None
+        self._failure_pending = False
+        self._on_failure = on_failure
         self._enc = msgspec.json.Encoder()
         self._encode = self._enc.encode
         self._overview = OverviewBuilder()
@@ -297,9 +335,14 @@ class Recorder:
         self._geometry = geometry if geometry is not None else RobotGeometry.default()
         try:
             self._writer = self._start()
+            self._inode = os.fstat(self._file.fileno()).st_ino
         except (OSError, ValueError) as exc:
-            self._file.close()
-            msg = f"cannot write {self.part_path}: {exc}"
+            with contextlib.suppress(OSError, ValueError):
+                self._file.close()
+            # Nothing was recorded yet: a file that cannot even take its header is no recording.
+            with contextlib.suppress(OSError):
+                self.part_path.unlink()
+            msg = f"cannot write {self.part_path}: {_reason(exc)}"
             raise RecordError(msg) from exc
         self._stop = threading.Event()
         self._flusher = threading.Thread(
@@ -347,6 +390,8 @@ class Recorder:
         for spec in TOPICS:
             schema_id = writer.register_schema(spec.schema_name, "jsonschema", spec.schema)
             channels[spec.topic] = writer.register_channel(spec.topic, "json", schema_id)
+        # Salvage relies on these ids (station_channels) when the first chunk is lost.
+        assert channels == {c.topic: c.id for c in station_channels()[1].values()}
         self._ch_tel = channels["/telemetry"]
         self._ch_imu = channels["/imu/raw"]
         self._ch_params = channels["/params"]
@@ -759,14 +804,15 @@ class Recorder:
         while not self._stop.wait(self._flush_interval_s):
             with self._lock:
                 if self._closed:
-                    return
+                    break  # closed, or failed in another thread: the failure is told below
                 try:
                     if self._dirty:
                         _flush(self._writer)
                         self._dirty = False
+                    self._check_file()
                 except Exception as exc:
                     self._fail(exc)
-                    return
+                    break
                 fileno = self._file.fileno()
             now = time.monotonic()
             if now - last_sync >= self._fsync_interval_s:
@@ -775,7 +821,24 @@ class Recorder:
                     # Outside the lock: fsync may take long on a busy disk.
                     os.fsync(fileno)
                 except OSError as exc:
-                    _log.warning("fsync of %s failed: %s", self.part_path, exc)
+                    with self._lock:
+                        if not self._closed:
+                            self._fail(exc)  # EIO at fsync: the data did not reach the disk
+                    break
+        self._notify_failure()
+
+    def _check_file(self) -> None:
+        """Raise when the ``.part`` was deleted (or its directory removed) under the recorder.
+
+        Writes to an unlinked file succeed and vanish with it: only its path tells.
+        """
+        try:
+            inode = os.stat(self.part_path).st_ino
+        except FileNotFoundError:
+            inode = -1
+        if inode != self._inode:
+            msg = "its file was deleted or its directory removed"
+            raise FileNotFoundError(errno.ENOENT, msg, str(self.part_path))
 
     def flush(self) -> None:
         """Write the open chunk out now (the background thread does it every second)."""
@@ -787,15 +850,53 @@ class Recorder:
                 self._dirty = False
             except Exception as exc:
                 self._fail(exc)
+        self._notify_failure()
 
     def _fail(self, exc: BaseException) -> None:
-        # Called with the lock held.
-        _log.error("recording to %s failed: %s; finishing it", self.part_path, exc)
+        """End the recording after a write error (called with the lock held).
+
+        An I/O error (a full disk, EIO, the file gone) stops writing at once:
+        what was flushed stays in the ``.part`` for salvage, and writing a
+        summary onto a failing disk would only add a torn tail. Any other
+        error (a bug encoding a message) still finishes the file.
+        """
         self._error = exc
-        try:
-            self._finish_locked()
-        except RecordError as again:
-            _log.error("%s", again)
+        if not isinstance(exc, OSError):
+            try:
+                self._finish_locked()
+            except _FinishFailed as again:
+                self._abandon(again.reason)
+                return
+            _log.error("recording to %s ended early: %s (the file is finished)", self.path, exc)
+            return
+        self._abandon(_reason(exc))
+
+    def _abandon(self, reason: str) -> None:
+        """Stop writing for good after an I/O error; the flushed ``.part`` stays (lock held)."""
+        self._closed = True
+        self._stop.set()
+        _OPEN.discard(self)
+        with contextlib.suppress(OSError, ValueError):
+            self._file.close()  # its buffer may not fit on the disk either
+        self._failure_reason = reason
+        if self.part_path.exists():
+            self._failure = f"{reason}; salvage with: groundstation salvage {self.part_path}"
+        else:
+            self._failure = f"{reason}; nothing was kept ({self.part_path} is gone)"
+        _log.error("recording failed: %s", self._failure)
+        self._failure_pending = True
+
+    def _notify_failure(self) -> None:
+        """Call ``on_failure`` once, outside the lock (it may ask for the state)."""
+        with self._lock:
+            if not self._failure_pending:
+                return
+            self._failure_pending = False
+        if self._on_failure is not None:
+            try:
+                self._on_failure(self)
+            except Exception:  # the listener's bug must not hide the failure
+                _log.exception("on_failure callback failed")
 
     @property
     def closed(self) -> bool:
@@ -807,28 +908,43 @@ class Recorder:
         """The write error that ended the recording early, if any."""
         return self._error
 
+    @property
+    def failure(self) -> str | None:
+        """One line when a write error ended the recording: why, and the salvage command.
+
+        None while it records and after a clean finish. The ``.part``
+        (``part_path``) then holds everything flushed before the error.
+        """
+        return self._failure
+
+    @property
+    def failure_reason(self) -> str | None:
+        """Only the reason of ``failure`` (``No space left on device (ENOSPC)``)."""
+        return self._failure_reason
+
     def close(self) -> Path:
         """Finish the file: overview attachment, summary, then rename to ``NAME.mcap``.
 
-        Idempotent. Safe to call from any thread.
+        Idempotent. Safe to call from any thread. A recording that failed
+        (``failure``), or that cannot be finished now, is left as its
+        ``.part`` for salvage, and that is the path returned.
 
         Returns
         -------
         Path
-            The finished recording.
-
-        Raises
-        ------
-        RecordError
-            When the file could not be finished; the ``.part`` is left for salvage.
+            The file on disk: ``NAME.mcap``, or ``NAME.mcap.part`` after a failure.
 
         """
         self._stop.set()
         if threading.current_thread() is not self._flusher:
             self._flusher.join(timeout=5.0)
         with self._lock:
-            self._finish_locked()
-        return self.path
+            try:
+                self._finish_locked()
+            except _FinishFailed as exc:
+                self._abandon(exc.reason)
+        self._notify_failure()
+        return self.path if self._failure is None else self.part_path
 
     def _finish_locked(self) -> None:
         if self._closed:
@@ -869,13 +985,8 @@ class Recorder:
             os.replace(self.part_path, self.path)
             _fsync_dir(self.path.parent)
         except (OSError, ValueError) as exc:
-            with contextlib.suppress(OSError):
-                self._file.close()
-            msg = (
-                f"could not finish {self.part_path} ({exc}); "
-                f"run: groundstation salvage {self.part_path}"
-            )
-            raise RecordError(msg) from exc
+            self._error = self._error or exc
+            raise _FinishFailed(f"could not finish the file: {_reason(exc)}") from exc
         _log.info("recorded %d messages to %s", self.message_count, self.path)
 
     def __enter__(self) -> Self:
@@ -888,6 +999,22 @@ class Recorder:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+class _FinishFailed(Exception):
+    """Finishing the file failed; ``reason`` says why in one line."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _reason(exc: BaseException) -> str:
+    """One line for a write error: the system's words and the errno name (``ENOSPC``)."""
+    if isinstance(exc, OSError) and exc.errno is not None:
+        name = errno.errorcode.get(exc.errno, str(exc.errno))
+        return f"{exc.strerror or exc} ({name})"
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
 def _flush(writer: Writer) -> None:

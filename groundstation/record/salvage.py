@@ -1,15 +1,26 @@
-"""Turn an unfinished recording (``NAME.mcap.part``, a killed or truncated file) into a valid one.
+"""Turn an unfinished or damaged recording (a killed, cut or corrupted ``.mcap``) into a valid one.
 
-The method measured in MCAP-NOTES.md: read the records sequentially with CRC
-checks until the first bad byte, and write the schemas, channels, messages,
-metadata and attachments again with a new ``Writer`` (which adds the footer,
-summary and indexes). The ``overview.json`` attachment is rebuilt from the
-recovered messages. Whether a file needs it is decided by its trailing magic,
-never guessed from a reader's errors.
+The fast path (every file this station writes): one ``_walk`` over the
+records, which CRC-checks every chunk, skips a damaged record and goes on at
+the next one that proves itself intact; the intact records are copied
+verbatim (message indexes that do not match their chunk are rebuilt) and a
+new summary, footer and magic are appended. Files with messages outside
+chunks take the general path: ``StreamReader`` with CRC checks to the first
+bad byte, re-written with a new ``Writer``. The ``overview.json`` attachment
+is rebuilt from the recovered messages. Whether a file needs salvage is
+decided by its trailing magic, never guessed from a reader's errors.
+
+What is lost is reported (byte ranges, log times, messages per topic where
+the file still says), the source is never changed, and a ``.part`` is
+deleted only when nothing in it was damaged. The output is written as
+``OUTPUT.salvage-tmp`` and renamed once complete and fsynced; a write error
+(a full disk) removes it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import logging
 import os
 import struct
@@ -17,23 +28,24 @@ import threading
 import time
 import zlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, Any, Final
+from typing import IO, Any, Final, TypeVar
 
 import msgspec
 from mcap.data_stream import RecordBuilder
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
     AttachmentIndex,
     Channel,
+    ChunkIndex,
     DataEnd,
     Footer,
     Header,
     Message,
-    MessageIndex,
     Metadata,
     MetadataIndex,
     Schema,
@@ -44,13 +56,15 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from groundstation import __version__ as STATION_VERSION
 from groundstation.errors import RecordError
-from groundstation.record._mcapfile import MAGIC, file_state
+from groundstation.record._mcapfile import MAGIC, file_state, read_quick_summary
 from groundstation.record._scan import RecordScan
-from groundstation.record._walk import OverviewFeed, WalkResult, walk
+from groundstation.record._walk import OverviewFeed, WalkResult, message_index_records, walk
 from groundstation.record.overview import OVERVIEW_MEDIA_TYPE, OVERVIEW_NAME, OverviewBuilder
 from groundstation.record.recorder import CHUNK_SIZE_BYTES, PART_SUFFIX
 
 __all__ = [
+    "TMP_SUFFIX",
+    "LostRange",
     "SalvageReport",
     "needs_salvage",
     "salvage",
@@ -61,16 +75,70 @@ __all__ = [
 _log = logging.getLogger(__name__)
 _NS: Final = 1_000_000_000
 _OVERVIEW_TOPICS: Final = frozenset({"/telemetry", "/link", "/params", "/log"})
+TMP_SUFFIX: Final = ".salvage-tmp"
+"""The output is written as ``OUTPUT.salvage-tmp`` and renamed when complete."""
+
+
+@dataclass(frozen=True)
+class LostRange:
+    """A damaged stretch of the source that salvage skipped, and what it held.
+
+    Attributes
+    ----------
+    start_byte, end_byte : int
+        Its byte offsets in the source (end exclusive).
+    reason : str
+        One line: what was wrong.
+    start_ns, end_ns : int or None
+        Log times it held (see ``times_from``), None when unknown.
+    times_from : str
+        ``message indexes`` or ``chunk header`` (the damaged chunk's own),
+        ``neighbouring chunks`` (the gap between the intact ones around it) or
+        ``unknown``.
+    topics : dict of str to int, or None
+        Messages lost per topic, from the damaged chunk's message indexes;
+        None when unknown.
+
+    """
+
+    start_byte: int
+    end_byte: int
+    reason: str
+    start_ns: int | None = None
+    end_ns: int | None = None
+    times_from: str = "unknown"
+    topics: dict[str, int] | None = None
+
+    def line(self, origin_ns: int) -> str:
+        """One line for people; times as seconds from ``origin_ns`` and as UTC."""
+        where = f"bytes {self.start_byte}-{self.end_byte} ({self.reason})"
+        if self.start_ns is not None and self.end_ns is not None:
+            when = (
+                f"t = {(self.start_ns - origin_ns) / _NS:.3f} .. "
+                f"{(self.end_ns - origin_ns) / _NS:.3f} s "
+                f"({_utc(self.start_ns)} .. {_utc(self.end_ns)} UTC, from {self.times_from})"
+            )
+        else:
+            when = "time unknown"
+        if self.topics:
+            counts = ", ".join(f"{topic} {n}" for topic, n in sorted(self.topics.items()))
+        else:
+            counts = "message counts unknown"
+        return f"{where}: {when}; {counts}"
+
+
+def _utc(t_ns: int) -> str:
+    return datetime.fromtimestamp(t_ns / _NS, UTC).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
 
 
 @dataclass(frozen=True)
 class SalvageReport:
-    """What salvage recovered from one file.
+    """What salvage recovered from one file, and what it could not.
 
     Attributes
     ----------
     source : Path
-        The unfinished file.
+        The unfinished (or damaged) file.
     output : Path or None
         The valid recording written (None when nothing could be written).
     was_complete : bool
@@ -82,11 +150,21 @@ class SalvageReport:
     start_ns, end_ns : int
         Log time of the first and last recovered message.
     bytes_read, bytes_total : int
-        Bytes of the source that read intact, and its size.
+        Bytes of the source that read intact (copied), and its size.
     stop_reason : str or None
-        Why reading stopped (the crash point), one line.
+        Why reading ended early (the crash point, or the first damage), one line.
     source_removed : bool
-        The ``.part`` was deleted after a successful salvage.
+        The ``.part`` was deleted: only after a salvage that skipped no damaged
+        byte (a killed recording's cut tail is not damage: it never reached the disk).
+    lost : tuple of LostRange
+        The damaged stretches skipped (the source is then always kept).
+    lost_topics : dict of str to int, or None
+        Messages lost per topic in all, where known: from the damaged chunks'
+        message indexes, or from the source's own statistics (a complete file).
+    lost_counts_from : str
+        Where ``lost_topics`` comes from, or ``unknown``.
+    repaired : tuple of str
+        Faults fixed without losing a message (rebuilt message indexes, wrong chunk times).
 
     """
 
@@ -101,11 +179,20 @@ class SalvageReport:
     bytes_total: int = 0
     stop_reason: str | None = None
     source_removed: bool = False
+    lost: tuple[LostRange, ...] = ()
+    lost_topics: dict[str, int] | None = None
+    lost_counts_from: str = "unknown"
+    repaired: tuple[str, ...] = ()
 
     @property
     def duration_s(self) -> float:
         """Recovered time span (s)."""
         return (self.end_ns - self.start_ns) / _NS if self.end_ns > self.start_ns else 0.0
+
+    @property
+    def damaged(self) -> bool:
+        """Damaged data was skipped (the source is kept)."""
+        return bool(self.lost)
 
     def line(self) -> str:
         """One line for people."""
@@ -116,6 +203,26 @@ class SalvageReport:
             f"{self.source}: recovered {self.messages} messages, {self.duration_s:.1f} s "
             f"({share:.1f} % of {self.bytes_total} bytes) -> {self.output}"
         )
+
+    def loss_lines(self) -> list[str]:
+        """What was lost, one line per damaged range, then the totals and where the source is."""
+        if not self.lost:
+            return []
+        known = [r.start_ns for r in self.lost if r.start_ns is not None]
+        origin = min([self.start_ns, *known]) if self.messages else min(known, default=0)
+        lines = [f"lost: {r.line(origin)}" for r in self.lost]
+        if self.lost_topics:
+            total = sum(self.lost_topics.values())
+            per_topic = ", ".join(f"{t} {n}" for t, n in sorted(self.lost_topics.items()))
+            lines.append(
+                f"lost in all: {total} messages ({per_topic}; from {self.lost_counts_from})"
+            )
+        else:
+            lines.append("lost in all: message counts unknown")
+        lines.append(
+            f"the damaged source is kept: {self.source} (remove it when you no longer need it)"
+        )
+        return lines
 
 
 def needs_salvage(path: str | os.PathLike[str]) -> bool:
@@ -150,7 +257,13 @@ def salvage(
     remove_part: bool = True,
     force: bool = False,
 ) -> SalvageReport:
-    """Rewrite the readable part of an unfinished recording as a valid MCAP file.
+    """Rewrite every intact part of an unfinished or damaged recording as a valid MCAP file.
+
+    Damaged records (a chunk failing its CRC, its decompression or its record
+    lengths; a record header that makes no sense) are skipped and reading
+    goes on at the next intact record; the report lists what was lost. The
+    source is never changed; a ``.part`` is deleted only when nothing in it
+    was damaged (then the output holds everything it held).
 
     Parameters
     ----------
@@ -161,19 +274,20 @@ def salvage(
     overwrite : bool
         Replace an existing output.
     remove_part : bool
-        Delete a ``.part`` source once its content is safely in the output.
+        Delete an undamaged ``.part`` source once its content is safely in the output.
     force : bool
         Rewrite a file even when it is complete (a damaged data section).
 
     Returns
     -------
     SalvageReport
-        How much was recovered.
+        How much was recovered, and what was lost.
 
     Raises
     ------
     RecordError
-        One line: missing, not MCAP, or the output exists or cannot be written.
+        One line: missing, not MCAP, the output exists, or it cannot be
+        written (a full disk: nothing is left behind).
 
     """
     source = Path(path)
@@ -192,11 +306,16 @@ def salvage(
     if state.kind == "complete" and not force:
         # Finished but not renamed (a crash between finish and rename): rename only.
         if source.name.endswith(PART_SUFFIX):
-            os.replace(source, target)
+            try:
+                os.replace(source, target)
+            except OSError as exc:
+                msg = f"cannot rename {source} to {target}: {exc.strerror or exc}"
+                raise RecordError(msg) from None
             return SalvageReport(source, target, True, 0, bytes_total=state.size)
         return SalvageReport(source, source, True, 0, bytes_total=state.size)
     if state.kind == "empty":
-        if remove_part and source.name.endswith(PART_SUFFIX):
+        removed = remove_part and source.name.endswith(PART_SUFFIX)
+        if removed:
             source.unlink()
         return SalvageReport(
             source,
@@ -204,15 +323,52 @@ def salvage(
             False,
             0,
             stop_reason="empty file: nothing was recorded",
-            source_removed=remove_part and source.name.endswith(PART_SUFFIX),
+            source_removed=removed,
         )
-    report = _append_summary(source, target, state.size) or _rewrite(source, target, state.size)
+    tmp = target.with_name(target.name + TMP_SUFFIX)
+    try:
+        report = _copy_intact(source, target, tmp, state.size) or _rewrite(
+            source, target, tmp, state.size
+        )
+    except OSError as exc:
+        # A full disk (or any write error): nothing half-written stays behind.
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        what = exc.strerror or str(exc)
+        msg = f"cannot write {target}: {what}; nothing written, {source} is unchanged"
+        raise RecordError(msg) from None
+    if state.kind == "complete":
+        report = _lost_from_statistics(source, report)
     removed = False
-    if remove_part and source.name.endswith(PART_SUFFIX):
+    if remove_part and source.name.endswith(PART_SUFFIX) and not report.damaged:
         source.unlink()
         removed = True
     _log.info("%s", report.line())
-    return SalvageReport(**{**report.__dict__, "source_removed": removed})
+    for line in report.loss_lines():
+        _log.info("%s", line)
+    return replace(report, source_removed=removed)
+
+
+def _lost_from_statistics(source: Path, report: SalvageReport) -> SalvageReport:
+    """A complete file's own statistics say exactly how many messages per topic were lost."""
+    if not report.damaged or report.lost_counts_from == "message indexes":
+        return report
+    try:
+        with source.open("rb") as f:
+            summary = read_quick_summary(f)
+    except (OSError, ValueError, McapError):
+        return report
+    stats = summary.statistics
+    if stats is None:
+        return report
+    lost: dict[str, int] = {}
+    for channel_id, n in stats.channel_message_counts.items():
+        channel = summary.channels.get(channel_id)
+        topic = channel.topic if channel is not None else f"channel {channel_id}"
+        missing = n - report.topics.get(topic, 0)
+        if missing > 0:
+            lost[topic] = lost.get(topic, 0) + missing
+    return replace(report, lost_topics=lost, lost_counts_from="the source's statistics")
 
 
 def _end(builder: RecordBuilder) -> bytes:
@@ -220,76 +376,183 @@ def _end(builder: RecordBuilder) -> bytes:
     return data
 
 
-def _append_summary(source: Path, target: Path, size: int) -> SalvageReport | None:
-    """Salvage by copying the intact data section verbatim and appending a new summary.
+class _Out:
+    """The output file and its write position."""
 
-    The chunks are neither decompressed into messages for a new Writer nor
-    compressed again, so this runs at the speed of the walk (10x the
-    rewrite). Returns None for files it cannot handle (messages outside
-    chunks), which then go through ``_rewrite``.
+    def __init__(self, f: IO[bytes]) -> None:
+        self.f = f
+        self.offset = 0
+
+    def write(self, data: bytes) -> int:
+        start = self.offset
+        self.f.write(data)
+        self.offset += len(data)
+        return start
+
+
+def _topic_counts(found: WalkResult, counts: dict[int, int]) -> dict[str, int]:
+    topics: dict[str, int] = {}
+    for channel_id, n in counts.items():
+        channel = found.channels.get(channel_id)
+        topic = channel.topic if channel is not None else f"channel {channel_id}"
+        topics[topic] = topics.get(topic, 0) + n
+    return topics
+
+
+def _copy_intact(source: Path, target: Path, tmp: Path, size: int) -> SalvageReport | None:
+    """Salvage by copying the intact records verbatim and appending a new summary.
+
+    The intact chunks are neither decompressed into messages for a new Writer
+    nor compressed again, so this runs at the speed of the walk (10x the
+    rewrite). Damaged ranges are left out; chunk, metadata and attachment
+    offsets are moved to where their records land in the output. Returns None
+    for files it cannot handle (messages outside chunks), which then go
+    through ``_rewrite``.
     """
     feed = OverviewFeed()
     with source.open("rb") as f_in:
         found = walk(f_in, size, on_message=feed)
-        if found.unchunked or found.needs_rewrite or found.header is None:
+        if found.unchunked:
             return None
-        tmp = target.with_name(target.name + ".salvage-tmp")
+        moved: list[tuple[int, int, int]] = []  # (source start, source end, output start)
+        chunk_indexes: list[ChunkIndex] = []
         with tmp.open("wb") as f_out:
-            f_in.seek(0)
-            remaining = found.good_end
-            while remaining:
-                block = f_in.read(min(remaining, 1 << 20))
-                f_out.write(block)
-                remaining -= len(block)
-            _write_summary(f_out, found, feed, source, size)
+            out = _Out(f_out)
+            out.write(MAGIC)
+            builder = RecordBuilder()
+            if found.header is None:
+                # The header itself was damaged: a reader needs one first.
+                Header("", f"groundstation/{STATION_VERSION} salvage").write(builder)
+                out.write(_end(builder))
+            for piece in found.pieces:
+                at = out.offset
+                f_in.seek(piece.start)
+                remaining = piece.end - piece.start
+                while remaining:
+                    block = f_in.read(min(remaining, 1 << 20))
+                    if not block:
+                        msg = f"{source} changed while it was salvaged"
+                        raise RecordError(msg)
+                    out.write(block)
+                    remaining -= len(block)
+                moved.append((piece.start, piece.end, at))
+                if piece.chunk is None:
+                    continue
+                index = copy.copy(piece.chunk)
+                shift = at - piece.start
+                index.chunk_start_offset = piece.chunk.chunk_start_offset + shift
+                index.message_index_offsets = {
+                    ch: offset + shift for ch, offset in piece.chunk.message_index_offsets.items()
+                }
+                if piece.index_entries is not None:
+                    index.message_index_offsets = {}
+                    first = out.offset
+                    for ch, record in message_index_records(piece.index_entries).items():
+                        index.message_index_offsets[ch] = out.write(record)
+                    index.message_index_length = out.offset - first
+                chunk_indexes.append(index)
+
+            def where(offset: int) -> int:
+                for start, end, at in moved:
+                    if start <= offset < end:
+                        return at + offset - start
+                msg = f"no intact record at byte {offset}"
+                raise AssertionError(msg)
+
+            metadata_indexes = [
+                replace_index(index, where(index.offset)) for index, _ in found.metadata
+            ]
+            attachment_indexes = [
+                replace_index(index, where(index.offset))
+                for index, a in found.attachments
+                if a.name != OVERVIEW_NAME
+            ]
+            bytes_read = sum(end - start for start, end, _ in moved)
+            # The rebuilt overview replaces the source's: it was not copied as an index.
+            _write_summary(
+                out,
+                found,
+                feed,
+                source,
+                size,
+                chunk_indexes=chunk_indexes,
+                metadata_indexes=metadata_indexes,
+                attachment_indexes=attachment_indexes,
+                bytes_read=bytes_read,
+            )
             f_out.flush()
             os.fsync(f_out.fileno())
     os.replace(tmp, target)
-    topics: dict[str, int] = {}
-    for channel_id, n in found.counts.items():
-        channel = found.channels.get(channel_id)
-        if channel is not None:
-            topics[channel.topic] = topics.get(channel.topic, 0) + n
+    lost, lost_topics, counts_from = _lost(found)
     return SalvageReport(
         source=source,
         output=target,
         was_complete=False,
         messages=found.messages,
-        topics=topics,
+        topics=_topic_counts(found, found.counts),
         start_ns=found.start_ns,
         end_ns=found.end_ns,
-        bytes_read=found.good_end,
+        bytes_read=bytes_read,
         bytes_total=size,
-        stop_reason=None if found.data_end_seen else found.stop_reason,
+        stop_reason=None if found.data_end_seen and not lost else found.stop_reason,
+        lost=lost,
+        lost_topics=lost_topics,
+        lost_counts_from=counts_from,
+        repaired=tuple(found.repaired),
     )
 
 
-def _write_summary(  # noqa: PLR0915  (the summary's records in file order, top to bottom)
-    out: IO[bytes], found: WalkResult, feed: OverviewFeed, source: Path, size: int
+def _lost(found: WalkResult) -> tuple[tuple[LostRange, ...], dict[str, int] | None, str]:
+    """The walk's damage as lost ranges; the lost messages per topic when all of them are known."""
+    lost = tuple(
+        LostRange(
+            d.start,
+            d.end,
+            d.reason,
+            d.start_ns,
+            d.end_ns,
+            d.times_from,
+            None if d.counts is None else _topic_counts(found, d.counts),
+        )
+        for d in found.damage
+    )
+    if not lost or any(r.topics is None for r in lost):
+        return lost, None, "unknown"
+    lost_topics: dict[str, int] = {}
+    for r in lost:
+        for topic, n in (r.topics or {}).items():
+            lost_topics[topic] = lost_topics.get(topic, 0) + n
+    return lost, lost_topics, "message indexes"
+
+
+_Index = TypeVar("_Index", MetadataIndex, AttachmentIndex)
+
+
+def replace_index(index: _Index, offset: int) -> _Index:
+    """A copy of a metadata or attachment index pointing at ``offset``."""
+    moved = copy.copy(index)
+    moved.offset = offset
+    return moved
+
+
+def _write_summary(
+    out: _Out,
+    found: WalkResult,
+    feed: OverviewFeed,
+    source: Path,
+    size: int,
+    *,
+    chunk_indexes: list[ChunkIndex],
+    metadata_indexes: list[MetadataIndex],
+    attachment_indexes: list[AttachmentIndex],
+    bytes_read: int,
 ) -> None:
     """Append metadata, the rebuilt overview, DataEnd, the summary, footer and magic."""
     builder = RecordBuilder()
-    offset = found.good_end
-    metadata_indexes = [index for index, _ in found.metadata]
-    attachment_indexes = [index for index, a in found.attachments if a.name != OVERVIEW_NAME]
 
     def emit() -> int:
-        nonlocal offset
-        data = _end(builder)
-        out.write(data)
-        start = offset
-        offset += len(data)
-        return start
+        return out.write(_end(builder))
 
-    if found.reindex is not None:
-        chunk_index, entries = found.reindex
-        start = offset
-        for channel_id, records in entries.items():
-            chunk_index.message_index_offsets[channel_id] = offset + builder.count
-            MessageIndex(channel_id=channel_id, records=records).write(builder)
-        chunk_index.message_index_length = builder.count
-        emit()
-        assert offset - start == chunk_index.message_index_length
     if found.messages:
         overview = msgspec.json.encode(feed.builder.build(rebuilt=True))
         now = time.time_ns()
@@ -321,9 +584,10 @@ def _write_summary(  # noqa: PLR0915  (the summary's records in file order, top 
             "source": source.name,
             "source_library": library,
             "messages": str(found.messages),
-            "bytes_read": str(found.good_end),
+            "bytes_read": str(bytes_read),
             "bytes_total": str(size),
             "stop_reason": found.stop_reason or "",
+            "damaged_ranges": ";".join(f"{d.start}-{d.end}" for d in found.damage),
             "salvaged_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         },
     ).write(builder)
@@ -332,7 +596,7 @@ def _write_summary(  # noqa: PLR0915  (the summary's records in file order, top 
     DataEnd(0).write(builder)
     emit()
 
-    summary_start = offset
+    summary_start = out.offset
     groups: list[SummaryOffset] = []
 
     def group(opcode: Opcode, records: list[Any]) -> None:
@@ -358,14 +622,14 @@ def _write_summary(  # noqa: PLR0915  (the summary's records in file order, top 
                 channel_count=len(found.channels),
                 attachment_count=len(attachment_indexes),
                 metadata_count=len(metadata_indexes),
-                chunk_count=len(found.chunk_indexes),
+                chunk_count=len(chunk_indexes),
                 message_start_time=found.start_ns,
                 message_end_time=found.end_ns,
                 channel_message_counts=dict(found.counts),
             )
         ],
     )
-    group(Opcode.CHUNK_INDEX, found.chunk_indexes)
+    group(Opcode.CHUNK_INDEX, chunk_indexes)
     group(Opcode.ATTACHMENT_INDEX, attachment_indexes)
     group(Opcode.METADATA_INDEX, metadata_indexes)
     summary_offset_start = summary_start + builder.count
@@ -386,9 +650,13 @@ def _write_summary(  # noqa: PLR0915  (the summary's records in file order, top 
 
 
 def _rewrite(  # noqa: PLR0912, PLR0915  (one branch per record kind, read top to bottom)
-    source: Path, target: Path, size: int
+    source: Path, target: Path, tmp: Path, size: int
 ) -> SalvageReport:
-    tmp = target.with_name(target.name + ".salvage-tmp")
+    """Salvage through ``StreamReader`` and a new ``Writer``: files with messages outside chunks.
+
+    It stops at the first bad byte (such files have no chunk boundaries to
+    resynchronise on); what follows is reported as lost.
+    """
     schema_map: dict[int, int] = {}
     channel_map: dict[int, int] = {}
     topics_by_new: dict[int, Channel] = {}
@@ -489,6 +757,10 @@ def _rewrite(  # noqa: PLR0912, PLR0915  (one branch per record kind, read top t
         f_out.flush()
         os.fsync(f_out.fileno())
     os.replace(tmp, target)
+    lost: tuple[LostRange, ...] = ()
+    if scan.damaged:
+        reason = scan.stop_reason or "bad data"
+        lost = (LostRange(scan.good_bytes, size, reason, end or None, None, "unknown"),)
     return SalvageReport(
         source=source,
         output=target,
@@ -500,6 +772,7 @@ def _rewrite(  # noqa: PLR0912, PLR0915  (one branch per record kind, read top t
         bytes_read=scan.good_bytes,
         bytes_total=size,
         stop_reason=scan.stop_reason,
+        lost=lost,
     )
 
 
@@ -509,7 +782,8 @@ def salvage_leftovers(
     """Salvage every ``*.mcap.part`` in a directory (for the station at start-up).
 
     A leftover whose salvage fails is logged and kept; the others are
-    replaced by their ``.mcap``. A ``.part`` modified in the last
+    replaced by their ``.mcap`` (a damaged one is kept beside it, and left
+    alone at the next start). A ``.part`` modified in the last
     ``min_age_s`` is skipped: a running recorder flushes every second, so it
     belongs to a live recording (another station process).
 
@@ -539,6 +813,11 @@ def salvage_leftovers(
                     part,
                     now - part.stat().st_mtime,
                 )
+                continue
+            done = _default_output(part)
+            if done.exists() and file_state(done).kind == "complete":
+                # Salvaged before, and kept because it was damaged: the user's to remove.
+                _log.info("%s was salvaged into %s before (damaged: kept)", part, done)
                 continue
             reports.append(salvage(part))
         except (RecordError, OSError) as exc:
@@ -574,6 +853,8 @@ def start_salvage_leftovers(
         reports = salvage_leftovers(directory)
         for report in reports:
             _log.info("%s", report.line())
+            for line in report.loss_lines():
+                _log.warning("leftover %s", line)
         if on_done is not None:
             on_done(reports)
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -60,3 +62,38 @@ def verify_with_node(path: Path) -> dict[str, Any]:
     assert result.returncode == 0, result.stderr
     data: dict[str, Any] = json.loads(result.stdout)
     return data
+
+
+def live_part(path: Path, session: SyntheticSession | None = None) -> Path:
+    """``path`` (``NAME.mcap.part``) as a running recorder leaves it, flushed, with no footer.
+
+    The same recording finished is written to ``NAME.mcap`` beside it: the reference.
+    """
+    final = path.with_name(path.name.removesuffix(".part"))
+    recorder = Recorder(final, {"firmware_version": "1.2.3"})
+    play(recorder, (session or SyntheticSession()).items())
+    recorder.flush()
+    data = recorder.part_path.read_bytes()
+    recorder.close()
+    path.write_bytes(data)
+    return path
+
+
+@contextlib.contextmanager
+def tmpfs(directory: Path, size: str) -> Iterator[Path]:
+    """A real, small file system at ``directory`` (a full disk gives a real ENOSPC).
+
+    Needs root (CI runs as root); unmounted on exit, whatever happened.
+    """
+    directory.mkdir(parents=True, exist_ok=True)
+    result = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(directory)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, f"cannot mount a tmpfs (root needed): {result.stderr}"
+    try:
+        yield directory
+    finally:
+        subprocess.run(["umount", "-l", str(directory)], capture_output=True, check=False)

@@ -25,7 +25,12 @@ from groundstation.record import (
     start_salvage_leftovers,
     summarize,
 )
-from groundstation.record._mcapfile import MAGIC, file_state
+from groundstation.record._mcapfile import (
+    MAGIC,
+    file_state,
+    read_chunk_spans,
+    read_quick_summary,
+)
 from groundstation.record.synthetic import SyntheticSession
 
 from .helpers import ROOT, record_synthetic, verify_with_node
@@ -145,30 +150,39 @@ def test_header_only_and_magic_only(tmp_path: Path) -> None:
         assert salvaged.message_count == 0
 
 
-def test_garbage_after_valid_chunks_is_cut_at_the_first_bad_byte(
-    good: Path, tmp_path: Path
-) -> None:
+def test_garbage_inside_a_chunk_is_skipped_and_the_rest_kept(good: Path, tmp_path: Path) -> None:
     data = bytearray(good.read_bytes())
-    half = len(data) // 2
-    data[half : half + 64] = bytes(random.Random(7).randbytes(64))
+    with good.open("rb") as f:
+        summary = read_quick_summary(f)
+        assert summary.chunk_index_group is not None
+        spans = read_chunk_spans(f, summary.chunk_index_group)
+    middle = spans[len(spans) // 2]
+    at = middle.offset + middle.length // 2
+    data[at : at + 64] = bytes(random.Random(7).randbytes(64))
     broken = tmp_path / "garbage.mcap"
     broken.write_bytes(bytes(data))
     # Magic at both ends: it looks complete, but its data section is damaged.
     with open_recording(broken) as recording:
         assert recording.complete
+        total = recording.message_count
         read = sum(1 for _ in recording.messages())
-        assert 0 < read < recording.message_count
+        assert 0 < read < total
         assert any("damaged chunk" in n for n in recording.notes)
     assert salvage(broken).was_complete
     report = salvage(broken, force=True)
     assert report.output == tmp_path / "garbage.salvaged.mcap"
     assert report.stop_reason is not None
-    assert 0 < report.bytes_read <= half
-    assert broken.exists()  # only .part files are removed
+    assert [r.start_byte for r in report.lost] == [middle.offset]
+    # The reader stops at the damaged chunk; salvage also keeps the chunks after it.
+    assert report.messages > read
+    assert report.lost_topics is not None
+    assert report.messages + sum(report.lost_topics.values()) == total
+    assert broken.exists()  # the source is never removed
     with open_recording(report.output) as salvaged:
         assert salvaged.complete
         assert salvaged.notes == []
-        assert salvaged.topics["/telemetry"].count > 0
+        assert salvaged.message_count == report.messages
+        assert sum(1 for _ in salvaged.messages()) == report.messages
 
 
 def test_foreign_file_opens_with_a_note_and_exports(tmp_path: Path) -> None:
@@ -264,7 +278,9 @@ def test_fast_salvage_keeps_what_the_slow_rewrite_keeps(good: Path, tmp_path: Pa
     data = good.read_bytes()
     part = tmp_path / "cut.mcap.part"
     part.write_bytes(data[: int(len(data) * 0.8)])
-    slow = _rewrite(part, tmp_path / "slow.mcap", part.stat().st_size)
+    slow = _rewrite(
+        part, tmp_path / "slow.mcap", tmp_path / "slow.mcap.salvage-tmp", part.stat().st_size
+    )
     fast = salvage(part, remove_part=False)
     assert fast.output == tmp_path / "cut.mcap"
     assert fast.topics == slow.topics
