@@ -42,7 +42,7 @@ enum { DRIVE_COAST = 0, DRIVE_ON = 1, DRIVE_BRAKE = 2 };
 
 typedef struct drive_in_t {
 	int mode[2];              /* left, right: DRIVE_COAST / DRIVE_ON / DRIVE_BRAKE */
-	double duty[2];           /* DRIVE_ON: signed duty in [-1, 1]; DRIVE_BRAKE: enable share in [0, 1] */
+	double duty[2];           /* DRIVE_ON: signed duty, -1..1; DRIVE_BRAKE: enable share, 0..1 */
 } drive_in_t;
 
 typedef struct drive_out_t {

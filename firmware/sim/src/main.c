@@ -7,8 +7,9 @@
  * (wip.h, drive.h; --motor-model dc), or the paper's cart-pendulum pushed by
  * an ideal force source (plant.h; --motor-model ideal_force); the L298
  * motor inputs and wheel encoders (motors.h), the battery voltage on ADC1,
- * UART0 on a pty (pty_bridge.h), and a scenario socket (control.h). The plant steps in lock-step with the AVR cycle counter: one
- * cycle timer every 1/plant_hz of simulated time, where simulated time =
+ * UART0 on a pty (pty_bridge.h), and a scenario socket (control.h). The
+ * plant steps in lock-step with the AVR cycle counter: one cycle timer
+ * every 1/plant_hz of simulated time, where simulated time =
  * AVR cycles / F_CPU, the clock of the firmware's t_us. Every 1 ms of
  * simulated time the pty and the socket are serviced and, unless free
  * running, the wall clock is matched. Part of groundstation (GPL-3.0+:
@@ -89,7 +90,7 @@ typedef struct sim_t {
 	int io_every;             /* plant steps per 1 ms service */
 	int truth_every;          /* plant steps per truth record, 0 = off */
 	int held;
-	double force_n;           /* truth "u": the force (ideal) or the motors' torque at the wheels / r (dc) */
+	double force_n;           /* truth "u": the force (ideal), the motors' torque at the wheels / r (dc) */
 	double delivered_n;       /* truth "u_delivered": what acts on the plant, friction included */
 	double hold_x_m;
 	/* pacing */

@@ -62,12 +62,12 @@ typedef struct wip_params_t {
 typedef struct wip_t {
 	wip_params_t p;
 	plant_state_t s;          /* phi, phi_dot, x, x_dot */
-	double lift_rad;          /* wheel turn relative to the body beyond x/r + phi (made while lifted) */
+	double lift_rad;          /* wheel turn relative to the body beyond x/r + phi (while lifted) */
 	double lift_rps;          /* the wheels' relative speed while lifted */
 	int fallen;               /* the body lies on the floor */
 	int lifted;               /* held in the air: the wheels spin freely */
 	int stuck;                /* the Coulomb friction holds the wheels to the body */
-	int slip_dir;             /* +-1: the way the wheels slip over this step (the friction opposes it) */
+	int slip_dir;             /* +-1: the wheels' slip over this step (the friction opposes it) */
 	int region[2];            /* drive_solve's hint */
 	drive_in_t in;            /* the L298's inputs (set by the caller, held over a step) */
 	/* at the current state and inputs: */
