@@ -40,7 +40,7 @@ from groundstation.ui.controller import Controller, GainPreview
 from groundstation.ui.dispatch import mark_safety
 from groundstation.ui.kalman import KalmanPreviewResult
 from groundstation.ui.rules import Refused
-from groundstation.ui.status import RecordingState
+from groundstation.ui.status import RecordingState, recording_failure_text
 from protocol.messages import Params
 from protocol.spec import Command
 
@@ -65,8 +65,8 @@ PRESETS_TEXT = (
 class RecorderControl(Protocol):
     """Start/stop recording and the last file, as the record panel needs it."""
 
-    def start(self) -> Path:
-        """Start a new recording; return its path."""
+    def start(self, directory: str | None = None) -> Path:
+        """Start a new recording (into ``directory`` if given); return its path."""
 
     def stop(self) -> Path | None:
         """Finish the current recording; return the finished file."""
@@ -252,6 +252,8 @@ class ClientPanel:
     def _build_record(self) -> None:
         gui = self._client.gui
         with self._tabs.add_tab("Record", viser.Icon.PLAYER_RECORD):
+            folder = self._recorder.state().directory if self._recorder is not None else None
+            self.rec_dir = gui.add_text("Directory", initial_value=folder or "")
             self.rec_start = gui.add_button("Start recording", color="red")
             self.rec_stop = gui.add_button("Stop recording")
             self.download = gui.add_button("Download last file", icon=viser.Icon.DOWNLOAD)
@@ -498,7 +500,7 @@ class ClientPanel:
             self.rec_text.content = "**Refused:** recording is not available"
             return
         try:
-            path = self._recorder.start()
+            path = self._recorder.start(self.rec_dir.value)
         except Exception as exc:
             self.rec_text.content = f"**Recording failed:** {exc}"
             return
@@ -554,6 +556,8 @@ class ClientPanel:
             rs = self._recorder.state()
             if rs.path is not None:
                 rec = f"recording `{rs.path}`: {rs.size_bytes / 1e6:.2f} MB, {rs.duration_s:.0f} s"
+            elif rs.failure:
+                rec = recording_failure_text(rs)
             else:
                 rec = f"not recording; last file `{rs.last_file}`" if rs.last_file else ""
             # Its own line: the refresh must not overwrite an action's outcome.

@@ -1,4 +1,11 @@
-"""Start/stop recording from the page: a ``Recorder`` added to and removed from the session."""
+"""Start/stop recording from the page: a ``Recorder`` added to and removed from the session.
+
+The state it reports is the recorder's own, never a guess: a recording that a
+write error ended (a full disk, EIO, its directory removed) is shown as
+failed, with the reason and the salvage command, as soon as the recorder
+knows; Start then begins a new file (in another directory if the user gives
+one); Stop and Download name only files that exist.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +15,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from groundstation.record.recorder import Recorder
+from groundstation.errors import RecordError
+from groundstation.record.recorder import Recorder, default_recording_path
 from groundstation.session_types import RecordingStatus
 from groundstation.ui.status import RecordingState
 
@@ -26,7 +34,8 @@ class SessionRecording:
     session : Session
         Whose frames are recorded (the recorder is one of its listeners).
     directory : Path
-        Where ``session-YYYYmmdd-HHMMSS.mcap`` files go (created when needed).
+        Where ``session-YYYYmmdd-HHMMSS.mcap`` files go (created when needed);
+        ``start(directory=...)`` changes it for this and later recordings.
 
     """
 
@@ -37,25 +46,49 @@ class SessionRecording:
         self._rec: Recorder | None = None
         self._started_s = 0.0
         self._last: Path | None = None
+        self._failure: str | None = None
 
-    def start(self) -> Path:
-        """Start a new recording (or return the running one's path)."""
+    @property
+    def directory(self) -> Path:
+        """Where the next recording goes."""
         with self._lock:
+            return self._dir
+
+    def start(self, directory: str | Path | None = None) -> Path:
+        """Start a new recording (or return the running one's path).
+
+        Parameters
+        ----------
+        directory : path, optional
+            Record into this directory from now on (created when missing).
+
+        Raises
+        ------
+        RecordError
+            One line: the directory or the file cannot be created or written.
+
+        """
+        with self._lock:
+            self._reap_locked()
             if self._rec is not None:
                 return self._rec.path
-            stamp = time.strftime("%Y%m%d-%H%M%S")
-            path = self._dir / f"session-{stamp}.mcap"
-            n = 1
-            while path.exists() or path.with_name(path.name + ".part").exists():
-                n += 1
-                path = self._dir / f"session-{stamp}-{n}.mcap"
+            folder = self._dir
+            if directory is not None and str(directory).strip():
+                folder = Path(str(directory).strip()).expanduser()
+            try:
+                path = default_recording_path(folder)
+            except OSError as exc:
+                msg = f"cannot use {folder} for recordings: {exc.strerror or exc}"
+                raise RecordError(msg) from None
             snap = self._session.snapshot()
             info: dict[str, object] = {"robot_port": snap.url}
             if snap.hello is not None:
                 h = snap.hello
                 info["firmware_version"] = f"{h.fw_major}.{h.fw_minor}.{h.fw_patch}"
-            rec = Recorder(path, info)
+            rec = Recorder(path, info, on_failure=self._on_failure)
+            self._dir = folder
             self._rec = rec
+            self._failure = None
             self._started_s = time.monotonic()
             self._session.add_listener(rec)
             self._session.set_recording_status(
@@ -65,14 +98,18 @@ class SessionRecording:
             return path
 
     def stop(self) -> Path | None:
-        """Finish the running recording; returns the finished file."""
+        """Finish the running recording; returns the finished file (None: none, or it failed)."""
         with self._lock:
+            self._reap_locked()
             rec = self._rec
             if rec is None:
                 return None
             self._rec = None
             self._session.remove_listener(rec)
             final = rec.close()
+            if rec.failure is not None:
+                self._take_failure_locked(rec)
+                return None
             self._last = final
             self._session.set_recording_status(
                 RecordingStatus(False, str(final), 0, rec.message_count, "")
@@ -81,21 +118,67 @@ class SessionRecording:
             return final
 
     def state(self) -> RecordingState:
-        """File, size and duration of the running recording."""
+        """File, size and duration of the running recording, or why the last one failed."""
         with self._lock:
+            self._reap_locked()
             rec = self._rec
-            last = str(self._last) if self._last else None
+            last = self._last_existing_locked()
+            folder = str(self._dir)
             if rec is None:
-                return RecordingState(last_file=last)
+                return RecordingState(
+                    last_file=str(last) if last else None,
+                    failure=self._failure,
+                    directory=folder,
+                )
             try:
                 size = rec.part_path.stat().st_size
             except OSError:
                 size = 0
             return RecordingState(
-                str(rec.part_path), size, time.monotonic() - self._started_s, last
+                str(rec.part_path),
+                size,
+                time.monotonic() - self._started_s,
+                str(last) if last else None,
+                directory=folder,
             )
 
     def last_file(self) -> Path | None:
-        """The last finished recording."""
+        """The last finished recording, if it still exists."""
         with self._lock:
-            return self._last
+            return self._last_existing_locked()
+
+    def _last_existing_locked(self) -> Path | None:
+        if self._last is not None and not self._last.exists():
+            self._last = None  # removed or moved since: Download must not offer it
+        return self._last
+
+    def _on_failure(self, rec: Recorder) -> None:
+        # From the recorder's thread: take it out now rather than at the next refresh. Never
+        # wait: stop() may hold the lock while it joins that very thread (state() reaps too).
+        if not self._lock.acquire(blocking=False):
+            return
+        try:
+            if rec is self._rec:
+                self._reap_locked()
+        finally:
+            self._lock.release()
+
+    def _reap_locked(self) -> None:
+        """Take a recording that a write error ended out of the session, keeping why."""
+        rec = self._rec
+        if rec is None or rec.failure is None:
+            return
+        self._rec = None
+        self._session.remove_listener(rec)
+        self._take_failure_locked(rec)
+
+    def _take_failure_locked(self, rec: Recorder) -> None:
+        reason = rec.failure_reason or rec.failure or "unknown error"
+        if rec.part_path.exists():
+            text = f"{reason}; salvage with: `groundstation salvage {rec.part_path}`"
+        else:
+            text = f"{reason}; nothing was kept (`{rec.part_path}` is gone)"
+        self._failure = text
+        self._session.set_recording_status(
+            RecordingStatus(False, str(rec.part_path), 0, rec.message_count, rec.failure or "")
+        )

@@ -35,6 +35,15 @@ class RecordingState:
     size_bytes: int = 0
     duration_s: float = 0.0
     last_file: str | None = None
+    failure: str | None = None
+    """Why the last recording failed, with the salvage command; None when it did not."""
+    directory: str | None = None
+    """Where the next recording goes."""
+
+
+def recording_failure_text(rec: RecordingState) -> str:
+    """``Recording failed: <reason>; salvage with: groundstation salvage <file>`` (markdown)."""
+    return f"**Recording failed:** {rec.failure}" if rec.failure else ""
 
 
 def mode_name(mode: int) -> str:
@@ -120,6 +129,8 @@ def format_status(s: LiveStatus, rec: RecordingState, *, now_s: float, sim: bool
         lines.append(
             f"**Recording:** `{rec.path}` ({rec.size_bytes / 1e6:.2f} MB, {rec.duration_s:.0f} s)"
         )
+    elif rec.failure:
+        lines.append(recording_failure_text(rec))
     else:
         last = f" (last: `{rec.last_file}`)" if rec.last_file else ""
         lines.append(f"**Recording:** off{last}")
