@@ -263,6 +263,8 @@ def test_a_bad_robot_option_is_one_line(probe_elf: Path) -> None:
         SimulatedRobot(probe_elf, config=dataclasses.replace(DC, gear_eff=1.5), fast=True)
     with pytest.raises(SimError, match=r"--mass-body must be > 0, not -0\.1"):
         SimulatedRobot(probe_elf, config=dataclasses.replace(DC, mass_body_kg=-0.1), fast=True)
+    with pytest.raises(SimError, match="--motor-vnl is the ideal force source's back-EMF"):
+        SimulatedRobot(probe_elf, config=dataclasses.replace(DC, motor_vnl_mps=1.0), fast=True)
 
 
 def test_the_imu_is_given_the_wheeled_robots_true_accelerations(

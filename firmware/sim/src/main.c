@@ -756,6 +756,11 @@ static int parse(int argc, char **argv, options_t *o)
 		|| in_range("batt-r", dp->batt_r_ohm, 0, 0, INFINITY)
 		|| in_range("batt-divider", o->batt_divider, 0, 0, INFINITY))
 		return -1;
+	if (o->motor_model == MODEL_DC && o->motor_vnl_mps != 0.0) {
+		fprintf(stderr, "robot-sim: --motor-vnl is the ideal force source's back-EMF; "
+				"--motor-model dc models the motors\n");
+		return -1;
+	}
 	o->wip.body = o->plant;
 	o->wip.r_m = o->wheel_radius_m;
 	return 0;
