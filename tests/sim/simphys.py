@@ -101,6 +101,16 @@ class Wip(ctypes.Structure):
     ]
 
 
+class Plant(ctypes.Structure):
+    _fields_ = [
+        ("p", PlantParams),
+        ("s", PlantState),
+        ("x_ddot_mps2", ctypes.c_double),
+        ("phi_ddot_rps2", ctypes.c_double),
+        ("fallen", ctypes.c_int),
+    ]
+
+
 @cache
 def lib() -> ctypes.CDLL:
     """The library, built with the harness (``make -C firmware/sim``) when stale."""
@@ -115,6 +125,12 @@ def lib() -> ctypes.CDLL:
     so.wip_wheel_rel_rad.restype = ctypes.c_double
     so.wip_wheel_rel_rps.restype = ctypes.c_double
     so.wip_step.argtypes = [ctypes.POINTER(Wip), ctypes.c_double]
+    so.plant_step.argtypes = [ctypes.POINTER(Plant), ctypes.c_double, ctypes.c_double]
+    so.plant_init.argtypes = [
+        ctypes.POINTER(Plant),
+        ctypes.POINTER(PlantParams),
+        ctypes.POINTER(PlantState),
+    ]
     so.wip_accel.argtypes = [
         ctypes.POINTER(WipParams),
         ctypes.POINTER(PlantState),
@@ -131,7 +147,7 @@ def lib() -> ctypes.CDLL:
     ]
     so.wip_sizeof.restype = ctypes.c_size_t
     so.wip_sizeof.argtypes = [ctypes.c_int]
-    mirrors = (PlantParams, DriveParams, WipParams, DriveOut, Wip)
+    mirrors = (PlantParams, DriveParams, WipParams, DriveOut, Wip, Plant)
     for which, mirror in enumerate(mirrors):
         if so.wip_sizeof(which) != ctypes.sizeof(mirror):
             raise RuntimeError(f"{mirror.__name__} does not mirror the C struct (size differs)")

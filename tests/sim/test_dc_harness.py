@@ -7,7 +7,9 @@ is checked against the motor and battery equations solved here.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Iterator
@@ -19,6 +21,7 @@ from scipy.optimize import brentq
 
 from groundstation.errors import SimError
 from groundstation.sim import SimConfig, SimulatedRobot, TruthSample
+from tests.sim import simphys as sp
 
 pytestmark = pytest.mark.sim
 
@@ -329,3 +332,25 @@ def test_push_reset_and_tilt_act_on_the_wheeled_robot(probe_elf: Path) -> None:
     assert not back.held
     assert back.phi_rad == pytest.approx(math.radians(3.0), abs=math.radians(0.05))
     assert abs(back.x_m) < 1e-4
+
+
+def test_ideal_force_runs_plant_c_step_for_step(probe_elf: Path) -> None:
+    """The harness's ideal_force plant is plant.c's cart, unchanged: the same RK4 steps."""
+    cfg = SimConfig(motor_model="ideal_force", hold=False, tilt_deg=2.0)
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        truth = list(itertools.islice(robot.truth_samples(1000.0, timeout_s=5.0), 400))
+    lib = sp.lib()
+    plant = sp.Plant()
+    params = lib.plant_default_params()
+    s0 = sp.state(phi_rad=math.radians(2.0))
+    lib.plant_init(ctypes.byref(plant), ctypes.byref(params), ctypes.byref(s0))
+    steps = 0
+    for s in truth:
+        while steps < round(s.t_sim_s * 1000.0):
+            lib.plant_step(ctypes.byref(plant), 0.0, 1e-3)
+            steps += 1
+        # the truth prints 7 significant digits
+        assert s.phi_rad == pytest.approx(plant.s.phi_rad, rel=1e-6)
+        assert s.x_m == pytest.approx(plant.s.x_m, rel=1e-6, abs=1e-12)
+    assert len(truth) == 400
+    assert truth[-1].phi_rad > math.radians(4.0)  # well away from the start: a real trajectory

@@ -302,6 +302,7 @@ size_t wip_sizeof(int which)
 	case 2: return sizeof(wip_params_t);
 	case 3: return sizeof(drive_out_t);
 	case 4: return sizeof(wip_t);
+	case 5: return sizeof(plant_t);
 	default: return 0;
 	}
 }

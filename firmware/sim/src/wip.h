@@ -119,8 +119,9 @@ double wip_energy(const wip_params_t *p, const plant_state_t *s);
  * tau = 0 and b = 0 (the contact force does no work on it). */
 double wip_momentum(const wip_params_t *p, const plant_state_t *s);
 
-/* sizeof plant_params_t, drive_params_t, wip_params_t, drive_out_t, wip_t
- * for which = 0..4 (0 otherwise): lets a foreign binding check its layout. */
+/* sizeof plant_params_t, drive_params_t, wip_params_t, drive_out_t, wip_t,
+ * plant_t for which = 0..5 (0 otherwise): lets a foreign binding check its
+ * layout. */
 size_t wip_sizeof(int which);
 
 #endif
