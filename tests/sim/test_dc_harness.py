@@ -354,3 +354,22 @@ def test_ideal_force_runs_plant_c_step_for_step(probe_elf: Path) -> None:
         assert s.x_m == pytest.approx(plant.s.x_m, rel=1e-6, abs=1e-12)
     assert len(truth) == 400
     assert truth[-1].phi_rad > math.radians(4.0)  # well away from the start: a real trajectory
+
+
+@pytest.mark.parametrize("name", ["paper.toml", "heavy_tall.toml", "lipo_2s.toml"])
+def test_every_robot_file_starts_the_simulator(probe_elf: Path, name: str) -> None:
+    from groundstation.robot import load_robot
+
+    root = Path(__file__).resolve().parents[2]
+    path = root / ("groundstation/robots" if name == "paper.toml" else "tests/robots") / name
+    robot_file = load_robot(path)
+    cfg = SimConfig.from_robot(robot_file, motor_model="dc", hold=False, tilt_deg=0.0)
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
+        counts = _adc_counts(port)
+        port.close()
+        s = _settle(robot, 0.01)
+    assert s.v_batt_v == pytest.approx(robot_file.battery.voltage_v)
+    divider = robot_file.battery.divider_ratio
+    expected = math.floor(robot_file.battery.voltage_v / divider / 5.0 * 1024) if divider else 0
+    assert counts == min(expected, 1023)
