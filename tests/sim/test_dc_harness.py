@@ -20,6 +20,7 @@ import serial
 from scipy.optimize import brentq
 
 from groundstation.errors import SimError
+from groundstation.robot import load_robot
 from groundstation.sim import SimConfig, SimulatedRobot, TruthSample
 from tests.sim import simphys as sp
 
@@ -358,8 +359,6 @@ def test_ideal_force_runs_plant_c_step_for_step(probe_elf: Path) -> None:
 
 @pytest.mark.parametrize("name", ["paper.toml", "heavy_tall.toml", "lipo_2s.toml"])
 def test_every_robot_file_starts_the_simulator(probe_elf: Path, name: str) -> None:
-    from groundstation.robot import load_robot
-
     root = Path(__file__).resolve().parents[2]
     path = root / ("groundstation/robots" if name == "paper.toml" else "tests/robots") / name
     robot_file = load_robot(path)
