@@ -6,6 +6,7 @@ linearisation, the motor's steady state), never read back from the C code.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -312,3 +313,21 @@ def test_driving_forward_leans_the_body_back_and_rolls_forward() -> None:
     assert one.out.i_a[1] == 0.0
     assert one.out.tau_wheel_nm[0] > 0.0
     assert both_motor > 0.0
+
+
+def test_a_strong_drive_reverses_the_wheels_without_a_stop() -> None:
+    """Through zero under full reverse duty the friction cannot hold: no lock, no lost step."""
+    w = sp.new_wip(sp.lib().wip_default_params(), sp.state())
+    sp.lift(w, True)
+    sp.set_inputs(w, (DRIVE_ON, DRIVE_ON), (1.0, 1.0))
+    sp.step(w, DT, 300)
+    sp.set_inputs(w, (DRIVE_ON, DRIVE_ON), (-1.0, -1.0))
+    speeds = [sp.wheel_rel_rps(w)]
+    for _ in range(300):
+        sp.step(w, DT)
+        assert not w.stuck
+        speeds.append(sp.wheel_rel_rps(w))
+    assert speeds[0] > 20.0
+    assert all(b < a for a, b in itertools.pairwise(speeds[:150]))  # strictly down through zero
+    assert 0.0 not in speeds
+    assert speeds[-1] == pytest.approx(-_no_load_wheel_rps(1.0), rel=1e-3)

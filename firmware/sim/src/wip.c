@@ -265,8 +265,19 @@ void wip_step(wip_t *w, double dt_s)
 		w->stuck = 0;
 	}
 	double w1 = wip_wheel_rel_rps(w);
-	if (!w->stuck && coulomb_limit(w) > 0.0 && ((w0 > 0.0 && w1 <= 0.0) || (w0 < 0.0 && w1 >= 0.0)))
-		lock_wheels(w); /* the lock is tested at the next step */
+	if (!w->stuck && coulomb_limit(w) > 0.0 && ((w0 > 0.0 && w1 <= 0.0) || (w0 < 0.0 && w1 >= 0.0))) {
+		/* The relative speed crossed zero within the step: stop it there if
+		 * the friction can hold it; a drive strong enough to reverse the
+		 * wheels slips on (the friction turns at the next step). */
+		plant_state_t before = w->s;
+		double lift_before = w->lift_rps;
+		lock_wheels(w);
+		decide_stuck(w);
+		if (!w->stuck) {
+			w->s = before;
+			w->lift_rps = lift_before;
+		}
+	}
 	ystate_t yn = ystate(w), dy;
 	deriv(w, &yn, &dy, &w->tau_nm, &w->out);
 	w->x_ddot_mps2 = dy.x_dot;

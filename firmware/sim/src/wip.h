@@ -34,8 +34,8 @@
  * 2 eta G coulomb_nm, they stay locked (the robot then moves as one rigid
  * body rolling on its wheels); once it is exceeded they slip with the
  * friction opposing the motion; a slipping wheel whose relative speed
- * crosses zero within a step is stopped there (a friction impulse) and the
- * lock is tested again at the next step.
+ * crosses zero within a step is stopped there (a friction impulse) if the
+ * friction can then hold it, else (a drive reversing it) it slips on.
  *
  * Other configurations: fallen (the body on the floor at fall_limit_rad,
  * still; the wheels roll it along: a x'' = tau / r - b x') and lifted (a
