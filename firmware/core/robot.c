@@ -86,7 +86,7 @@ static ROBOT_COLD void derive_lqr(robot_t *r)
     memcpy(&r->k_loop, v, sizeof r->k_loop);
     memcpy(&r->w_loop, v + 4, sizeof r->w_loop);
     r->use_x = p->k_x != 0.0f || p->k_xdot != 0.0f || p->q_x != 0.0f || p->q_xdot != 0.0f;
-    accomp_set_scale(&r->accomp, m, inv_dt);
+    accomp_set_scale(&r->accomp, m, inv_dt, p->wheel_radius_m);
 }
 
 /* Constants derived from the parameters, so the loop multiplies instead of dividing. */
@@ -428,12 +428,12 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     /* 2. the sample: tilt from gravity, rate from the gyro, fused by the Kalman filter */
     float acc_angle_deg = 0.0f;
     float gyro_rate_dps = 0.0f;
-    /* the wheels' acceleration, which the chip also senses (see accel_comp.h) */
-    const int16_t rim = accomp_step(&r->accomp, in->enc_left + in->enc_right);
+    /* the chip's own acceleration (wheels and tangential), which it also senses (accel_comp.h) */
+    const float chip_acc_deg = accomp_step(&r->accomp, in->enc_left + in->enc_right, in->gy);
     if (in->imu_status == ROBOT_IMU_OK) {
         /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract);
-         * the rim's acceleration comes off the angle, linearly (accel_comp.h says why). */
-        acc_angle_deg = fm_atan2_deg(in->ax, in->az) - (float)rim * ACCOMP_DEG_PER_LSB;
+         * the chip's acceleration comes off the angle, linearly (accel_comp.h says why). */
+        acc_angle_deg = fm_atan2_deg(in->ax, in->az) - chip_acc_deg;
         /* phi positive backward is a negative rotation about the chip's +Y axis. */
         gyro_rate_dps = (float)in->gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
         kf_step(&r->kf, acc_angle_deg, gyro_rate_dps, r->dt_s);

@@ -6,8 +6,10 @@ import re
 import subprocess
 from pathlib import Path
 
-FLASH_BUDGET_BYTES = 16 * 1024
-RAM_BUDGET_BYTES = 1024
+# The ATmega328P has 32 KiB of flash, of which the Arduino bootloader keeps 0.5 KiB; 28 KiB
+# leaves room to grow. Of its 2 KiB of RAM the stack needs the last 0.5 KiB.
+FLASH_BUDGET_BYTES = 28 * 1024
+RAM_BUDGET_BYTES = 1536
 
 
 def _sections(elf: Path) -> dict[str, int]:
