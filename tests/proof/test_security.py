@@ -25,7 +25,8 @@ import pytest
 
 from groundstation.link.pty_robot import PtyRobot
 from groundstation.ui.run import LiveStation, StationOptions
-from protocol.messages import CommandMsg, ParamGet, ParamSet
+from groundstation.ui.server import served
+from protocol.messages import CommandMsg, ParamGet, ParamSet, Telemetry
 from protocol.spec import Command, Mode
 
 from .helpers import ROOT, wait_until
@@ -489,3 +490,192 @@ def _rss_bytes(pid: int) -> int:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) * 1024
     raise AssertionError("no VmRSS")
+
+
+# -- Disarm first, and a hostile client's work ends with it ---------------------------
+
+
+class DisarmWatch:
+    """A session listener: when the robot's telemetry first says it is no longer ARMED."""
+
+    def __init__(self) -> None:
+        self.armed_seen = False
+        self.disarmed_s: float | None = None
+
+    def on_received(self, t_ns: int, received: Any) -> None:
+        m = received.message
+        if not isinstance(m, Telemetry):
+            return
+        if m.mode == Mode.ARMED:
+            self.armed_seen = True
+        elif self.armed_seen and self.disarmed_s is None:
+            self.disarmed_s = time.monotonic()
+
+    def on_event(self, t_ns: int, event: Any) -> None:
+        pass
+
+    def on_link_stats(self, t_ns: int, stats: Any) -> None:
+        pass
+
+    def on_truth(self, t_ns: int, truth: Any) -> None:
+        pass
+
+
+@pytest.fixture
+def sim_station(tmp_path: Path) -> Iterator[LiveStation]:
+    st = LiveStation(StationOptions(http_port=0, recordings_dir=tmp_path / "recordings"))
+    try:
+        yield st
+    finally:
+        st.close()
+
+
+def connect_with_panel(station: LiveStation) -> tuple[WsClient, Any]:
+    assert station.address is not None and station.server is not None and station.app is not None
+    before = set(station.server.get_clients())
+    client = WsClient(station.address.url)
+    new = wait_until(lambda: set(station.server.get_clients()) - before, 30.0, "the client")
+    client_id = next(iter(new))
+    panel = wait_until(lambda: station.app.panel(client_id), 30.0, "its controls")
+    time.sleep(0.5)  # wired right after it is registered
+    return client, panel
+
+
+class Flood:
+    """``flood.py`` in its own process: a page sending valid values to a slider at ``rate_hz``."""
+
+    def __init__(
+        self, url: str, *, rate_hz: float = 500.0, seconds: float = 6.0, label: str = "Q11"
+    ) -> None:
+        self.label = label
+        self.proc = subprocess.Popen(
+            [str(ROOT / ".venv" / "bin" / "python"), "-m", "tests.proof.flood", url, self.label,
+             str(rate_hz), str(seconds), "1000", "4000"],
+            cwd=ROOT,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        assert line.strip() == "ready", line
+
+    def start(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write("go\n")
+        self.proc.stdin.flush()
+
+    def result(self) -> float:
+        """Values sent per second."""
+        out, _ = self.proc.communicate(timeout=60)
+        sent, seconds = out.split()[1], out.split()[3]
+        return int(sent) / float(seconds)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+@pytest.mark.sim
+@pytest.mark.timeout(300)
+def test_disarm_wins_over_a_client_flooding_slider_values(sim_station: LiveStation) -> None:
+    """Three ARM/Disarm cycles while another client sends valid Q11 values at 500/s.
+
+    Each cycle: the Disarm callback must start and write the command within 50 ms
+    of the click reaching the station, whatever the flood. The robot's answer
+    (telemetry not ARMED) and the operator's "DISARM: OK" also cross the
+    simulator and the machine's scheduler, which other jobs load at random: their
+    median over the three cycles must be under 0.1 s and 0.5 s.
+    """
+    station = sim_station
+    assert station.session is not None and station.server is not None
+    assert station.address is not None and station.controller is not None
+    operator, operator_panel = connect_with_panel(station)
+    before = set(station.server.get_clients())
+    flood = Flood(station.address.url, seconds=25.0)
+    dispatcher = served(station.server).dispatcher
+    session = station.session
+    cycles: list[tuple[float, float, float]] = []
+    try:
+        hostile_id = next(iter(set(station.server.get_clients()) - before))
+        wait_until(lambda: session.snapshot().mode == Mode.READY, 60.0, "READY")
+        disarm = operator_panel.disarm._impl.uuid
+        flood.start()
+        for _ in range(3):
+            wait_until(lambda: session.snapshot().mode == Mode.READY, 20.0, "READY")
+            station.controller.command(Command.ARM)
+            wait_until(lambda: session.snapshot().mode == Mode.ARMED, 10.0, "ARMED")
+            watch = DisarmWatch()
+            session.add_listener(watch)
+            wait_until(lambda w=watch: w.armed_seen, 5.0, "ARMED telemetry")
+            time.sleep(1.0)  # the flood runs on
+            ok_before = operator.texts().count("DISARM: OK")
+            runs_before = len(dispatcher.safety_runs)
+            t_click = time.monotonic()
+            operator.click(disarm)
+            wait_until(
+                lambda n=ok_before: operator.texts().count("DISARM: OK") > n, 10.0, "DISARM: OK"
+            )
+            shown_s = time.monotonic() - t_click
+            wait_until(lambda w=watch: w.disarmed_s is not None, 10.0, "disarmed telemetry")
+            session.remove_listener(watch)
+            (run,) = list(dispatcher.safety_runs)[runs_before:]
+            assert watch.disarmed_s is not None
+            cycles.append((run.done_s - run.received_s, watch.disarmed_s - run.received_s, shown_s))
+            # Stood up again and re-calibrated, it is READY for the next cycle.
+            station.controller.sim_reset()
+            station.controller.command(Command.CALIBRATE)
+        rate_hz = flood.result()
+    finally:
+        flood.close()
+        operator.close()
+    hostile = dispatcher.stats(hostile_id)
+    station_s = [c[0] for c in cycles]
+    robot_s = sorted(c[1] for c in cycles)
+    shown = sorted(c[2] for c in cycles)
+    logging.getLogger(__name__).warning(
+        "flood at %.0f/s: Disarm callback done (command written) %s ms after the station got "
+        "the click; telemetry disarmed %s ms after; DISARM: OK at the operator %s ms after "
+        "the click; the flooder: %s",
+        rate_hz,
+        [round(x * 1e3, 1) for x in station_s],
+        [round(x * 1e3) for x in robot_s],
+        [round(x * 1e3) for x in shown],
+        hostile,
+    )
+    assert rate_hz > 450
+    assert hostile is not None and hostile.parked > 1000  # the flood did reach the station
+    assert max(station_s) < 0.05, station_s
+    assert robot_s[1] < 0.1, robot_s
+    assert shown[1] < 0.5, shown
+
+
+@pytest.mark.sim
+@pytest.mark.timeout(240)
+def test_a_hostile_clients_queued_work_stops_when_it_leaves(
+    sim_station: LiveStation, tmp_path: Path
+) -> None:
+    station = sim_station
+    assert station.server is not None
+    recordings = tmp_path / "recordings"
+    hostile, panel = connect_with_panel(station)
+    client_id = max(station.server.get_clients())
+    start, stop = panel.rec_start._impl.uuid, panel.rec_stop._impl.uuid
+    for _ in range(300):
+        hostile.click(start)
+        hostile.click(stop)
+    wait_until(lambda: recordings.exists() and any(recordings.iterdir()), 30.0, "a recording")
+    hostile.close()
+    stats = wait_until(
+        lambda: (s := served(station.server).dispatcher.stats(client_id)) and s.closed and s,
+        10.0,
+        "the disconnect",
+    )
+    time.sleep(0.5)  # the one callback that may have been running
+    files = sorted(recordings.iterdir())
+    time.sleep(3.0)
+    assert sorted(recordings.iterdir()) == files  # nothing started after it left
+    assert stats.executed_after_close == 0
+    assert len(files) < 50, len(files)  # out of 300 starts sent
+    assert stats.dropped_rate + stats.dropped_full + stats.dropped_disconnect > 400
