@@ -47,7 +47,7 @@ FIELD_NOT_APPLICABLE: Final = 0xFF
 
 
 class Params(msgspec.Struct, frozen=True, array_like=True, gc=False):
-    """The PARAMS block (68 bytes on the wire); see ``spec.PARAM_FIELDS`` for units and bounds."""
+    """The PARAMS block (102 bytes on the wire); see ``spec.PARAM_FIELDS`` for units and bounds."""
 
     k_x: float
     k_xdot: float
@@ -67,6 +67,15 @@ class Params(msgspec.Struct, frozen=True, array_like=True, gc=False):
     wheel_radius_m: float
     loop_hz: int
     enc_cpr: int
+    motor_r_ohm: float
+    motor_kt_nm_per_a: float
+    gear_ratio: float
+    gear_eff: float
+    motor_friction_nm: float
+    batt_v: float
+    batt_divider: float
+    drive_drop_v: float
+    drive_mode: int
 
     @classmethod
     def defaults(cls) -> Self:
@@ -105,7 +114,12 @@ class Hello(msgspec.Struct, frozen=True, array_like=True, gc=False):
 
 
 class Telemetry(msgspec.Struct, frozen=True, array_like=True, gc=False):
-    """TELEMETRY 0x02: one control-loop iteration."""
+    """TELEMETRY 0x02: one control-loop iteration.
+
+    The drive's four fields (``drive_sat`` .. ``duty_right``) default to 0 so
+    that code building frames by hand (test robots, synthetic recordings) need
+    not name them; a decoded frame always carries all of them.
+    """
 
     t_us: int
     ax: int
@@ -127,6 +141,10 @@ class Telemetry(msgspec.Struct, frozen=True, array_like=True, gc=False):
     loop_us: int
     overruns: int
     tx_dropped: int
+    drive_sat: int = 0
+    batt_mv: int = 0
+    duty_left: int = 0
+    duty_right: int = 0
 
 
 class ParamAck(msgspec.Struct, frozen=True, array_like=True, gc=False):
@@ -197,7 +215,7 @@ def _f32(value: float) -> float:
 
 
 def pack_params(params: Params) -> bytes:
-    """The packed little-endian PARAMS block (68 bytes), as on the wire.
+    """The packed little-endian PARAMS block (102 bytes), as on the wire.
 
     Parameters
     ----------

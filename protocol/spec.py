@@ -56,7 +56,7 @@ __all__ = [
     "payload_size",
 ]
 
-PROTOCOL_VERSION: Final = 2
+PROTOCOL_VERSION: Final = 3
 """Header byte 0. A receiver rejects frames of any other version."""
 
 HEADER_SIZE: Final = 4
@@ -65,8 +65,11 @@ HEADER_SIZE: Final = 4
 CRC_SIZE: Final = 3
 """crc3: the CRC-16 of the encoded body as three 7-bit bytes with the top bit set."""
 
-BODY_MAX: Final = 94
-"""Longest body (header + payload) a receiver accepts (as in version 1: 96 with its CRC)."""
+BODY_MAX: Final = 120
+"""Longest body (header + payload) a receiver accepts: PARAM_ACK (114 bytes) with room to spare.
+
+Version 3 grew it from 94 when the drive's motor constants joined the PARAMS block.
+"""
 
 ENCODED_MAX: Final = BODY_MAX + 1 + CRC_SIZE
 """Longest frame on the wire without its delimiter: COBS of a maximal body (one code
@@ -163,6 +166,8 @@ class ParamSource(IntEnum):
     DEFAULTS = 0
     EEPROM = 1
     EEPROM_CORRUPT_DEFAULTS = 2
+    EEPROM_OLD_DEFAULTS = 3
+    """An intact image of an older parameter layout (fewer fields): defaults; SAVE_PARAMS again."""
 
 
 class ResetCause(IntEnum):
@@ -341,6 +346,25 @@ PARAM_FIELDS: Final[tuple[ParamField, ...]] = (
     ParamField("wheel_radius_m", "f32", "m", 0.0325, 0.005, 0.5, "wheel radius (encoder -> x)"),
     ParamField("loop_hz", "u16", "Hz", 500, 100, 1000, "control loop rate; refused while ARMED"),
     ParamField("enc_cpr", "u16", "counts/rev", 1496, 1, 60000, "encoder counts per wheel rev (x4)"),
+    ParamField("motor_r_ohm", "f32", "ohm", 4.0, 0.1, 100.0, "motor armature resistance R_a"),
+    ParamField(
+        "motor_kt_nm_per_a", "f32", "N m/A", 0.0107, 1e-4, 1.0, "motor torque constant k_t (= k_e)"
+    ),
+    ParamField(
+        "gear_ratio", "f32", "-", 34.0, 1.0, 1000.0, "gearbox G: motor turns per wheel turn"
+    ),
+    ParamField("gear_eff", "f32", "-", 0.75, 0.1, 1.0, "gearbox efficiency eta"),
+    ParamField(
+        "motor_friction_nm", "f32", "N m", 0.0018, 0.0, 0.5, "Coulomb friction at the motor shaft"
+    ),
+    ParamField("batt_v", "f32", "V", 11.1, 3.0, 30.0, "battery voltage when no divider is wired"),
+    ParamField(
+        "batt_divider", "f32", "-", 4.0, 0.0, 20.0, "V_batt / V_pin on ADC1 (A1); 0 = none wired"
+    ),
+    ParamField("drive_drop_v", "f32", "V", 1.8, 0.0, 5.0, "H-bridge (L298) voltage drop"),
+    ParamField(
+        "drive_mode", "u16", "-", 0, 0, 1, "0: duty = u / u_max (force source); 1: DC-motor drive"
+    ),
 )
 """The PARAMS block in wire order (used by PARAM_SET, PARAM_ACK and the parameter hash).
 
@@ -348,7 +372,7 @@ The field index in PARAM_ACK is the 0-based position in this tuple.
 """
 
 PARAMS_SIZE: Final = sum(WIRE_SIZES[p.wire_type] for p in PARAM_FIELDS)
-"""Bytes of the packed PARAMS block (68)."""
+"""Bytes of the packed PARAMS block (102)."""
 
 _PARAMS = Field("params", "params", "PARAMS", "the PARAMS block (see PARAM_FIELDS)")
 
@@ -400,6 +424,14 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
             Field("loop_us", "u16", "us", "CPU time this loop iteration used"),
             Field("overruns", "u16", "-", "loop overruns since reset (total, wraps)"),
             Field("tx_dropped", "u16", "-", "frames dropped on a full TX buffer (total, wraps)"),
+            Field(
+                "drive_sat", "u16", "-", "iterations the duty was clipped to +-1 since ARM (wraps)"
+            ),
+            Field(
+                "batt_mv", "u16", "mV", "battery voltage the drive uses (filtered ADC1 or batt_v)"
+            ),
+            Field("duty_left", "i16", "1/255", "signed duty applied to the left motor (+ forward)"),
+            Field("duty_right", "i16", "1/255", "signed duty applied to the right motor"),
         ),
         "Once per control loop.",
     ),

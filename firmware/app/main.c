@@ -3,7 +3,7 @@
  *
  * Order per iteration: wait for the tick (Timer2; its ISR has already started
  * the next IMU burst read), kick the watchdog, take the previous tick's
- * sample, read the encoders, run the core, drive the motors, then the slow
+ * sample, read the encoders and the battery, run the core, drive the motors, then the slow
  * chores the core asked for (timer rate, EEPROM, IMU re-init, reboot).
  * loop_us is measured with Timer1 from the tick to the end of the work and
  * reported in the next TELEMETRY frame.
@@ -36,6 +36,7 @@ int main(void)
     hal_clock_init();
     hal_uart_init();
     hal_enc_init();
+    hal_batt_init();
     sei();
     hal_wdt_start();
 
@@ -69,9 +70,10 @@ int main(void)
         in.ticks = ticks;
         in.late = late;
         in.loop_us_prev = loop_us;
+        in.batt_adc = hal_batt_read();
 
         robot_step(&robot, &in, &out);
-        hal_motors_set(out.motors_on, out.duty, out.forward);
+        hal_motors_set(out.motors_on, out.duty_left, out.duty_right);
 
         if (out.new_loop_hz) {
             robot_set_period(&robot, hal_tick_start(out.new_loop_hz));

@@ -49,12 +49,18 @@ float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8
 
 uint8_t lqr_duty(float u_sat, float duty64_per_n, int16_t *residual64, uint8_t *forward)
 {
+    /* |u_sat| <= u_max keeps |want| <= 16320: no overflow, no windup (see lqr_quantise64). */
+    return lqr_quantise64((int16_t)(u_sat * duty64_per_n), residual64, forward);
+}
+
+uint8_t lqr_quantise64(int16_t want64, int16_t *residual64, uint8_t *forward)
+{
     /* Error feedback: what the last rounding left out joins this duty, so the duty's mean is
-     * u (to 1/64 step, the truncation of the conversion). Without it |u| below half a step
-     * (0.02 N at u_max 10 N) drives nothing, a dead band the balance loop rides as a
-     * +-0.04 deg limit cycle. In 1/64 steps, integer: a float add and compare cheaper than
-     * plain rounding was. |u_sat| <= u_max keeps |want| <= 16320 + 32: no overflow, no windup. */
-    const int16_t want = (int16_t)(u_sat * duty64_per_n) + *residual64;
+     * the wanted one (to 1/64 step, the truncation of the conversion). Without it |u| below
+     * half a step (0.02 N at u_max 10 N) drives nothing, a dead band the balance loop rides
+     * as a +-0.04 deg limit cycle. In 1/64 steps, integer: a float add and compare cheaper
+     * than plain rounding was. |want64| <= 16320 keeps |want| <= 16320 + 32. */
+    const int16_t want = (int16_t)(want64 + *residual64);
     const uint8_t neg = want < 0;
     uint16_t duty = (uint16_t)((uint16_t)(neg ? -want : want) + 32u) >> 6; /* round half up */
     if (duty > 255u) {

@@ -55,4 +55,11 @@ float lqr_cost_rate(const lqr_weights_t *w, const lqr_state_t *s, float u, uint8
  */
 uint8_t lqr_duty(float u_sat, float duty64_per_n, int16_t *residual64, uint8_t *forward);
 
+/*
+ * The same quantiser on a duty already in 1/64 steps (|want64| <= 16320 = 64 * 255):
+ * lqr_duty is lqr_quantise64(u_sat * duty64_per_n). The drive (drive.h) builds each
+ * wheel's want64 from its motor model and quantises it here.
+ */
+uint8_t lqr_quantise64(int16_t want64, int16_t *residual64, uint8_t *forward);
+
 #endif

@@ -7,6 +7,13 @@
 
 #include "proto_frame.h"
 
+/* Bit i set: field i is a u16 on the wire (else f32), from the generated table. */
+#define PARAMS_U16_BIT_F32(i) 0UL
+#define PARAMS_U16_BIT_U16(i) (1UL << (i))
+#define PARAMS_U16_BIT(i, name, type, def, lo, hi) | PARAMS_U16_BIT_##type(i)
+#define PARAMS_U16_MASK (0UL PROTO_PARAMS_TABLE(PARAMS_U16_BIT))
+typedef char params_count_fits_the_mask[(PROTO_PARAM_COUNT <= 32u) ? 1 : -1];
+
 /*
  * Table-driven check over the packed block: the generated proto_params_check
  * is unrolled (~1.4 KB of AVR flash); this loop with proto_param_bounds gives
@@ -16,10 +23,14 @@ uint8_t params_check(const proto_params_t *p, uint8_t *field)
 {
     uint8_t b[PROTO_PARAMS_LEN];
     proto_pack_params(p, b);
-    for (uint8_t i = 0; i < PROTO_PARAM_COUNT; i++) {
+    const uint8_t *q = b;
+    uint32_t u16_fields = PARAMS_U16_MASK; /* bit 0: this field */
+    for (uint8_t i = 0; i < PROTO_PARAM_COUNT; i++, u16_fields >>= 1) {
         float v, lo, hi;
-        if (i < PROTO_PARAM_LOOP_HZ_INDEX) { /* the 16 f32 fields come first */
-            const uint8_t *q = b + 4u * i;
+        if (u16_fields & 1u) {
+            v = (float)(uint16_t)(q[0] | (uint16_t)q[1] << 8);
+            q += 2;
+        } else {
             /* IEEE-754 binary32: exponent all ones (NaN, +-inf) is an integer test on two bytes. */
             if ((q[3] & 0x7Fu) == 0x7Fu && (q[2] & 0x80u)) {
                 *field = i;
@@ -28,9 +39,7 @@ uint8_t params_check(const proto_params_t *p, uint8_t *field)
             const uint32_t u = (uint32_t)q[0] | (uint32_t)q[1] << 8 | (uint32_t)q[2] << 16 |
                                (uint32_t)q[3] << 24;
             memcpy(&v, &u, sizeof v);
-        } else {
-            const uint8_t *q = b + 64u + 2u * (i - PROTO_PARAM_LOOP_HZ_INDEX);
-            v = (float)(uint16_t)(q[0] | (uint16_t)q[1] << 8);
+            q += 4;
         }
         proto_param_bounds(i, &lo, &hi);
         if (v < lo || v > hi) {
@@ -98,5 +107,14 @@ uint8_t params_image_load(const uint8_t *img, proto_params_t *p)
         return PROTO_PARAM_SOURCE_EEPROM;
     }
     proto_params_defaults(p);
-    return blank ? PROTO_PARAM_SOURCE_DEFAULTS : PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS;
+    if (blank) {
+        return PROTO_PARAM_SOURCE_DEFAULTS;
+    }
+    /* An older firmware's image: version 1 held the 68-byte block, CRC over [0..69]. Its
+     * values cannot be kept (the motor constants were not in it), but it is not corrupt. */
+    if (img[0] == 1u && img[1] == PARAMS_IMAGE_V1_BLOCK &&
+        proto_crc16(img, PARAMS_IMAGE_V1_BLOCK + 4u) == 0u) {
+        return PROTO_PARAM_SOURCE_EEPROM_OLD_DEFAULTS;
+    }
+    return PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS;
 }

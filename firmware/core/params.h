@@ -6,8 +6,11 @@
  * on the robot's state and the versioned, CRC-protected EEPROM image.
  *
  * EEPROM image (PARAMS_IMAGE_LEN bytes at PARAMS_EEPROM_ADDR):
- *   [0] PARAMS_IMAGE_VERSION  [1] PROTO_PARAMS_LEN  [2..69] packed PARAMS (LE)
- *   [70..71] CRC-16/CCITT-FALSE over [0..69], big-endian.
+ *   [0] PARAMS_IMAGE_VERSION  [1] PROTO_PARAMS_LEN  [2..103] packed PARAMS (LE)
+ *   [104..105] CRC-16/CCITT-FALSE over [0..103], big-endian.
+ * Version 2 added the drive's parameters (102-byte block); a version 1 image (68 bytes,
+ * no motor constants) loads as the defaults with its own source, EEPROM_OLD_DEFAULTS, so
+ * HELLO and the boot event say why.
  */
 #ifndef PARAMS_H
 #define PARAMS_H
@@ -16,7 +19,8 @@
 
 #include "proto_gen.h"
 
-#define PARAMS_IMAGE_VERSION 1u
+#define PARAMS_IMAGE_VERSION 2u
+#define PARAMS_IMAGE_V1_BLOCK 68u /* version 1's PARAMS block (before the drive's fields) */
 #define PARAMS_IMAGE_LEN (2u + PROTO_PARAMS_LEN + 2u)
 #define PARAMS_EEPROM_ADDR 0u
 
@@ -49,8 +53,9 @@ void params_image_build(const proto_params_t *p, uint8_t *img);
 /*
  * Parse an image read from EEPROM. On success *p holds it and the result is
  * PROTO_PARAM_SOURCE_EEPROM. A blank EEPROM (all 0xFF) gives the defaults and
- * PROTO_PARAM_SOURCE_DEFAULTS; a bad version, length, CRC or any value out of
- * bounds gives the defaults and PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS.
+ * PROTO_PARAM_SOURCE_DEFAULTS; an intact version 1 image the defaults and
+ * PROTO_PARAM_SOURCE_EEPROM_OLD_DEFAULTS; a bad version, length, CRC or any value out of
+ * bounds the defaults and PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS.
  */
 uint8_t params_image_load(const uint8_t *img, proto_params_t *p);
 

@@ -48,7 +48,10 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
     robot_t *r = (robot_t *)ctx;
     r->enc_fallback = 0; /* an encoder fallback lasts until the robot leaves ARMED */
     r->lost_n = 0;
-    r->duty_residual64 = 0;
+    drive_off(&r->drive); /* the duties' roundings start afresh */
+    if (mode == PROTO_MODE_ARMED) {
+        r->drive.sat = 0; /* saturation is counted per balancing run */
+    }
     event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f);
     if (mode == PROTO_MODE_FAULT) {
         event(r, PROTO_EVENT_FAULT, PROTO_LEVEL_ERROR, fault, 0.0f);
@@ -87,13 +90,13 @@ static ROBOT_COLD void derive_lqr(robot_t *r)
     memcpy(&r->w_loop, v + 4, sizeof r->w_loop);
     r->use_x = p->k_x != 0.0f || p->k_xdot != 0.0f || p->q_x != 0.0f || p->q_xdot != 0.0f;
     accomp_set_scale(&r->accomp, m, inv_dt, p->wheel_radius_m);
+    drive_derive(&r->drive, p, dt);
 }
 
 /* Constants derived from the parameters, so the loop multiplies instead of dividing. */
 static ROBOT_COLD void derive(robot_t *r)
 {
     kf_tune(&r->kf, r->params.kf_q_angle, r->params.kf_q_bias, r->params.kf_r);
-    r->duty64_per_n = 16320.0f / r->params.u_max; /* 64 * 255 */
     derive_lqr(r);
 }
 
@@ -152,7 +155,7 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->x_held = 0;
     r->enc_fallback = 0;
     r->lost_n = 0;
-    r->duty_residual64 = 0;
+    drive_init(&r->drive);
     accomp_reset(&r->accomp);
     r->overruns = 0;
     r->tx_dropped_reported = 0;
@@ -167,7 +170,8 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     send_hello(r);
     event(r, PROTO_EVENT_BOOT, PROTO_LEVEL_INFO, reset_cause, 0.0f);
     if (r->param_source != PROTO_PARAM_SOURCE_EEPROM) {
-        const uint8_t corrupt = r->param_source == PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS;
+        /* corrupt or an older layout: saved values were lost, which the user should see */
+        const uint8_t corrupt = r->param_source != PROTO_PARAM_SOURCE_DEFAULTS;
         event(r, PROTO_EVENT_EEPROM_DEFAULTS, corrupt ? PROTO_LEVEL_WARNING : PROTO_LEVEL_INFO,
               r->param_source, 0.0f);
     }
@@ -400,8 +404,8 @@ static void watch_encoders(robot_t *r, const robot_in_t *in, float u_sat, uint8_
 void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
 {
     out->motors_on = 0;
-    out->duty = 0;
-    out->forward = 0;
+    out->duty_left = 0;
+    out->duty_right = 0;
     out->new_loop_hz = 0;
     out->save = 0;
     out->reboot = 0;
@@ -484,6 +488,8 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
         st.xdot_mps = (float)(enc_sum - r->enc_sum_prev);
     }
     r->enc_sum_prev = enc_sum;
+    /* the drive's wheel speeds and battery, every iteration so they are current at ARM */
+    drive_sense(&r->drive, in->enc_left, in->enc_right, r->enc_fallback, in->batt_adc);
     st.phi_rad = r->kf.angle_deg;
     st.phidot_radps = gyro_rate_dps - r->kf.bias_dps;
     r->u = lqr_u(&r->k_loop, &st, with_x);
@@ -505,7 +511,9 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
         }
         if (ctrl_motors_on(&r->ctrl)) {
             r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, with_x); /* weights carry dt */
-            out->duty = lqr_duty(u_sat, r->duty64_per_n, &r->duty_residual64, &out->forward);
+            drive_duty(&r->drive, u_sat); /* the duties' roundings carry over (lqr_quantise64) */
+            out->duty_left = r->drive.duty_left;
+            out->duty_right = r->drive.duty_right;
             out->motors_on = 1;
             if (with_x) {
                 r->x_held = 1;
@@ -537,6 +545,10 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     t.loop_us = in->loop_us_prev;
     t.overruns = r->overruns;
     t.tx_dropped = r->link.tx_dropped;
+    t.drive_sat = r->drive.sat;
+    t.batt_mv = r->drive.batt_mv;
+    t.duty_left = out->duty_left;
+    t.duty_right = out->duty_right;
     ROBOT_PROBE(5);
     link_send_telemetry(&r->link, &t);
     ROBOT_PROBE(6);

@@ -11,7 +11,7 @@
  *   2. the sample: accelerometer angle, gyro rate, Kalman predict + correct
  *   3. interlocks: IMU, loop timing, calibration, tilt
  *   4. received frames: COMMAND, PARAM_SET, PARAM_GET
- *   5. LQR u, saturation, duty; J while ARMED
+ *   5. LQR u, saturation, the drive's two duties (drive.h); J while ARMED
  *   6. TELEMETRY; HELLO (and TX_OVERFLOW) once per second
  * The motors are driven only when the mode after steps 1-4 is ARMED, so any
  * exit from ARMED stops them in the same iteration.
@@ -23,6 +23,7 @@
 
 #include "accel_comp.h"
 #include "ctrl.h"
+#include "drive.h"
 #include "kalman.h"
 #include "link.h"
 #include "lqr.h"
@@ -64,12 +65,12 @@ typedef struct {
     uint16_t ticks;            /* timer ticks since the previous iteration (1 = on time) */
     uint8_t late;              /* the tick was already due when the loop got to it (overrun) */
     uint16_t loop_us_prev;     /* CPU time of the previous iteration */
+    uint16_t batt_adc;         /* ADC1 (battery divider), 0..1023, of the previous iteration */
 } robot_in_t;
 
 typedef struct {
-    uint8_t motors_on; /* 0: duty 0 and both direction pins low */
-    uint8_t duty;      /* 0..255, both wheels */
-    uint8_t forward;   /* 1: IN1/IN3 high (toward +x); 0: IN2/IN4 high */
+    uint8_t motors_on; /* 0: duty 0 and all direction pins low */
+    int16_t duty_left, duty_right; /* -255..255: |duty| on ENA/ENB, > 0 IN1/IN3 high (toward +x) */
     uint16_t new_loop_hz; /* non-zero: reprogram the tick, then robot_set_period */
     uint8_t save;      /* start writing robot_t.image to EEPROM, then robot_eeprom_done */
     uint8_t reboot;    /* drain TX, then reset through the watchdog */
@@ -106,8 +107,8 @@ typedef struct {
     ctrl_t ctrl;
     link_t link;                         /* also holds the io context */
     uint8_t (*rx)(void *ctx, uint8_t *b); /* from robot_io_t */
-    float dt_s, duty64_per_n;
-    int16_t duty_residual64; /* lqr_duty's rounding (1/64 steps) for the next iteration, 0 at a mode change */
+    float dt_s;
+    drive_t drive; /* u -> the two duties through the motor model */
     /*
      * The LQR in loop units, so the loop does no unit conversion: state =
      * (x: left + right counts, xdot: their change per tick, phi: deg,

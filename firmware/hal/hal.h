@@ -3,7 +3,7 @@
  *
  * Pins, timers and scales follow the hardware contract (firmware/README.md):
  * Timer2 CTC = control tick, Timer1 /8 free-running = microsecond clock,
- * Timer0 fast PWM = L298 enables, TWI 400 kHz = MPU6050, USART0 1 Mbaud.
+ * Timer0 fast PWM = L298 enables, TWI 400 kHz = MPU6050, USART0 1 Mbaud, ADC1 = battery.
  * Every wait in here is bounded; the watchdog covers the main loop itself.
  */
 #ifndef HAL_H
@@ -46,8 +46,18 @@ uint16_t hal_tick_wait(uint8_t *late);
 
 /* ---- motors (L298) ---- */
 void hal_motors_init(void); /* pins low, PWM 0: call first */
-/* on = 0: both enables 0, all direction pins low. */
-void hal_motors_set(uint8_t on, uint8_t duty, uint8_t forward);
+/* Signed duties -255..255 per wheel (> 0 toward +x); on = 0 or a duty of 0: enable 0 and
+ * that wheel's direction pins low. */
+void hal_motors_set(uint8_t on, int16_t duty_left, int16_t duty_right);
+
+/* ---- battery (ADC1 = PC1 = A1, the divider from the motor battery) ---- */
+/* AVcc reference, ADC clock 125 kHz (/128); starts the first conversion. */
+void hal_batt_init(void);
+/*
+ * The last finished conversion (0..1023) and the next one started: one conversion per call
+ * (~104 us, far inside a period), so the value is one iteration old; never waits.
+ */
+uint16_t hal_batt_read(void);
 
 /* ---- encoders ---- */
 void hal_enc_init(void);

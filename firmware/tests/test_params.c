@@ -96,6 +96,24 @@ static void test_u16_fields_and_first_failure_wins(void)
     CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
                  PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
     CHECK_EQ_INT(field, PROTO_PARAM_ENC_CPR_INDEX);
+    /* The u16 after the drive's f32 fields: the check walks the mixed layout correctly. */
+    p = cur;
+    p.drive_mode = 2;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                 PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_DRIVE_MODE_INDEX);
+    p.drive_mode = 1;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_ARMED, &field), PROTO_PARAM_STATUS_OK);
+    p = cur;
+    p.motor_kt_nm_per_a = INFINITY;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                 PROTO_PARAM_STATUS_NOT_FINITE);
+    CHECK_EQ_INT(field, PROTO_PARAM_MOTOR_KT_NM_PER_A_INDEX);
+    p = cur;
+    p.batt_divider = -0.5f;
+    CHECK_EQ_INT(params_validate(&p, &cur, PROTO_MODE_READY, &field),
+                 PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_BATT_DIVIDER_INDEX);
     /* Two bad fields: the first in table order is reported. */
     p = cur;
     p.u_max = 0.0f;
@@ -166,12 +184,26 @@ static void test_bad_images_give_defaults(void)
         expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
     }
 
-    /* An image of another (older) version, even with a valid CRC over it. */
+    /* An image claiming the older version with today's layout and a valid CRC: corrupt. */
     params_image_build(&p, img);
     img[0] = PARAMS_IMAGE_VERSION - 1u;
     uint16_t crc = proto_crc16(img, PARAMS_IMAGE_LEN - 2u);
     img[PARAMS_IMAGE_LEN - 2u] = (uint8_t)(crc >> 8);
     img[PARAMS_IMAGE_LEN - 1u] = (uint8_t)crc;
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+
+    /* What the previous firmware saved: version 1, its 68-byte block, its CRC, then the
+     * EEPROM's other bytes (blank). Defaults, with the source saying why. */
+    memset(img, 0xFF, sizeof img);
+    params_image_build(&p, img);
+    memset(img + 72, 0xFF, PARAMS_IMAGE_LEN - 72u);
+    img[0] = 1u;
+    img[1] = PARAMS_IMAGE_V1_BLOCK;
+    crc = proto_crc16(img, 70u);
+    img[70] = (uint8_t)(crc >> 8);
+    img[71] = (uint8_t)crc;
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_OLD_DEFAULTS);
+    img[40] ^= 0x01u; /* the same, damaged */
     expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
 
     /* A consistent image whose values are out of today's bounds. */

@@ -371,10 +371,11 @@ static void test_arm_interlocks(void)
     CHECK(h.out.motors_on);
     /* Leaning forward (phi < 0): u = -K phi > 0 drives forward, under the top. */
     CHECK(h.r.u > 0.0f);
-    CHECK_EQ_INT(h.out.forward, 1);
     const float expect_u = -29.6942f * (-9.0f * 3.14159265f / 180.0f);
     CHECK_NEAR(h.r.u, expect_u, 0.02);
-    CHECK_EQ_INT(h.out.duty, (int)lrintf(fminf(expect_u, 10.0f) / 10.0f * 255.0f));
+    /* drive_mode 0 (the default): duty = u / u_max on both wheels */
+    CHECK_EQ_INT(h.out.duty_left, (int)lrintf(fminf(expect_u, 10.0f) / 10.0f * 255.0f));
+    CHECK_EQ_INT(h.out.duty_right, h.out.duty_left);
     /* J restarted at ARM and counts this iteration only. */
     CHECK(h.r.J > 0.0f && h.r.J < 1.0f);
     send_command(&h, 12, PROTO_CMD_ARM); /* already ARMED */
@@ -390,14 +391,16 @@ static void test_disarm_stops_motors_same_iteration(void)
     robot_in_t in = sample(0.0f, 1.5f + 20.0f); /* rotating backward at 20 dps */
     step(&h, &in);
     CHECK(h.out.motors_on);
-    CHECK(h.out.duty > 0);
-    CHECK_EQ_INT(h.out.forward, 0); /* leaning backward: drive backward */
+    CHECK(h.out.duty_left < 0 && h.out.duty_right < 0); /* leaning backward: drive backward */
+    CHECK_EQ_INT(telemetry(&h).duty_left, h.out.duty_left);
     send_command(&h, 2, PROTO_CMD_DISARM);
     step(&h, &in);
     CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_DISARMED);
     CHECK(!h.out.motors_on);
-    CHECK_EQ_INT(h.out.duty, 0);
+    CHECK_EQ_INT(h.out.duty_left, 0);
+    CHECK_EQ_INT(h.out.duty_right, 0);
     CHECK_EQ_INT(telemetry(&h).mode, PROTO_MODE_DISARMED);
+    CHECK_EQ_INT(telemetry(&h).duty_left, 0);
 }
 
 static void test_tilt_fault_latches_until_disarm(void)
@@ -1287,6 +1290,64 @@ static void test_nudge_moves_the_setpoint(void)
     CHECK_EQ_INT(nudge_status(&h, &in, 31, 0.05f), PROTO_CMD_STATUS_REFUSED_MODE);
 }
 
+
+/* ---- the DC-motor drive (drive_mode 1) in the iteration ---- */
+
+static void test_dc_drive_per_wheel_duties_and_telemetry(void)
+{
+    harness_t h;
+    boot_ready(&h, -4.0f);
+    robot_in_t in = sample(-4.0f, 1.5f); /* leaning forward: u = 2.1 N */
+    in.batt_adc = 570;                   /* 570 x 4 x 5 V / 1024 = 11.13 V through the divider */
+    proto_params_t p = h.r.params;
+    p.drive_mode = 1;
+    apply_params(&h, &p, &in);
+    CHECK_EQ_INT(h.r.drive.mode, 1);
+    send_command(&h, 1, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    /* The right wheel rolls forward at 3 counts a tick, the left stands: the right one needs
+     * the larger duty (its back-EMF), both forward. */
+    for (int i = 0; i < 80; i++) {
+        in.enc_right += 3;
+        step(&h, &in);
+    }
+    CHECK_NEAR(h.r.u, 2.07, 0.05);
+    CHECK(h.out.motors_on);
+    CHECK(h.out.duty_left > 0 && h.out.duty_right > h.out.duty_left + 20);
+    proto_telemetry_t t = telemetry(&h);
+    CHECK_EQ_INT(t.duty_left, h.out.duty_left);
+    CHECK_EQ_INT(t.duty_right, h.out.duty_right);
+    CHECK_NEAR(t.batt_mv, 11133.0, 25.0);
+    CHECK_EQ_INT(t.drive_sat, 0);
+    /* Far beyond what the battery gives against the right wheel's back-EMF: clipped, counted. */
+    for (int i = 0; i < 60; i++) {
+        in.enc_right -= 30; /* the right wheel spun backward hard (125 rad/s) */
+        step(&h, &in);
+    }
+    t = telemetry(&h);
+    CHECK(t.drive_sat > 0);
+    /* A forward force on a wheel spun backward beyond its no-load speed needs more than the
+     * battery's full backward voltage: -255. */
+    CHECK_EQ_INT(h.out.duty_right, -255);
+    const uint16_t sat = t.drive_sat;
+    /* Counted per balancing run: DISARM, CALIBRATE, ARM starts it at 0. */
+    send_command(&h, 2, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.out.duty_left, 0);
+    CHECK_EQ_INT(h.out.duty_right, 0);
+    CHECK_EQ_INT(telemetry(&h).drive_sat, sat); /* kept for the station to read after the run */
+    send_command(&h, 3, PROTO_CMD_CALIBRATE);
+    const robot_in_t still = sample(0.0f, 1.5f);
+    for (int i = 0; i < 500; i++) {
+        step(&h, &still);
+    }
+    send_command(&h, 4, PROTO_CMD_ARM);
+    step(&h, &still);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    CHECK_EQ_INT(telemetry(&h).drive_sat, 0);
+}
+
 int main(void)
 {
     test_golden_station_frames();
@@ -1312,5 +1373,6 @@ int main(void)
     test_no_encoder_trip_in_two_state_mode();
     test_position_hold_switch_while_armed_is_bumpless();
     test_nudge_moves_the_setpoint();
+    test_dc_drive_per_wheel_duties_and_telemetry();
     return check_exit("test_robot");
 }

@@ -15,6 +15,7 @@
 
 #include "avr_mcu_section.h"
 #include "fastmath.h"
+#include "drive.h"
 #include "kalman.h"
 #include "lqr.h"
 #include "proto_frame.h"
@@ -118,6 +119,22 @@ int main(void)
     int16_t residual64 = 0;
     TIME("lqr_saturate+duty", sink = lqr_duty(lqr_saturate(u, 10.0f), 1632.0f, &residual64, &fwd));
     TIME("lqr_cost_rate", sink = lqr_cost_rate(&w, &s, u, 1));
+    {
+        proto_params_t dp;
+        proto_params_defaults(&dp);
+        static drive_t dr;
+        drive_init(&dr);
+        dp.drive_mode = 0;
+        drive_derive(&dr, &dp, 0.002f);
+        drive_sense(&dr, 0, 0, 0, 570);
+        TIME("drive_duty(mode 0)", drive_duty(&dr, 2.5f));
+        dp.drive_mode = 1;
+        drive_derive(&dr, &dp, 0.002f);
+        drive_sense(&dr, 3, 5, 0, 570); /* the battery refresh (one division) */
+        TIME("drive_sense", drive_sense(&dr, 6, 10, 0, 571));
+        TIME("drive_duty(mode 1)", drive_duty(&dr, 2.5f));
+        sink = dr.duty_left;
+    }
 
     proto_telemetry_t t;
     memset(&t, 0x11, sizeof t);
@@ -180,6 +197,10 @@ int main(void)
     }
     robot.use_x = 1; /* a 4-state design: x and xdot terms too */
     TIME("robot_step(armed, 4 states)", robot_step(&robot, &in, &out));
+    robot.params.drive_mode = 1; /* the DC-motor drive */
+    drive_derive(&robot.drive, &robot.params, robot.dt_s);
+    robot_step(&robot, &in, &out); /* its battery refresh */
+    TIME("robot_step(armed, 4 states, dc drive)", robot_step(&robot, &in, &out));
     static const char *const part[] = {"  apply+timing", "  sample+kalman+interlocks", "  rx",
                                        "  lqr+J+duty", "  telemetry fill", "  telemetry send"};
     for (uint8_t i = 0; i < 6; i++) {

@@ -62,6 +62,10 @@ class TelemetryRecord(msgspec.Struct, gc=False):
     loop_us: int
     overruns: int
     tx_dropped: int
+    drive_sat: int
+    batt_mv: int
+    duty_left: int
+    duty_right: int
 
 
 class ImuRecord(msgspec.Struct, gc=False):
@@ -101,6 +105,15 @@ class ParamsRecord(msgspec.Struct, gc=False):
     tilt_cutoff_deg: float
     wheel_radius_m: float
     enc_cpr: int
+    motor_r_ohm: float
+    motor_kt_nm_per_a: float
+    gear_ratio: float
+    gear_eff: float
+    motor_friction_nm: float
+    batt_v: float
+    batt_divider: float
+    drive_drop_v: float
+    drive_mode: int
 
 
 class LinkRecord(msgspec.Struct, gc=False):
@@ -200,6 +213,10 @@ _DESCRIPTIONS: Final[dict[str, str]] = {
     "loop_us": "CPU time of the control-loop iteration (us)",
     "overruns": "control-loop overruns since boot (total)",
     "tx_dropped": "frames dropped on a full TX buffer since boot (total)",
+    "drive_sat": "iterations the drive clipped a wheel's duty to +-1 since arming (u16, wraps)",
+    "batt_mv": "battery voltage the drive uses: ADC1 through the divider, or batt_v (mV)",
+    "duty_left": "signed PWM duty of the left motor, + forward (1/255)",
+    "duty_right": "signed PWM duty of the right motor, + forward (1/255)",
     "ax": "raw accelerometer x (counts)",
     "ay": "raw accelerometer y (counts)",
     "az": "raw accelerometer z (counts)",
@@ -227,6 +244,15 @@ _DESCRIPTIONS: Final[dict[str, str]] = {
     "tilt_cutoff_deg": "disarm beyond this tilt (deg)",
     "wheel_radius_m": "wheel radius (m)",
     "enc_cpr": "encoder counts per wheel revolution",
+    "motor_r_ohm": "motor armature resistance R_a (ohm)",
+    "motor_kt_nm_per_a": "motor torque constant k_t = k_e (N m/A)",
+    "gear_ratio": "gearbox ratio G, motor turns per wheel turn",
+    "gear_eff": "gearbox efficiency eta",
+    "motor_friction_nm": "Coulomb friction at the motor shaft, compensated by the drive (N m)",
+    "batt_v": "battery voltage the drive assumes without a divider (V)",
+    "batt_divider": "battery divider ratio V_batt / V_pin on ADC1 (0: none wired)",
+    "drive_drop_v": "H-bridge voltage drop (V)",
+    "drive_mode": "drive: 0 duty = u / u_max (force source), 1 DC-motor model",
     "connected": "the serial link is open and the robot answered",
     "frames": "frames received (total)",
     "bytes": "bytes received (total)",

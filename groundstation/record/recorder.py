@@ -582,6 +582,10 @@ class Recorder:
             m.loop_us,
             m.overruns,
             m.tx_dropped,
+            m.drive_sat,
+            m.batt_mv,
+            m.duty_left,
+            m.duty_right,
         )
         add(self._ch_tel, t_ns, encode(record), t_ns, seq)
         imu = ImuRecord(seq, t_us, m.ax, m.ay, m.az, m.gx, m.gy, m.gz)
@@ -761,6 +765,15 @@ class Recorder:
             tilt_cutoff_deg=p.tilt_cutoff_deg,
             wheel_radius_m=p.wheel_radius_m,
             enc_cpr=p.enc_cpr,
+            motor_r_ohm=p.motor_r_ohm,
+            motor_kt_nm_per_a=p.motor_kt_nm_per_a,
+            gear_ratio=p.gear_ratio,
+            gear_eff=p.gear_eff,
+            motor_friction_nm=p.motor_friction_nm,
+            batt_v=p.batt_v,
+            batt_divider=p.batt_divider,
+            drive_drop_v=p.drive_drop_v,
+            drive_mode=p.drive_mode,
         )
         self._add(self._ch_params, t_ns, self._enc.encode(record))
         self._param_hash = m.param_hash

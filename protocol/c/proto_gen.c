@@ -89,6 +89,15 @@ size_t proto_pack_params(const proto_params_t *p, uint8_t *out) {
     put_f32(out + 60, p->wheel_radius_m);
     put_u16(out + 64, p->loop_hz);
     put_u16(out + 66, p->enc_cpr);
+    put_f32(out + 68, p->motor_r_ohm);
+    put_f32(out + 72, p->motor_kt_nm_per_a);
+    put_f32(out + 76, p->gear_ratio);
+    put_f32(out + 80, p->gear_eff);
+    put_f32(out + 84, p->motor_friction_nm);
+    put_f32(out + 88, p->batt_v);
+    put_f32(out + 92, p->batt_divider);
+    put_f32(out + 96, p->drive_drop_v);
+    put_u16(out + 100, p->drive_mode);
     return PROTO_PARAMS_LEN;
 }
 
@@ -114,6 +123,15 @@ int proto_unpack_params(const uint8_t *in, size_t len, proto_params_t *p) {
     p->wheel_radius_m = get_f32(in + 60);
     p->loop_hz = get_u16(in + 64);
     p->enc_cpr = get_u16(in + 66);
+    p->motor_r_ohm = get_f32(in + 68);
+    p->motor_kt_nm_per_a = get_f32(in + 72);
+    p->gear_ratio = get_f32(in + 76);
+    p->gear_eff = get_f32(in + 80);
+    p->motor_friction_nm = get_f32(in + 84);
+    p->batt_v = get_f32(in + 88);
+    p->batt_divider = get_f32(in + 92);
+    p->drive_drop_v = get_f32(in + 96);
+    p->drive_mode = get_u16(in + 100);
     return 0;
 }
 
@@ -173,6 +191,10 @@ size_t proto_pack_telemetry(const proto_telemetry_t *msg, uint8_t *out) {
     put_u16(out + 50, msg->loop_us);
     put_u16(out + 52, msg->overruns);
     put_u16(out + 54, msg->tx_dropped);
+    put_u16(out + 56, msg->drive_sat);
+    put_u16(out + 58, msg->batt_mv);
+    put_u16(out + 60, (uint16_t)msg->duty_left);
+    put_u16(out + 62, (uint16_t)msg->duty_right);
     return PROTO_TELEMETRY_LEN;
 }
 
@@ -200,6 +222,10 @@ int proto_unpack_telemetry(const uint8_t *in, size_t len, proto_telemetry_t *msg
     msg->loop_us = get_u16(in + 50);
     msg->overruns = get_u16(in + 52);
     msg->tx_dropped = get_u16(in + 54);
+    msg->drive_sat = get_u16(in + 56);
+    msg->batt_mv = get_u16(in + 58);
+    msg->duty_left = get_i16(in + 60);
+    msg->duty_right = get_i16(in + 62);
     return 0;
 }
 
@@ -208,7 +234,7 @@ size_t proto_pack_param_ack(const proto_param_ack_t *msg, uint8_t *out) {
     out[2] = msg->status;
     out[3] = msg->field;
     (void)proto_pack_params(&msg->params, out + 4);
-    put_u32(out + 72, msg->param_hash);
+    put_u32(out + 106, msg->param_hash);
     return PROTO_PARAM_ACK_LEN;
 }
 
@@ -220,7 +246,7 @@ int proto_unpack_param_ack(const uint8_t *in, size_t len, proto_param_ack_t *msg
     msg->status = in[2];
     msg->field = in[3];
     (void)proto_unpack_params(in + 4, PROTO_PARAMS_LEN, &msg->params);
-    msg->param_hash = get_u32(in + 72);
+    msg->param_hash = get_u32(in + 106);
     return 0;
 }
 
@@ -352,6 +378,15 @@ uint32_t proto_params_hash(const proto_params_t *p) {
     h = fnv_u32(h, f32_bits(p->wheel_radius_m));
     h = fnv_u16(h, p->loop_hz);
     h = fnv_u16(h, p->enc_cpr);
+    h = fnv_u32(h, f32_bits(p->motor_r_ohm));
+    h = fnv_u32(h, f32_bits(p->motor_kt_nm_per_a));
+    h = fnv_u32(h, f32_bits(p->gear_ratio));
+    h = fnv_u32(h, f32_bits(p->gear_eff));
+    h = fnv_u32(h, f32_bits(p->motor_friction_nm));
+    h = fnv_u32(h, f32_bits(p->batt_v));
+    h = fnv_u32(h, f32_bits(p->batt_divider));
+    h = fnv_u32(h, f32_bits(p->drive_drop_v));
+    h = fnv_u16(h, p->drive_mode);
     return h;
 }
 
@@ -374,6 +409,15 @@ void proto_params_defaults(proto_params_t *p) {
     p->wheel_radius_m = PROTO_PARAM_WHEEL_RADIUS_M_DEFAULT;
     p->loop_hz = PROTO_PARAM_LOOP_HZ_DEFAULT;
     p->enc_cpr = PROTO_PARAM_ENC_CPR_DEFAULT;
+    p->motor_r_ohm = PROTO_PARAM_MOTOR_R_OHM_DEFAULT;
+    p->motor_kt_nm_per_a = PROTO_PARAM_MOTOR_KT_NM_PER_A_DEFAULT;
+    p->gear_ratio = PROTO_PARAM_GEAR_RATIO_DEFAULT;
+    p->gear_eff = PROTO_PARAM_GEAR_EFF_DEFAULT;
+    p->motor_friction_nm = PROTO_PARAM_MOTOR_FRICTION_NM_DEFAULT;
+    p->batt_v = PROTO_PARAM_BATT_V_DEFAULT;
+    p->batt_divider = PROTO_PARAM_BATT_DIVIDER_DEFAULT;
+    p->drive_drop_v = PROTO_PARAM_DRIVE_DROP_V_DEFAULT;
+    p->drive_mode = PROTO_PARAM_DRIVE_MODE_DEFAULT;
 }
 
 int proto_param_bounds(uint8_t index, float *min, float *max) {
@@ -449,6 +493,42 @@ int proto_param_bounds(uint8_t index, float *min, float *max) {
     case 17u:
         *min = (float)PROTO_PARAM_ENC_CPR_MIN;
         *max = (float)PROTO_PARAM_ENC_CPR_MAX;
+        return 0;
+    case 18u:
+        *min = (float)PROTO_PARAM_MOTOR_R_OHM_MIN;
+        *max = (float)PROTO_PARAM_MOTOR_R_OHM_MAX;
+        return 0;
+    case 19u:
+        *min = (float)PROTO_PARAM_MOTOR_KT_NM_PER_A_MIN;
+        *max = (float)PROTO_PARAM_MOTOR_KT_NM_PER_A_MAX;
+        return 0;
+    case 20u:
+        *min = (float)PROTO_PARAM_GEAR_RATIO_MIN;
+        *max = (float)PROTO_PARAM_GEAR_RATIO_MAX;
+        return 0;
+    case 21u:
+        *min = (float)PROTO_PARAM_GEAR_EFF_MIN;
+        *max = (float)PROTO_PARAM_GEAR_EFF_MAX;
+        return 0;
+    case 22u:
+        *min = (float)PROTO_PARAM_MOTOR_FRICTION_NM_MIN;
+        *max = (float)PROTO_PARAM_MOTOR_FRICTION_NM_MAX;
+        return 0;
+    case 23u:
+        *min = (float)PROTO_PARAM_BATT_V_MIN;
+        *max = (float)PROTO_PARAM_BATT_V_MAX;
+        return 0;
+    case 24u:
+        *min = (float)PROTO_PARAM_BATT_DIVIDER_MIN;
+        *max = (float)PROTO_PARAM_BATT_DIVIDER_MAX;
+        return 0;
+    case 25u:
+        *min = (float)PROTO_PARAM_DRIVE_DROP_V_MIN;
+        *max = (float)PROTO_PARAM_DRIVE_DROP_V_MAX;
+        return 0;
+    case 26u:
+        *min = (float)PROTO_PARAM_DRIVE_MODE_MIN;
+        *max = (float)PROTO_PARAM_DRIVE_MODE_MAX;
         return 0;
     default:
         return -1;
@@ -590,6 +670,74 @@ uint8_t proto_params_check(const proto_params_t *p, uint8_t *field_index) {
     }
     if (p->enc_cpr < PROTO_PARAM_ENC_CPR_MIN || p->enc_cpr > PROTO_PARAM_ENC_CPR_MAX) {
         *field_index = 17u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->motor_r_ohm)) {
+        *field_index = 18u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->motor_r_ohm < PROTO_PARAM_MOTOR_R_OHM_MIN || p->motor_r_ohm > PROTO_PARAM_MOTOR_R_OHM_MAX) {
+        *field_index = 18u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->motor_kt_nm_per_a)) {
+        *field_index = 19u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->motor_kt_nm_per_a < PROTO_PARAM_MOTOR_KT_NM_PER_A_MIN || p->motor_kt_nm_per_a > PROTO_PARAM_MOTOR_KT_NM_PER_A_MAX) {
+        *field_index = 19u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->gear_ratio)) {
+        *field_index = 20u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->gear_ratio < PROTO_PARAM_GEAR_RATIO_MIN || p->gear_ratio > PROTO_PARAM_GEAR_RATIO_MAX) {
+        *field_index = 20u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->gear_eff)) {
+        *field_index = 21u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->gear_eff < PROTO_PARAM_GEAR_EFF_MIN || p->gear_eff > PROTO_PARAM_GEAR_EFF_MAX) {
+        *field_index = 21u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->motor_friction_nm)) {
+        *field_index = 22u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->motor_friction_nm < PROTO_PARAM_MOTOR_FRICTION_NM_MIN || p->motor_friction_nm > PROTO_PARAM_MOTOR_FRICTION_NM_MAX) {
+        *field_index = 22u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->batt_v)) {
+        *field_index = 23u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->batt_v < PROTO_PARAM_BATT_V_MIN || p->batt_v > PROTO_PARAM_BATT_V_MAX) {
+        *field_index = 23u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->batt_divider)) {
+        *field_index = 24u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->batt_divider < PROTO_PARAM_BATT_DIVIDER_MIN || p->batt_divider > PROTO_PARAM_BATT_DIVIDER_MAX) {
+        *field_index = 24u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->drive_drop_v)) {
+        *field_index = 25u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->drive_drop_v < PROTO_PARAM_DRIVE_DROP_V_MIN || p->drive_drop_v > PROTO_PARAM_DRIVE_DROP_V_MAX) {
+        *field_index = 25u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (p->drive_mode > PROTO_PARAM_DRIVE_MODE_MAX) {
+        *field_index = 26u;
         return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
     }
     *field_index = PROTO_FIELD_NONE;

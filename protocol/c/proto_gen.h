@@ -11,12 +11,12 @@
 extern "C" {
 #endif
 
-#define PROTO_VERSION 2u
-#define PROTO_SPEC_HASH 0x73B79B7BUL
+#define PROTO_VERSION 3u
+#define PROTO_SPEC_HASH 0x95EFB2D9UL
 #define PROTO_HEADER_SIZE 4u
 #define PROTO_CRC_SIZE 3u
-#define PROTO_BODY_MAX 94u  /* header + payload */
-#define PROTO_ENCODED_MAX 98u  /* COBS(body) + crc3 */
+#define PROTO_BODY_MAX 120u  /* header + payload */
+#define PROTO_ENCODED_MAX 124u  /* COBS(body) + crc3 */
 #define PROTO_TEXT_SIZE 24u
 #define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */
 #define PROTO_NUDGE_MAX_M 0.1f  /* m: largest |COMMAND.arg| of NUDGE */
@@ -92,6 +92,7 @@ enum proto_param_source {
     PROTO_PARAM_SOURCE_DEFAULTS = 0,
     PROTO_PARAM_SOURCE_EEPROM = 1,
     PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS = 2,
+    PROTO_PARAM_SOURCE_EEPROM_OLD_DEFAULTS = 3,
 };
 
 /* Why the MCU last reset (in HELLO). */
@@ -127,8 +128,8 @@ enum proto_event_level {
 };
 
 /* ---- PARAMS block (the parameter hash is FNV-1a over its packed bytes) ---- */
-#define PROTO_PARAMS_LEN 68u
-#define PROTO_PARAM_COUNT 18u
+#define PROTO_PARAMS_LEN 102u
+#define PROTO_PARAM_COUNT 27u
 /* k_x [N/m]: state-feedback gain on x (cart position) */
 #define PROTO_PARAM_K_X_INDEX 0u
 #define PROTO_PARAM_K_X_DEFAULT 0.0f
@@ -219,6 +220,51 @@ enum proto_event_level {
 #define PROTO_PARAM_ENC_CPR_DEFAULT 1496u
 #define PROTO_PARAM_ENC_CPR_MIN 1u
 #define PROTO_PARAM_ENC_CPR_MAX 60000u
+/* motor_r_ohm [ohm]: motor armature resistance R_a */
+#define PROTO_PARAM_MOTOR_R_OHM_INDEX 18u
+#define PROTO_PARAM_MOTOR_R_OHM_DEFAULT 4.0f
+#define PROTO_PARAM_MOTOR_R_OHM_MIN 0.1f
+#define PROTO_PARAM_MOTOR_R_OHM_MAX 100.0f
+/* motor_kt_nm_per_a [N m/A]: motor torque constant k_t (= k_e) */
+#define PROTO_PARAM_MOTOR_KT_NM_PER_A_INDEX 19u
+#define PROTO_PARAM_MOTOR_KT_NM_PER_A_DEFAULT 0.0107f
+#define PROTO_PARAM_MOTOR_KT_NM_PER_A_MIN 0.0001f
+#define PROTO_PARAM_MOTOR_KT_NM_PER_A_MAX 1.0f
+/* gear_ratio [-]: gearbox G: motor turns per wheel turn */
+#define PROTO_PARAM_GEAR_RATIO_INDEX 20u
+#define PROTO_PARAM_GEAR_RATIO_DEFAULT 34.0f
+#define PROTO_PARAM_GEAR_RATIO_MIN 1.0f
+#define PROTO_PARAM_GEAR_RATIO_MAX 1000.0f
+/* gear_eff [-]: gearbox efficiency eta */
+#define PROTO_PARAM_GEAR_EFF_INDEX 21u
+#define PROTO_PARAM_GEAR_EFF_DEFAULT 0.75f
+#define PROTO_PARAM_GEAR_EFF_MIN 0.1f
+#define PROTO_PARAM_GEAR_EFF_MAX 1.0f
+/* motor_friction_nm [N m]: Coulomb friction at the motor shaft */
+#define PROTO_PARAM_MOTOR_FRICTION_NM_INDEX 22u
+#define PROTO_PARAM_MOTOR_FRICTION_NM_DEFAULT 0.0018f
+#define PROTO_PARAM_MOTOR_FRICTION_NM_MIN 0.0f
+#define PROTO_PARAM_MOTOR_FRICTION_NM_MAX 0.5f
+/* batt_v [V]: battery voltage when no divider is wired */
+#define PROTO_PARAM_BATT_V_INDEX 23u
+#define PROTO_PARAM_BATT_V_DEFAULT 11.1f
+#define PROTO_PARAM_BATT_V_MIN 3.0f
+#define PROTO_PARAM_BATT_V_MAX 30.0f
+/* batt_divider [-]: V_batt / V_pin on ADC1 (A1); 0 = none wired */
+#define PROTO_PARAM_BATT_DIVIDER_INDEX 24u
+#define PROTO_PARAM_BATT_DIVIDER_DEFAULT 4.0f
+#define PROTO_PARAM_BATT_DIVIDER_MIN 0.0f
+#define PROTO_PARAM_BATT_DIVIDER_MAX 20.0f
+/* drive_drop_v [V]: H-bridge (L298) voltage drop */
+#define PROTO_PARAM_DRIVE_DROP_V_INDEX 25u
+#define PROTO_PARAM_DRIVE_DROP_V_DEFAULT 1.8f
+#define PROTO_PARAM_DRIVE_DROP_V_MIN 0.0f
+#define PROTO_PARAM_DRIVE_DROP_V_MAX 5.0f
+/* drive_mode [-]: 0: duty = u / u_max (force source); 1: DC-motor drive */
+#define PROTO_PARAM_DRIVE_MODE_INDEX 26u
+#define PROTO_PARAM_DRIVE_MODE_DEFAULT 0u
+#define PROTO_PARAM_DRIVE_MODE_MIN 0u
+#define PROTO_PARAM_DRIVE_MODE_MAX 1u
 
 /* X-macro over the PARAMS table: X(index, name, type F32|U16, default, min, max).
  * Expands to code/constants only, so the table costs no RAM. */
@@ -241,6 +287,15 @@ enum proto_event_level {
     X(15, wheel_radius_m, F32, 0.0325f, 0.005f, 0.5f) \
     X(16, loop_hz, U16, 500u, 100u, 1000u) \
     X(17, enc_cpr, U16, 1496u, 1u, 60000u) \
+    X(18, motor_r_ohm, F32, 4.0f, 0.1f, 100.0f) \
+    X(19, motor_kt_nm_per_a, F32, 0.0107f, 0.0001f, 1.0f) \
+    X(20, gear_ratio, F32, 34.0f, 1.0f, 1000.0f) \
+    X(21, gear_eff, F32, 0.75f, 0.1f, 1.0f) \
+    X(22, motor_friction_nm, F32, 0.0018f, 0.0f, 0.5f) \
+    X(23, batt_v, F32, 11.1f, 3.0f, 30.0f) \
+    X(24, batt_divider, F32, 4.0f, 0.0f, 20.0f) \
+    X(25, drive_drop_v, F32, 1.8f, 0.0f, 5.0f) \
+    X(26, drive_mode, U16, 0u, 0u, 1u) \
     /* end */
 
 typedef struct {
@@ -262,6 +317,15 @@ typedef struct {
     float wheel_radius_m;               /* m, [0.005, 0.5] */
     uint16_t loop_hz;                   /* Hz, [100, 1000] */
     uint16_t enc_cpr;                   /* counts/rev, [1, 60000] */
+    float motor_r_ohm;                  /* ohm, [0.1, 100] */
+    float motor_kt_nm_per_a;            /* N m/A, [0.0001, 1] */
+    float gear_ratio;                   /* -, [1, 1000] */
+    float gear_eff;                     /* -, [0.1, 1] */
+    float motor_friction_nm;            /* N m, [0, 0.5] */
+    float batt_v;                       /* V, [3, 30] */
+    float batt_divider;                 /* -, [0, 20] */
+    float drive_drop_v;                 /* V, [0, 5] */
+    uint16_t drive_mode;                /* -, [0, 1] */
 } proto_params_t;
 
 /* HELLO 0x01 (robot): At boot and every 1 s as a heartbeat. */
@@ -282,7 +346,7 @@ typedef struct {
 } proto_hello_t;
 
 /* TELEMETRY 0x02 (robot): Once per control loop. */
-#define PROTO_TELEMETRY_LEN 56u
+#define PROTO_TELEMETRY_LEN 64u
 typedef struct {
     uint32_t t_us;                      /* us: MCU clock (wraps after 71.6 min) */
     int16_t ax;                         /* counts: raw MPU6050 accelerometer x */
@@ -304,10 +368,14 @@ typedef struct {
     uint16_t loop_us;                   /* us: CPU time this loop iteration used */
     uint16_t overruns;                  /* -: loop overruns since reset (total, wraps) */
     uint16_t tx_dropped;                /* -: frames dropped on a full TX buffer (total, wraps) */
+    uint16_t drive_sat;                 /* -: iterations the duty was clipped to +-1 since ARM (wraps) */
+    uint16_t batt_mv;                   /* mV: battery voltage the drive uses (filtered ADC1 or batt_v) */
+    int16_t duty_left;                  /* 1/255: signed duty applied to the left motor (+ forward) */
+    int16_t duty_right;                 /* 1/255: signed duty applied to the right motor */
 } proto_telemetry_t;
 
 /* PARAM_ACK 0x03 (robot): Answer to PARAM_SET/PARAM_GET; params are the values now applied (on reject, the unchanged current ones). */
-#define PROTO_PARAM_ACK_LEN 76u
+#define PROTO_PARAM_ACK_LEN 110u
 typedef struct {
     uint16_t request_id;                /* -: request_id of the PARAM_SET/PARAM_GET answered */
     uint8_t status;                     /* ParamStatus: OK or why the set was rejected */
@@ -336,7 +404,7 @@ typedef struct {
 } proto_event_t;
 
 /* PARAM_SET 0x10 (station): The whole parameter set in one frame; answered by PARAM_ACK. */
-#define PROTO_PARAM_SET_LEN 70u
+#define PROTO_PARAM_SET_LEN 104u
 typedef struct {
     uint16_t request_id;                /* -: echoed in PARAM_ACK */
     proto_params_t params;              /* PARAMS: the PARAMS block (see PARAM_FIELDS) */

@@ -24,7 +24,7 @@ from groundstation.link.port import open_port
 from groundstation.link.pty_robot import PtyRobot
 from protocol.errors import ProtocolError
 from protocol.messages import Hello, Telemetry
-from protocol.spec import SPEC_HASH, ResetCause
+from protocol.spec import PROTOCOL_VERSION, SPEC_HASH, ResetCause
 
 from .conftest import wait_until
 
@@ -83,7 +83,7 @@ def test_open_is_fast_when_the_robot_answers_ping_with_hello(port_path: Path) ->
     ("kwargs", "words"),
     [
         ({"spec_hash": SPEC_HASH ^ 0x1}, "another protocol spec"),
-        ({"proto_version": 3}, "protocol version 3"),  # not this station's (2)
+        ({"proto_version": PROTOCOL_VERSION + 1}, f"protocol version {PROTOCOL_VERSION + 1}"),
     ],
 )
 def test_incompatible_robot_is_refused_and_nothing_is_delivered(

@@ -67,8 +67,9 @@ def ref_payload(m: spec.MessageSpec, fields: dict[str, Any]) -> bytes:
 
 
 def ref_frame(msg_id: int, seq: int, payload: bytes) -> bytes:
-    # Protocol version 2: COBS(header | payload) | crc3 | 0x00, the CRC over the encoding.
-    encoded = ref_cobs(bytes([2, msg_id, seq & 0xFF, seq >> 8]) + payload)
+    # Protocol version 3 (version 2's framing, larger PARAMS): COBS(header | payload) | crc3 |
+    # 0x00, the CRC over the encoding.
+    encoded = ref_cobs(bytes([3, msg_id, seq & 0xFF, seq >> 8]) + payload)
     crc = ref_crc16(encoded)
     crc3 = bytes([0x80 | crc & 0x7F, 0x80 | (crc >> 7) & 0x7F, 0x80 | crc >> 14])
     return encoded + crc3 + b"\x00"
@@ -208,7 +209,7 @@ _TRUNCATED = b"\x09\x02\x11\x05\x01\x03"
         # A good CRC over a COBS block that claims 8 data bytes and has 5.
         (_TRUNCATED + crc3(crc16(_TRUNCATED)), errors.CobsError, "bad COBS"),
         (_TRUNCATED + b"\x81\x82\x83", errors.CrcError, "CRC mismatch in a 9-byte frame"),
-        (b"\x01" * 120, errors.CobsError, "120 wire bytes"),
+        (b"\x01" * 140, errors.CobsError, "140 wire bytes"),
         (b"\x03\x01\x02", errors.LengthError, "3 wire bytes"),
     ],
 )
@@ -220,7 +221,7 @@ def test_decode_errors_are_one_line(frame: bytes, cls: type[Exception], match: s
 def test_decode_names_the_message_on_a_length_error() -> None:
     from protocol.frame import build_frame
 
-    with pytest.raises(errors.LengthError, match="TELEMETRY body is 8 bytes, expected 60"):
+    with pytest.raises(errors.LengthError, match="TELEMETRY body is 8 bytes, expected 68"):
         decode(build_frame(MsgId.TELEMETRY, 3, b"\x00" * 4))
     with pytest.raises(errors.UnknownMessageError, match="0x42"):
         decode(build_frame(0x42, 3, b""))

@@ -1,7 +1,7 @@
 """Bit errors in a frame: every 1- and 2-bit error is rejected (exhaustive, Python), 3-bit
 errors sampled in Python and exhaustive in C (``make -C protocol/c bit-errors``).
 
-Protocol version 2 computes the CRC over the COBS-encoded bytes and sends it as crc3, so
+Protocol versions 2 and 3 compute the CRC over the COBS-encoded bytes and send it as crc3, so
 a flipped code byte is a plain bit error of the CRC codeword: CRC-16/CCITT-FALSE (Hamming
 distance 4) detects every 1-3 bit error, code bytes, crc3 and delimiter included, and the
 exhaustive C run must find none undetected. (Version 1, with the CRC inside the COBS
@@ -65,7 +65,7 @@ def test_the_frame_under_test_is_intact() -> None:
     dec = StreamDecoder()
     (r,) = dec.feed(FRAME)
     assert isinstance(r.message, Telemetry) and r.seq == 1234
-    assert len(FRAME) == 65 and len(CODE_BYTES) > 5
+    assert len(FRAME) == 73 and len(CODE_BYTES) > 5
 
 
 def test_every_1_bit_error_is_rejected() -> None:
@@ -84,7 +84,7 @@ def test_every_2_bit_error_is_rejected() -> None:
         if not recovered:
             not_recovered.append(pair)
     assert undetected == [] and not_recovered == []
-    assert len(list(itertools.combinations(range(BITS), 2))) == 134940
+    assert len(list(itertools.combinations(range(BITS), 2))) == 170236
 
 
 def test_sampled_3_bit_errors_in_data_bytes_are_rejected() -> None:
@@ -121,9 +121,9 @@ def test_exhaustive_3_bit_errors_in_c() -> None:
             rows[int(fields["bits"])] = {k: int(v) for k, v in fields.items()}
     assert set(rows) == {1, 2, 3}
     bits = len(FRAME) * 8
-    assert rows[1]["patterns"] == bits == 520
-    assert rows[2]["patterns"] == bits * (bits - 1) // 2 == 134940
-    assert rows[3]["patterns"] == bits * (bits - 1) * (bits - 2) // 6 == 23299640
+    assert rows[1]["patterns"] == bits == 584
+    assert rows[2]["patterns"] == bits * (bits - 1) // 2 == 170236
+    assert rows[3]["patterns"] == bits * (bits - 1) * (bits - 2) // 6 == 33025784
     for k in (1, 2, 3):
         # Zero undetected, code bytes, crc3 and delimiter included, and always recovered.
         assert rows[k]["undetected"] == 0

@@ -31,18 +31,18 @@ def test_message_ids_and_sizes_follow_the_contract() -> None:
         "COMMAND": 0x12,
     }
     sizes = {m.name: spec.payload_size(m) for m in MESSAGES}
-    # TELEMETRY: the contract's field list sums to 56 bytes (its "(60 bytes)" is a slip).
+    # TELEMETRY: the contract's 56 bytes plus the drive's 8 (drive_sat, batt_mv, two duties).
     assert sizes == {
         "HELLO": 22,
-        "TELEMETRY": 56,
-        "PARAM_ACK": 76,
+        "TELEMETRY": 64,
+        "PARAM_ACK": 110,
         "COMMAND_ACK": 5,
         "EVENT": 34,
-        "PARAM_SET": 70,
+        "PARAM_SET": 104,
         "PARAM_GET": 2,
         "COMMAND": 7,
     }
-    assert spec.PARAMS_SIZE == 68
+    assert spec.PARAMS_SIZE == 102
     for m in MESSAGES:
         assert spec.HEADER_SIZE + spec.payload_size(m) + spec.CRC_SIZE <= spec.BODY_MAX
 
@@ -78,7 +78,8 @@ def test_params_table_follows_the_contract() -> None:
     assert list(table) == [
         "k_x", "k_xdot", "k_phi", "k_phidot", "q_x", "q_xdot", "q_phi", "q_phidot", "r",
         "kf_q_angle", "kf_q_bias", "kf_r", "u_max", "arm_window_deg", "tilt_cutoff_deg",
-        "wheel_radius_m", "loop_hz", "enc_cpr",
+        "wheel_radius_m", "loop_hz", "enc_cpr", "motor_r_ohm", "motor_kt_nm_per_a", "gear_ratio",
+        "gear_eff", "motor_friction_nm", "batt_v", "batt_divider", "drive_drop_v", "drive_mode",
     ]  # fmt: skip
     assert table["k_phi"] == ("f32", 29.6942, 0.0, 500.0)
     assert table["k_phidot"] == ("f32", 4.1158, 0.0, 100.0)
@@ -86,6 +87,16 @@ def test_params_table_follows_the_contract() -> None:
     assert table["r"] == ("f32", 3.0, 1e-4, 1e6)
     assert table["loop_hz"] == ("u16", 500, 100, 1000)
     assert table["enc_cpr"] == ("u16", 1496, 1, 60000)
+    # The drive's motor model; the defaults are the robot file's (groundstation/robots/paper.toml).
+    assert table["motor_r_ohm"] == ("f32", 4.0, 0.1, 100.0)
+    assert table["motor_kt_nm_per_a"] == ("f32", 0.0107, 1e-4, 1.0)
+    assert table["gear_ratio"] == ("f32", 34.0, 1.0, 1000.0)
+    assert table["gear_eff"] == ("f32", 0.75, 0.1, 1.0)
+    assert table["motor_friction_nm"] == ("f32", 0.0018, 0.0, 0.5)
+    assert table["batt_v"] == ("f32", 11.1, 3.0, 30.0)
+    assert table["batt_divider"] == ("f32", 4.0, 0.0, 20.0)
+    assert table["drive_drop_v"] == ("f32", 1.8, 0.0, 5.0)
+    assert table["drive_mode"] == ("u16", 0, 0, 1)
     for p in PARAM_FIELDS:
         assert p.min <= p.default <= p.max, p.name
 
@@ -96,7 +107,7 @@ def test_structs_match_the_spec_field_for_field() -> None:
         assert cls.__struct_fields__ == tuple(f.name for f in m.fields), m.name
         assert cls.__struct_config__.frozen, m.name
     assert Params.__struct_fields__ == tuple(p.name for p in PARAM_FIELDS)
-    t = messages.Telemetry(*range(20))
+    t = messages.Telemetry(*range(24))
     with pytest.raises(AttributeError):
         t.u = 1.0  # type: ignore[misc]
 
@@ -197,11 +208,11 @@ def test_generated_header_has_the_contract_names() -> None:
         "proto_params_t",
         "proto_param_set_t",
         "proto_param_ack_t",
-        "PROTO_TELEMETRY_LEN 56u",
+        "PROTO_TELEMETRY_LEN 64u",
         "PROTO_PARAM_K_PHI_DEFAULT",
         "PROTO_PARAM_K_PHI_MIN",
         "PROTO_PARAM_K_PHI_MAX",
-        "PROTO_PARAM_COUNT 18u",
+        "PROTO_PARAM_COUNT 27u",
         "PROTO_PARAMS_TABLE(X)",
         "size_t proto_pack_telemetry(const proto_telemetry_t *msg, uint8_t *out);",
         "int proto_unpack_param_set(const uint8_t *in, size_t len, proto_param_set_t *msg);",

@@ -1,8 +1,8 @@
 /* Exhaustive bit-error test of the framing (run by `make -C protocol/c bit-errors`).
  *
- * Takes the golden TELEMETRY frame "telemetry_typical" (65 bytes with crc3 and its
- * delimiter, so 520 bit positions) and, for k = 1, 2, 3, flips every combination of k bits
- * of it (C(520,3) = 23,299,640 patterns for k = 3). Each corrupted frame is fed to a
+ * Takes the golden TELEMETRY frame "telemetry_typical" (73 bytes with crc3 and its
+ * delimiter, so 584 bit positions) and, for k = 1, 2, 3, flips every combination of k bits
+ * of it (C(584,3) = 33,025,784 patterns for k = 3). Each corrupted frame is fed to a
  * decoder that has just decoded an intact frame, followed by two intact frames B and C. A
  * pattern passes when no frame comes out of the corrupted region (the error is detected)
  * and C decodes (the decoder recovered; B may be lost when the flipped bits destroyed the
