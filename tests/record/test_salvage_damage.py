@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import random
 import subprocess
 import sys
 import time
@@ -51,6 +52,19 @@ def messages_of(path: Path) -> Counter[Key]:
     with path.open("rb") as f:
         reader = make_reader(f, validate_crcs=True)
         return Counter((c.topic, m.log_time, m.data) for _s, c, m in reader.iter_messages())
+
+
+def indexed_messages(path: Path) -> Counter[Key]:
+    """The same through the salvaged file's own summary and chunk index (the fast reader's way)."""
+    with path.open("rb") as f:
+        summary = read_quick_summary(f)
+        assert summary.chunk_index_group is not None
+        topics = {cid: c.topic for cid, c in summary.channels.items()}
+        found: Counter[Key] = Counter()
+        for span in read_chunk_spans(f, summary.chunk_index_group):
+            chunk = read_chunk(f, span)
+            found.update((topics[c], t, d) for c, t, d in chunk_messages(chunk, None, None, None))
+    return found
 
 
 def chunk_contents(reference: Path, span: ChunkSpan) -> Counter[Key]:
@@ -266,3 +280,32 @@ def test_startup_leaves_a_kept_damaged_part_alone(
     assert broken.exists()
     assert salvage_leftovers(tmp_path) == []  # salvaged before: not again, not an error
     assert broken.exists()
+
+
+def test_any_flipped_bit_loses_at_most_the_chunk_it_hit(
+    recording: tuple[Path, Path, list[ChunkSpan]], tmp_path: Path
+) -> None:
+    """20 random single-bit flips anywhere in a .part (seeded): nothing else is ever lost."""
+    part, reference, spans = recording
+    original = messages_of(reference)
+    contents = {span.offset: chunk_contents(reference, span) for span in spans}
+    rng = random.Random(14)
+    size = part.stat().st_size
+    lost_any = 0
+    for trial in range(20):
+        offset = rng.randrange(8, size)
+        broken = damaged_copy(
+            part, tmp_path, f"r{trial}.mcap.part", offset, xor=1 << rng.randrange(8)
+        )
+        report = salvage(broken, tmp_path / f"r{trial}.mcap")
+        assert report.output is not None
+        salvaged = indexed_messages(report.output)
+        hit = [s for s in spans if s.offset <= offset < s.offset + s.length]
+        allowed: Counter[Key] = Counter()
+        for span in hit:
+            allowed += contents[span.offset]
+        assert not salvaged - original, f"flip at {offset}: messages that were never recorded"
+        assert not (original - salvaged) - allowed, f"flip at {offset}: lost outside its chunk"
+        assert broken.exists() == report.damaged
+        lost_any += bool(original - salvaged)
+    assert lost_any > 0  # some flips did hit chunk data
