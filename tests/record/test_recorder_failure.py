@@ -10,6 +10,8 @@ from __future__ import annotations
 import itertools
 import logging
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -21,7 +23,7 @@ from groundstation.listener import StationEvent
 from groundstation.record import Recorder, salvage
 from groundstation.record.synthetic import SyntheticSession, play
 
-from .helpers import tmpfs
+from .helpers import ROOT, tmpfs
 
 
 def wait_until(predicate: object, timeout_s: float) -> float:
@@ -105,3 +107,40 @@ def test_a_removed_directory_is_a_failure_within_two_seconds(tmp_path: Path) -> 
     assert "nothing was kept" in recorder.failure
     assert recorder.close() == recorder.part_path
     assert took_s < 2.0
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_the_live_command_says_a_full_disk_once_in_one_line(tmp_path: Path) -> None:
+    """``groundstation ui --sim --record DIR`` onto a disk that fills up: one stderr line."""
+    with tmpfs(tmp_path / "disk", "256k") as disk:
+        result = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "groundstation",
+                "ui",
+                "--sim",
+                "--http-port",
+                "0",
+                "--record",
+                str(disk),
+                "--duration",
+                "25",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=240,
+            check=False,
+            cwd=ROOT,
+        )
+        parts = list(disk.glob("*.mcap.part"))
+        assert result.returncode == 0, result.stderr
+        said = [line for line in result.stderr.splitlines() if "No space left" in line]
+        assert len(parts) == 1
+        assert said == [
+            f"recording failed: No space left on device (ENOSPC); "
+            f"salvage with: groundstation salvage {parts[0]}"
+        ], result.stderr
+        assert "Traceback" not in result.stderr
