@@ -193,6 +193,7 @@ class Controller:
         self._outcome: ParamOutcome = "idle"
         self._text = "no parameters from the robot yet"
         self._command_text = ""
+        self._last_command: Command | None = None  # what the command line is about (None: sim)
         self._nudge_cm = 0.0  # the last NUDGE sent, for its outcome line
         self._live = False
         self._live_period_s = live_period_s
@@ -351,6 +352,14 @@ class Controller:
         with self._lock:
             self._drain()
             return self._command_text
+
+    @property
+    def last_command(self) -> Command | None:
+        """The command the command line is about; None for a simulation action or nothing yet.
+
+        The page shows the line beside the control that sent it (Save in the Tune tab).
+        """
+        return self._last_command
 
     @property
     def live(self) -> bool:
@@ -680,6 +689,7 @@ class Controller:
         """Send a command if the robot's mode allows it; returns the outcome line."""
         with self._lock:
             self._drain()
+            self._last_command = command if isinstance(command, Command) else None
             if not isinstance(command, Command):
                 self._command_text = f"station refused: {command!r} is not a command"
                 self.revision += 1
@@ -715,6 +725,7 @@ class Controller:
         """
         with self._lock:
             self._drain()
+            self._last_command = Command.NUDGE
             try:
                 arg_cm = rules.direction("NUDGE", direction) * rules.NUDGE_CM.check(distance_cm)
                 if arg_cm == 0.0:
@@ -755,6 +766,7 @@ class Controller:
 
     def _sim_action(self, what: str, rng: rules.Range | None, value: object) -> str:
         with self._lock:
+            self._last_command = None
             sim = self._sim
             if sim is None:
                 self._command_text = f"station refused: {what} exists only in simulation"

@@ -17,6 +17,7 @@ page when it is done.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from collections.abc import Callable, Iterable
@@ -27,7 +28,7 @@ import numpy as np
 import viser
 
 from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, POSITION_HOLD_WEIGHTS
-from groundstation.ui import rules
+from groundstation.ui import rules, typing_guard
 from groundstation.ui.control_mode import (
     MODE_LABELS,
     POSITION_HOLD,
@@ -41,6 +42,7 @@ from groundstation.ui.dispatch import mark_safety
 from groundstation.ui.kalman import KalmanPreviewResult
 from groundstation.ui.rules import Refused
 from groundstation.ui.status import RecordingState, recording_failure_text
+from groundstation.ui.typing_guard import TypedRefusal
 from protocol.messages import Params
 from protocol.spec import Command
 
@@ -118,6 +120,9 @@ class _Guarded:
     handle: Any
     rng: rules.Range
     good: float
+    label: str = ""
+    line: Any = None  # the markdown beside it that says why a value was refused
+    then: Callable[[], None] | None = None  # what a new value sets off
 
 
 class ClientPanel:
@@ -138,6 +143,7 @@ class ClientPanel:
         self._kalman_preview = kalman_preview
         self._last_file = last_file
         self._shown: dict[int, str] = {}
+        self._by_label: dict[str, _Guarded] = {}
         self._switched = False  # the next preview also seeds and checks the expert gains
         gui = client.gui
         applied = controller.param_state().applied or Params.defaults()
@@ -149,6 +155,7 @@ class ClientPanel:
         self._build_robot()
         self._build_record()
         self._wire()
+        typing_guard.attach(client, self._on_typed)
         self._show_hold_widgets(self.control == POSITION_HOLD)
         self._update_preview()
         self._update_k_preview()
@@ -184,6 +191,7 @@ class ClientPanel:
             self.apply = gui.add_button("Apply", color="green", icon=viser.Icon.SEND)
             self.revert = gui.add_button("Revert", icon=viser.Icon.ARROW_BACK_UP)
             self.save = gui.add_button("Save to EEPROM", icon=viser.Icon.DEVICE_FLOPPY)
+            self.save_text = gui.add_markdown("")  # Save's outcome, here rather than in Robot
             self.param_text = gui.add_markdown("")
             self.notice = gui.add_markdown("")
             with gui.add_folder("Expert: K gains", expand_by_default=False):
@@ -193,6 +201,9 @@ class ClientPanel:
                 self.k2 = self._number(rules.K2, applied.k_phidot)
                 self.k_preview = gui.add_markdown("")
                 self.apply_k = gui.add_button("Apply K", color="orange")
+                self.k_notice = gui.add_markdown("")  # refusals and Apply K's outcome
+        self._lines(self.notice, self.q_x, self.q_xdot, self.q11, self.q22, self.r)
+        self._lines(self.k_notice, self.k_x, self.k_xdot, self.k1, self.k2)
 
     def _build_kalman(self, applied: Params) -> None:
         gui = self._client.gui
@@ -219,6 +230,8 @@ class ClientPanel:
             )
             self.apply_kf = gui.add_button("Apply Kalman", color="green")
             self.kf_text = gui.add_markdown("")
+            self.kf_notice = gui.add_markdown("")
+        self._lines(self.kf_notice, self.kf_q_angle, self.kf_q_bias, self.kf_r, self.kf_window)
 
     def _build_robot(self) -> None:
         gui = self._client.gui
@@ -241,6 +254,8 @@ class ClientPanel:
                     "Nudge back", icon=viser.Icon.ARROW_BIG_LEFT, disabled=True
                 )
                 self.nudge_text = gui.add_markdown("")
+                self.nudge_notice = gui.add_markdown("")  # refusals and the nudge's outcome
+            self._lines(self.nudge_notice, self.nudge_cm)
             if controller.is_sim:
                 with gui.add_folder("Simulation"):
                     self.push_size = self._slider(rules.PUSH_RAD_S, 1.0, label="Push (rad/s)")
@@ -248,6 +263,8 @@ class ClientPanel:
                     self.tilt = self._slider(rules.TILT_DEG, 5.0, label="Tilt (deg)")
                     self.set_tilt = gui.add_button("Set tilt")
                     self.sim_reset = gui.add_button("Reset simulation")
+                    self.sim_text = gui.add_markdown("")
+                self._lines(self.sim_text, self.push_size, self.tilt)
 
     def _build_record(self) -> None:
         gui = self._client.gui
@@ -264,29 +281,59 @@ class ClientPanel:
 
     def _slider(self, rng: rules.Range, value: float, *, label: str | None = None) -> _Guarded:
         v = rng.clamp(value)
+        text = label or rng.label
         h = self._client.gui.add_slider(
-            label or rng.label, min=rng.lo, max=rng.hi, step=rng.step, initial_value=v
+            text, min=rng.lo, max=rng.hi, step=rng.step, initial_value=v
         )
-        return _Guarded(h, rng, v)
+        return self._keep(_Guarded(h, rng, v, text))
 
     def _number(self, rng: rules.Range, value: float) -> _Guarded:
         v = rng.clamp(value)
         h = self._client.gui.add_number(rng.label, v, min=rng.lo, max=rng.hi, step=rng.step)
-        return _Guarded(h, rng, v)
+        return self._keep(_Guarded(h, rng, v, rng.label))
+
+    def _keep(self, g: _Guarded) -> _Guarded:
+        self._by_label[g.label] = g
+        return g
+
+    def _on_typed(self, refusal: TypedRefusal) -> None:
+        """A key the page refused in a number box: back to where typing began, and why."""
+        g = self._by_label.get(refusal.label)
+        if g is None:  # not one of this panel's boxes (a hand-made report)
+            logger.info("typing refusal for unknown box %r", refusal.label)
+            return
+        before = g.good
+        if refusal.start is not None:
+            with contextlib.suppress(Refused):  # a start the server refuses: keep the last good
+                g.good = g.rng.check(refusal.start)
+        g.handle.value = g.good
+        line = g.line if g.line is not None else self.notice
+        self._show(line, f"**Refused:** {refusal.reason()}; kept {g.good:g}")
+        if g.good != before and g.then is not None:
+            _guarded(g.then)
+
+    @staticmethod
+    def _lines(line: Any, *guarded: _Guarded) -> None:
+        """Say the refusals of these widgets in ``line`` (in their tab, near them)."""
+        for g in guarded:
+            g.line = line
 
     def _on_value(self, g: _Guarded, then: Callable[[], None]) -> None:
+        g.then = then
+
         def callback(event: viser.GuiEvent[Any]) -> None:
             if event.client is None:  # our own write-back: no feedback loop
                 return
+            line = g.line if g.line is not None else self.notice
             try:
                 g.good = g.rng.check(g.handle.value)
             except Refused as exc:
                 bad = g.handle.value
                 g.handle.value = g.good  # snap back; the reason stays visible
-                self.notice.content = f"**Refused:** {exc}"
+                self._show(line, f"**Refused:** {exc} (kept {g.good:g})")
                 logger.info("refused %r for %s from client %s", bad, g.rng.label, event.client_id)
                 return
-            self.notice.content = ""
+            self._show(line, "")
             _guarded(then)
 
         g.handle.on_update(callback)
@@ -309,30 +356,30 @@ class ClientPanel:
         self._button(self.apply, self._apply)
         self._button(self.preset, lambda: self._preset(self.preset.value))
         self._button(self.revert, self._revert)
-        self._button(self.save, lambda: c.command(Command.SAVE_PARAMS))
+        self._button(self.save, lambda: self._show(self.save_text, c.command(Command.SAVE_PARAMS)))
         self._button(self.apply_k, self._apply_k)
-        self._button(
-            self.apply_kf,
-            lambda: self._set_kf_text(
-                c.apply_kalman(self.kf_q_angle.good, self.kf_q_bias.good, self.kf_r.good)
-            ),
-        )
+        self._button(self.apply_kf, self._apply_kf)
         self._button(self.kf_preview_button, self._run_kalman_preview)
         self._button(self.arm, lambda: c.command(Command.ARM))
         self._button(self.disarm, lambda: c.command(Command.DISARM))
         self._button(self.calibrate, lambda: c.command(Command.CALIBRATE))
         self._button(self.reset_j, lambda: c.command(Command.RESET_J))
         self._on_value(self.nudge_cm, lambda: None)
-        self._button(self.nudge_forward, lambda: c.nudge(self.nudge_cm.good, 1))
-        self._button(self.nudge_back, lambda: c.nudge(self.nudge_cm.good, -1))
+        self._button(self.nudge_forward, lambda: self._nudge(1))
+        self._button(self.nudge_back, lambda: self._nudge(-1))
         if c.is_sim:
             # The sizes are checked here like every value (they were never wired: a
             # push was always the initial 1 rad/s, whatever the page showed).
             for g in (self.push_size, self.tilt):
                 self._on_value(g, lambda: None)
-            self._button(self.push, lambda: c.sim_push(self.push_size.good))
-            self._button(self.set_tilt, lambda: c.sim_tilt(self.tilt.good))
-            self._button(self.sim_reset, c.sim_reset)
+            # Each outcome also in the folder, beside the button (the command line is above).
+            self._button(
+                self.push, lambda: self._show(self.sim_text, c.sim_push(self.push_size.good))
+            )
+            self._button(
+                self.set_tilt, lambda: self._show(self.sim_text, c.sim_tilt(self.tilt.good))
+            )
+            self._button(self.sim_reset, lambda: self._show(self.sim_text, c.sim_reset()))
         self._button(self.rec_start, self._rec_start)
         self._button(self.rec_stop, self._rec_stop)
         self._button(self.download, self._download)
@@ -394,15 +441,26 @@ class ClientPanel:
         self.notice.content = ""
         self._design_changed()
 
+    def _nudge(self, direction: int) -> None:
+        self._show(self.nudge_notice, self._c.nudge(self.nudge_cm.good, direction))
+
+    def _apply_kf(self) -> None:
+        self._show(self.kf_notice, "")  # the outcome goes to the line above
+        self._set_kf_text(
+            self._c.apply_kalman(self.kf_q_angle.good, self.kf_q_bias.good, self.kf_r.good)
+        )
+
     def _apply(self) -> None:
+        self._show(self.notice, "")  # an old refusal is not about this Apply
         if self.control == POSITION_HOLD:
             self._c.apply_lqr4(*self._hold_values())
         else:
             self._c.apply_lqr(*self._lqr_values())
 
     def _apply_k(self) -> None:
+        # The outcome beside the Apply K button, where the expert's eyes are.
         if self.control == POSITION_HOLD:
-            self._c.apply_k4(
+            text = self._c.apply_k4(
                 self.k_x.good,
                 self.k_xdot.good,
                 self.k1.good,
@@ -411,7 +469,8 @@ class ClientPanel:
                 q_xdot=self.q_xdot.good,
             )
         else:
-            self._c.apply_k(self.k1.good, self.k2.good)
+            text = self._c.apply_k(self.k1.good, self.k2.good)
+        self._show(self.k_notice, text)
 
     def _design_changed(self) -> None:
         self._update_preview()
@@ -448,6 +507,7 @@ class ClientPanel:
         self.k_preview.content = format_preview(p)
 
     def _revert(self) -> None:
+        self._show(self.notice, "")
         self._c.revert()
         sent = self._c.param_state().pending
         if sent is None:
@@ -550,7 +610,14 @@ class ClientPanel:
         self._show(self.param_text, text)
         self._show(self.robot_mode, robot_mode_text(st.applied, self._c.encoder_fallback))
         self._show(self.kf_text, text if st.outcome != "idle" else "")
-        self._show(self.command_text, self._c.command_text)
+        command_text = self._c.command_text
+        self._show(self.command_text, command_text)
+        # The ack also lands beside the button that sent it.
+        last = self._c.last_command
+        if last == Command.SAVE_PARAMS:
+            self._show(self.save_text, command_text)
+        elif last == Command.NUDGE:
+            self._show(self.nudge_notice, command_text)
         self._refresh_nudge()
         if self._recorder is not None:
             rs = self._recorder.state()

@@ -84,7 +84,7 @@ def test_switching_to_position_hold_while_armed_and_back(station, raw):
     # button moves the setpoint 5 cm forward on the robot, the plot draws it.
     wait_for(lambda: not panel.nudge_forward.disabled, 10, "the nudge buttons enabled")
     raw.send_update(panel.nudge_cm.handle._impl.uuid, 50.0)
-    wait_for(lambda: "Nudge (cm) = 50" in panel.notice.content, 10, "50 cm refused")
+    wait_for(lambda: "Nudge (cm) = 50" in panel.nudge_notice.content, 10, "50 cm refused")
     assert panel.nudge_cm.good == 5.0
     raw.click(panel.nudge_forward._impl.uuid)
     wait_for(lambda: "NUDGE +5.0 cm: OK" in panel.command_text.content, 10, "the nudge ack")
