@@ -51,6 +51,12 @@ def _wheeled_or_cart(value: str) -> str:
     return value
 
 
+def _dc_or_ideal_force(value: str) -> str:
+    if value not in ("dc", "ideal_force"):
+        raise typer.BadParameter(f"--motor-model must be dc or ideal_force, not {value!r}")
+    return value
+
+
 def _two_or_four_or_file(value: int | None) -> int | None:
     return None if value is None else _two_or_four(value)
 
@@ -334,9 +340,25 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
     tilt: Annotated[float, typer.Option(help="Initial tilt (deg), held until armed.")] = 5.0,
     seed: Annotated[int, typer.Option(help="Noise seed of the simulated robot.")] = 1,
     fast: Annotated[bool, typer.Option("--fast", help="Free running, not real time.")] = False,
+    robot: Annotated[
+        Path | None,
+        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
+    ] = None,
+    motor_model: Annotated[
+        str,
+        typer.Option(
+            callback=_dc_or_ideal_force,
+            help="dc: DC gear motors behind an H-bridge (the robot file's); ideal_force: "
+            "the paper's exact force on a cart, for comparisons with the paper.",
+        ),
+    ] = "dc",
 ) -> None:
-    """Run the simulated robot with the station's link: arm, push, summarise (--headless)."""
+    """Run the simulated robot with the station's link: arm, push, summarise (--headless).
+
+    Before arming, the robot gets the gains designed from its file's weights (printed).
+    """
     from groundstation.errors import SimError
+    from groundstation.robot import load_robot
     from groundstation.sim.headless import Push, run_headless
 
     if not headless:
@@ -345,6 +367,7 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
         pushes = [Push.parse(p) for p in push or []]
     except SimError as exc:
         _fail(str(exc), 2)
+    described = load_robot(robot)
     summary = run_headless(
         duration_s=duration,
         pushes=pushes,
@@ -353,6 +376,8 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
         record=record,
         fast=fast,
         progress=typer.echo,
+        robot_file=described,
+        motor_model="ideal_force" if motor_model == "ideal_force" else "dc",
     )
     for line in summary.lines():
         typer.echo(line)

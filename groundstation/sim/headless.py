@@ -1,7 +1,9 @@
 """A headless run of the simulated robot through the station's session.
 
-``run_headless`` starts the simulated robot, connects a ``Session`` (and a
-``Recorder`` when asked), arms the robot once it is ready, applies each push
+``run_headless`` starts the simulated robot described by a robot file,
+connects a ``Session`` (and a ``Recorder`` when asked), applies the gains
+designed from the file's weights once the robot is ready (and reports them),
+arms it, applies each push
 at its robot time, reports once per second and returns a summary: frames,
 lost frames, the largest tilt after settling, and the recovery time after
 each push (from the simulator's true angle, |phi| < 1 deg for good). It is
@@ -17,7 +19,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 from groundstation.errors import SimError
 from groundstation.listener import SimTruth, StationEvent
@@ -25,12 +27,18 @@ from protocol.messages import Telemetry
 from protocol.spec import MODE_NAMES, Fault, Mode
 
 if TYPE_CHECKING:
+    from groundstation.design.lqr import LqrDesign
     from groundstation.link.stats import LinkStats
+    from groundstation.robot import Robot
     from groundstation.session import Session
     from groundstation.sim._robot import SimulatedRobot
     from protocol.codec import Received
 
-__all__ = ["HeadlessSummary", "Push", "PushOutcome", "run_headless"]
+__all__ = ["HeadlessSummary", "MotorModel", "Push", "PushOutcome", "design_for_sim", "run_headless"]
+
+MotorModel = Literal["dc", "ideal_force"]
+"""How the simulator drives the wheels: DC gear motors (a robot that could exist) or the
+paper's exact force on a cart (for comparisons with the paper)."""
 
 _log = logging.getLogger(__name__)
 
@@ -234,6 +242,30 @@ def _summarise(
     )
 
 
+def design_for_sim(robot: Robot, motor_model: MotorModel) -> LqrDesign:
+    """The gains a simulated ``robot`` runs: its file's weights on the model it is simulated as.
+
+    DC motors make the wheeled robot (the motors' reaction turns the body); the ideal
+    force source is the paper's cart-pendulum, whose design reproduces the paper's K.
+    """
+    from groundstation.design.robot_design import design_for_robot
+
+    return design_for_robot(robot, model="wheeled" if motor_model == "dc" else "cart")
+
+
+def recording_metadata(
+    robot: Robot, motor_model: MotorModel, **options: object
+) -> dict[str, dict[str, str]]:
+    """The metadata records of a simulated session: ``robot`` (the file) and ``sim``."""
+    sim = {"motor_model": motor_model, **{k: str(v) for k, v in options.items()}}
+    return {"robot": {"name": robot.name, "toml": robot.toml_text}, "sim": sim}
+
+
+def _gains_line(design: LqrDesign) -> str:
+    gains = ", ".join(f"{k} {v:.4g}" for k, v in zip(design.gain_fields, design.K, strict=True))
+    return f"gains from the robot file ({design.model.dynamics} model): {gains}"
+
+
 def run_headless(
     *,
     duration_s: float,
@@ -245,6 +277,8 @@ def run_headless(
     fast: bool = False,
     settle_s: float = 3.0,
     progress: Callable[[str], None] | None = None,
+    robot_file: Robot | None = None,
+    motor_model: MotorModel = "dc",
 ) -> HeadlessSummary:
     """Run the simulated robot for ``duration_s`` robot seconds after arming.
 
@@ -265,35 +299,58 @@ def run_headless(
     settle_s
         "Max tilt after settling" starts this long after the release.
     progress
-        Called with one line per robot second.
+        Called with one line per robot second (and once with the gains applied).
+    robot_file
+        The robot to simulate (default: the paper's robot file).
+    motor_model
+        ``"dc"`` (default): DC gear motors; ``"ideal_force"``: the paper's exact force.
 
     Raises
     ------
     SimError
-        The simulator or the robot did not come up, or ARM was refused.
+        The simulator or the robot did not come up, or the gains or ARM were refused.
 
     """
+    from groundstation.robot import load_robot
+    from groundstation.robot.firmware_params import params_for_robot
     from groundstation.session import Session
-    from groundstation.sim._robot import SimulatedRobot
+    from groundstation.sim._robot import SimConfig, SimulatedRobot
 
     if duration_s <= 0:
         raise SimError(f"--duration must be > 0 s, got {duration_s:g}")
+    described = robot_file if robot_file is not None else load_robot()
+    design = design_for_sim(described, motor_model)
+    params = params_for_robot(described, design, drive=motor_model)
+    config = SimConfig.from_robot(
+        described, motor_model=motor_model, seed=seed, tilt_deg=tilt_deg, speed=0.0 if fast else 1.0
+    )
     plan = sorted(pushes, key=lambda p: p.t_s)
     collector = _Collector()
     recorder = None
-    with SimulatedRobot(elf, seed=seed, tilt_deg=tilt_deg, fast=fast) as robot:
+    with SimulatedRobot(elf, config=config) as robot:
         session = Session(robot.port)
         try:
             if record is not None:
                 from groundstation.record import Recorder
 
-                recorder = Recorder(record, {"sim": {"seed": seed, "tilt_deg": tilt_deg}})
+                recorder = Recorder(
+                    record,
+                    {"sim": {"seed": seed, "tilt_deg": tilt_deg}},
+                    metadata=recording_metadata(
+                        described, motor_model, seed=seed, tilt_deg=tilt_deg
+                    ),
+                )
                 session.add_listener(recorder)
             session.add_listener(collector)
             session.start()
             robot.on_truth(lambda t: session.feed_truth(time.time_ns(), t), 100.0)
             if not collector.ready.wait(60.0):
                 raise SimError("the simulated robot did not become ready within 60 s")
+            applied = session.set_params(params, timeout_s=5.0)
+            if not applied.ok:
+                raise SimError(f"the robot file's parameters were refused: {applied.reason}")
+            if progress is not None:
+                progress(_gains_line(design))
             armed = session.arm()
             if not armed.ok:
                 raise SimError(f"ARM refused: {armed.reason}")

@@ -65,7 +65,10 @@ def test_cli_sim_headless_prints_a_summary() -> None:
     out = result.stdout
     assert "lost 0" in out
     assert "push 0.5 rad/s at t=" in out
-    assert "t=" in out.splitlines()[0]
+    first, second = out.splitlines()[:2]
+    # The gains designed from the robot file, applied before arming, then one line a second.
+    assert first.startswith("gains from the robot file (wheeled model): k_phi ")
+    assert "t=" in second
 
 
 def test_cli_sim_bad_push_is_a_usage_error() -> None:
