@@ -17,13 +17,18 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
 
-from groundstation.sim import SimConfig
+from groundstation.design.robot_design import design_for_robot
+from groundstation.robot import load_robot
+from groundstation.sim import MotorModel, SimConfig
 from groundstation.sim._harness import REPO_ROOT
+from protocol import messages as msg
+from protocol.spec import Mode
 
-from .test_firmware import _start, _stop
+from .test_firmware import Run, _start, _stop
 
 SOURCE = REPO_ROOT / "firmware" / "core" / "accel_comp.c"
 G, LSB_PER_G, R_M, CPR, DT = 9.80665, 16384.0, 0.0325, 1496.0, 0.002
@@ -240,16 +245,37 @@ def test_reset_primes_again(lib: ctypes.CDLL) -> None:
     assert not any(c.y)
 
 
+def _balancing_run(motor_model: MotorModel) -> Run:
+    """The paper's robot released at 5 deg, seed 3, on the model's drive and gains.
+
+    DC motors: the robot file's simulator, the firmware's DC drive (drive_mode 1; the
+    motor constants' defaults are the file's) and the file's weights designed on the
+    wheeled model. The ideal force source: the paper's cart, its gains, duty = u / u_max.
+    """
+    if motor_model == "ideal_force":
+        return _start(SimConfig(seed=3, tilt_deg=5.0, motor_model="ideal_force"))
+    robot = load_robot()
+    design = design_for_robot(robot, model="wheeled")
+    params = msgspec.structs.replace(msg.Params.defaults(), **design.gains, drive_mode=1)
+    return _start(
+        SimConfig.from_robot(robot, motor_model="dc", seed=3, tilt_deg=5.0), params=params
+    )
+
+
 @pytest.mark.sim
 @pytest.mark.slow
-def test_balancing_the_accelerometer_angle_stays_near_the_true_tilt() -> None:
-    """The real ELF, 30 s balancing without pushes (seed 3, paper's gains, 5 deg release).
+@pytest.mark.parametrize("motor_model", ["dc", "ideal_force"])
+def test_balancing_the_accelerometer_angle_stays_near_the_true_tilt(
+    motor_model: MotorModel,
+) -> None:
+    """The real ELF, 30 s balancing without pushes (seed 3, 5 deg release).
 
-    TELEMETRY's ``acc_angle_deg`` against the simulator's true phi: measured 0.50 deg RMS,
-    2.7 deg peak (with the first-order filter before: 5.44 deg RMS, a +-12 deg sawtooth;
-    the uncompensated atan2 is 0.20 deg RMS off, the wheels barely accelerate).
+    TELEMETRY's ``acc_angle_deg`` against the simulator's true phi, measured (deg RMS,
+    peak): DC motors 0.54, 2.2; the ideal force source 0.51, 2.6. With the first-order
+    filter before: 3.9, 12.7 and 5.4, 12.8 (a sawtooth); the uncompensated atan2 is
+    0.25 and 0.20 deg RMS off, the wheels barely accelerate.
     """
-    run = _start(SimConfig(seed=3, tilt_deg=5.0))
+    run = _balancing_run(motor_model)
     try:
         settled_s = run.released_t_s + 3.0
         run.station.wait_t(settled_s + 30.0, timeout_s=240.0)
@@ -262,10 +288,11 @@ def test_balancing_the_accelerometer_angle_stays_near_the_true_tilt() -> None:
     t_s = np.array([t.t_us * 1e-6 for t in tel])
     sel = (t_s >= settled_s) & (t_s <= settled_s + 30.0) & (t_s <= tt[-1])
     assert sel.sum() > 0.95 * 30 * 500  # a TELEMETRY frame per iteration
+    assert tel[-1].mode == Mode.ARMED
     err = np.array([t.acc_angle_deg for t in tel])[sel] - np.interp(t_s[sel], tt, phi_deg)
     rms = float(np.sqrt(np.mean(err**2)))
     assert rms < 2.0, f"acc_angle_deg {rms:.2f} deg RMS off the true tilt"
-    assert rms < 1.0  # measured 0.50
+    assert rms < 1.0
     assert abs(float(np.mean(err))) < 0.05  # no bias for the Kalman filter to follow
     kf = np.array([t.kf_angle_deg for t in tel])[sel] - np.interp(t_s[sel], tt, phi_deg)
     assert float(np.sqrt(np.mean(kf**2))) < 0.1
