@@ -15,7 +15,15 @@
  * expression without side effects (it is evaluated twice). */
 #define ASR(x, n) ((x) < 0 ? ~(~(x) >> (n)) : (x) >> (n))
 
-static int16_t clamp16(int32_t v, int16_t lim)
+/* The small helpers are inlined by force: -Os (and -mcall-prologues) would make each a
+ * call with a register-saving prologue, which costs more than their work in the loop. */
+#ifdef __GNUC__
+#define DRIVE_INLINE static inline __attribute__((always_inline))
+#else
+#define DRIVE_INLINE static inline
+#endif
+
+DRIVE_INLINE int16_t clamp16(int32_t v, int16_t lim)
 {
     return (int16_t)(v > lim ? lim : v < -lim ? -lim : v);
 }
@@ -23,7 +31,7 @@ static int16_t clamp16(int32_t v, int16_t lim)
 /* A float in 1/64 duty steps to an integer: anything beyond +-2^20 is clipped to full duty
  * anyway, and the bound keeps the conversion defined whatever the parameters. The bound is
  * tested on the IEEE bits (~10 cycles; two float compares would be ~150 on the AVR). */
-static int32_t to_i32(float v)
+DRIVE_INLINE int32_t to_i32(float v)
 {
     if (fm_abs_gt(v, 1048576.0f)) {
         return (fm_bits(v) & 0x80000000UL) ? -1048576L : 1048576L; /* NaN cannot reach here */
@@ -139,7 +147,7 @@ void drive_sense(drive_t *d, int32_t enc_left, int32_t enc_right, uint8_t dead, 
  * 2 fric64 whenever u crosses zero, and the balance loop crosses zero all the time, so
  * it would chatter. Between the two, blended by the speed, so nothing jumps.
  */
-static int16_t fric_dir(int32_t speed_q8, int16_t s_u)
+DRIVE_INLINE int16_t fric_dir(int32_t speed_q8, int16_t s_u)
 {
     /* full from 2/3 count per tick (1.4 rad/s at 1496 counts per revolution and 500 Hz) */
     const int32_t s3 = speed_q8 * 3;
@@ -150,7 +158,7 @@ static int16_t fric_dir(int32_t speed_q8, int16_t s_u)
 }
 
 /* One wheel: its duty in 1/64 steps, clipped to full (returns 1 when clipped). */
-static uint8_t wheel(const drive_t *d, int32_t common64, int32_t speed_q8, int16_t s_u,
+DRIVE_INLINE uint8_t wheel(const drive_t *d, int32_t common64, int32_t speed_q8, int16_t s_u,
                      int16_t *res64, int16_t *duty)
 {
     const int32_t s8 = speed_q8 + 8; /* rounded */

@@ -35,11 +35,52 @@ void link_init(link_t *l, link_write_fn write, void *ctx)
         (lo) = (uint8_t)((uint8_t)(x4_ << 1) ^ x_);                                           \
     } while (0)
 
+/*
+ * The same CRC by table, for the frames: crc = (crc << 8) ^ T[(crc >> 8) ^ byte], the
+ * 256-entry table split into its high and low bytes. On the AVR the tables live in flash
+ * (progmem: two LPM loads a byte, ~12 cycles instead of ~27; 512 B of flash, no RAM).
+ * The entries are computed by the preprocessor from the polynomial (T[x] = eight
+ * shift/xor steps of x << 8), so there is no hand-typed table to get wrong; test_link
+ * checks the table against link_crc16_update for every byte and register value.
+ */
+#if defined(__AVR__)
+#define LINK_FLASH __attribute__((__progmem__))
+/* One byte from flash (LPM through Z): what avr-libc's pgm_read_byte does, without its
+ * header in the portable core. */
+static inline uint8_t link_rom(const uint8_t *a)
+{
+    uint8_t v;
+    __asm__("lpm %0, Z" : "=r"(v) : "z"(a));
+    return v;
+}
+#else
+#define LINK_FLASH
+#define link_rom(a) (*(a))
+#endif
+#define LINK_S(c) ((((c) << 1) ^ ((((c) >> 15) & 1UL) * 0x1021UL)) & 0xFFFFUL)
+#define LINK_T(x) LINK_S(LINK_S(LINK_S(LINK_S(LINK_S(LINK_S(LINK_S(LINK_S((0UL + (x)) << 8))))))))
+#define LINK_TH(x) (uint8_t)(LINK_T(x) >> 8)
+#define LINK_TL(x) (uint8_t)(LINK_T(x) & 0xFFu)
+#define LINK_R4(M, x) M(x), M((x) + 1), M((x) + 2), M((x) + 3)
+#define LINK_R16(M, x) LINK_R4(M, x), LINK_R4(M, (x) + 4), LINK_R4(M, (x) + 8), LINK_R4(M, (x) + 12)
+#define LINK_R64(M, x) \
+    LINK_R16(M, x), LINK_R16(M, (x) + 16), LINK_R16(M, (x) + 32), LINK_R16(M, (x) + 48)
+#define LINK_R256(M) LINK_R64(M, 0), LINK_R64(M, 64), LINK_R64(M, 128), LINK_R64(M, 192)
+static const LINK_FLASH uint8_t link_crc_hi[256] = {LINK_R256(LINK_TH)};
+static const LINK_FLASH uint8_t link_crc_lo[256] = {LINK_R256(LINK_TL)};
+
 uint16_t link_crc16_update(uint16_t crc, uint8_t byte)
 {
     uint8_t hi = (uint8_t)(crc >> 8), lo = (uint8_t)crc;
     LINK_CRC_STEP(hi, lo, byte);
     return (uint16_t)((uint16_t)hi << 8 | lo);
+}
+
+uint16_t link_crc16_table(uint16_t crc, uint8_t byte)
+{
+    const uint8_t x = (uint8_t)((crc >> 8) ^ byte);
+    return (uint16_t)((uint16_t)(uint8_t)(crc ^ link_rom(link_crc_hi + x)) << 8 |
+                      link_rom(link_crc_lo + x));
 }
 
 uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len)
@@ -52,9 +93,10 @@ uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len
      * code byte (the distance to it) has been patched in; the hot path for a
      * non-zero byte is a load, a test and a store (~9 AVR cycles, ~22 when
      * the code byte was counted along). Then the CRC over the finished
-     * encoding in a tight pointer loop (the code bytes are only known once
-     * their block ends, so the CRC cannot run alongside). A full COBS block
-     * (254 data bytes) cannot occur: bodies are <= 94 bytes.
+     * encoding in a tight pointer loop by table (link_crc16_table; the code
+     * bytes are only known once their block ends, so the CRC cannot run
+     * alongside). A full COBS block
+     * (254 data bytes) cannot occur: bodies are <= PROTO_BODY_MAX (120) bytes.
      */
     uint8_t wire[LINK_TX_MAX];
     const uint16_t seq = l->tx_seq++;
@@ -121,7 +163,9 @@ uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len
     uint8_t hi = (uint8_t)(PROTO_CRC_INIT >> 8), lo = (uint8_t)PROTO_CRC_INIT;
     const uint8_t *p = wire;
     for (uint8_t n = (uint8_t)(w - wire); n != 0u; n--) {
-        LINK_CRC_STEP(hi, lo, *p++);
+        const uint8_t x = (uint8_t)(hi ^ *p++);
+        hi = (uint8_t)(lo ^ link_rom(link_crc_hi + x));
+        lo = link_rom(link_crc_lo + x);
     }
     /* crc3: 7 bits per byte, top bit set (never 0x00; a format check). */
     *w++ = (uint8_t)(0x80u | lo);

@@ -32,6 +32,9 @@ void link_init(link_t *l, link_write_fn write, void *ctx);
 /* One CRC-16/CCITT-FALSE step, equal to proto_crc16_update (fast shift/xor form). */
 uint16_t link_crc16_update(uint16_t crc, uint8_t byte);
 
+/* The same step by table (what link_send runs; the table is in flash on the AVR). */
+uint16_t link_crc16_table(uint16_t crc, uint8_t byte);
+
 /*
  * Frame and queue one payload; returns 1 when queued, 0 when dropped. The
  * bytes are exactly proto_frame_encode's (one pass of COBS, then the CRC over the

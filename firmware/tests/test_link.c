@@ -31,6 +31,8 @@ static void test_crc_step_equals_library_everywhere(void)
         for (uint32_t b = 0; b <= 0xFFu; b++) {
             bad += link_crc16_update((uint16_t)crc, (uint8_t)b) !=
                    proto_crc16_update((uint16_t)crc, (uint8_t)b);
+            bad += link_crc16_table((uint16_t)crc, (uint8_t)b) !=
+                   proto_crc16_update((uint16_t)crc, (uint8_t)b);
         }
     }
     CHECK_EQ_INT(bad, 0);
