@@ -148,6 +148,10 @@ class TruthRecord(msgspec.Struct, gc=False):
     phi_dot_dps: float
     x_m: float
     x_dot_mps: float
+    i_left_a: float
+    i_right_a: float
+    v_batt_v: float
+    u_delivered_n: float
 
 
 class Time(msgspec.Struct, gc=False):
@@ -275,6 +279,10 @@ _DESCRIPTIONS: Final[dict[str, str]] = {
     "t_sim_s": "simulation time (s)",
     "phi_deg": "true tilt (deg)",
     "phi_dot_dps": "true tilt rate (deg/s)",
+    "i_left_a": "left motor's armature current (A; 0 with the ideal force source)",
+    "i_right_a": "right motor's armature current (A)",
+    "v_batt_v": "battery terminal voltage, sagging under the motors' current (V)",
+    "u_delivered_n": "force-equivalent the wheels put on the ground, friction included (N)",
 }
 
 _JSON_TYPES: Final[dict[type, str]] = {

@@ -511,7 +511,15 @@ class Recorder:
                 if self._last_scene_ns is None:
                     self._write_scene(t_ns)
                 record = TruthRecord(
-                    truth.t_sim_s, truth.phi_deg, truth.phi_dot_dps, truth.x_m, truth.x_dot_mps
+                    truth.t_sim_s,
+                    truth.phi_deg,
+                    truth.phi_dot_dps,
+                    truth.x_m,
+                    truth.x_dot_mps,
+                    truth.i_left_a,
+                    truth.i_right_a,
+                    truth.v_batt_v,
+                    truth.u_delivered_n,
                 )
                 # Per frame in simulation: skip _add.
                 self._add_message(self._ch_truth, t_ns, self._encode(record), t_ns, 0)

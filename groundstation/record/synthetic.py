@@ -210,7 +210,20 @@ class SyntheticSession:
                 ),
             )
             if self.truth:
-                yield SessionItem("truth", t_ns, SimTruth(t_s, phi, 0.0, enc * 1e-4, 0.0))
+                # The drive as a 3S pack behind two motors would show it: ~0.1 A per N.
+                amps = 0.1 * u
+                truth = SimTruth(
+                    t_s,
+                    phi,
+                    0.0,
+                    enc * 1e-4,
+                    0.0,
+                    i_left_a=amps,
+                    i_right_a=amps,
+                    v_batt_v=11.1 - 0.3 * abs(amps),
+                    u_delivered_n=u,
+                )
+                yield SessionItem("truth", t_ns, truth)
 
 
 def play(listener: SessionListener, items: Iterator[SessionItem]) -> int:

@@ -185,7 +185,12 @@ def test_link_and_truth_field_by_field(recorded: tuple[Path, list[SessionItem]])
             "phi_dot_dps": truth.phi_dot_dps,
             "x_m": truth.x_m,
             "x_dot_mps": truth.x_dot_mps,
+            "i_left_a": truth.i_left_a,
+            "i_right_a": truth.i_right_a,
+            "v_batt_v": truth.v_batt_v,
+            "u_delivered_n": truth.u_delivered_n,
         }
+    assert any(rec["i_left_a"] != 0.0 for _, rec in by_topic["/sim/truth"])
 
 
 def test_tf_is_decimated_to_50_hz_with_pitch_about_y(
