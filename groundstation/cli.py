@@ -225,11 +225,31 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
     duration: Annotated[
         float | None, typer.Option(help="Stop after this many seconds (default: Ctrl-C).")
     ] = None,
+    robot: Annotated[
+        Path | None,
+        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
+    ] = None,
+    motor_model: Annotated[
+        str,
+        typer.Option(
+            callback=_dc_or_ideal_force,
+            help="The simulated robot's drive: dc (the robot file's motors) or ideal_force "
+            "(the paper's exact force on a cart).",
+        ),
+    ] = "dc",
 ) -> None:
-    """The live web UI for a real robot (--serial PORT) or the simulated one (--sim)."""
+    """The live web UI for a real robot (--serial PORT) or the simulated one (--sim).
+
+    The simulated robot is the robot file's, armed with the gains its weights design; a
+    real robot's parameters are compared with the file (and never changed without Apply).
+    """
+    from groundstation.robot import load_robot
     from groundstation.ui.run import run_ui_command
 
+    described = load_robot(robot)
     run_ui_command(
+        robot=described,
+        motor_model="ideal_force" if motor_model == "ideal_force" else "dc",
         serial=serial,
         sim=sim,
         host=host,

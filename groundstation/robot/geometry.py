@@ -8,12 +8,18 @@ width), which are drawing choices fixed here.
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
-from groundstation.robot._load import load_robot
+from groundstation.errors import RobotFileError
+from groundstation.robot._load import load_robot, parse_robot
 from groundstation.robot._types import Robot
 
-__all__ = ["BODY_DEPTH_M", "WHEEL_WIDTH_M", "RobotGeometry"]
+__all__ = ["BODY_DEPTH_M", "WHEEL_WIDTH_M", "RobotGeometry", "recorded_geometry"]
+
+_log = logging.getLogger(__name__)
 
 BODY_DEPTH_M = 0.045
 """Front to back of the drawn body: a plausible chassis plate stack (no physics uses it)."""
@@ -49,3 +55,19 @@ class RobotGeometry:
     def default(cls) -> RobotGeometry:
         """The default robot file's shape (the paper's robot)."""
         return cls.from_robot(load_robot())
+
+
+def recorded_geometry(robot_record: Mapping[str, str]) -> RobotGeometry:
+    """The shape of the robot a recording's ``robot`` metadata record describes.
+
+    A recording from before robot files (no record), or one whose file no longer
+    validates, is drawn as the default robot, with one log line for the latter.
+    """
+    text = robot_record.get("toml")
+    if text is None:
+        return RobotGeometry.default()
+    try:
+        return RobotGeometry.from_robot(parse_robot(text, path=Path("<recording>")))
+    except RobotFileError as exc:
+        _log.warning("the recording's robot file is not valid here, drawn as the default: %s", exc)
+        return RobotGeometry.default()

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from groundstation.robot.geometry import RobotGeometry
 from groundstation.ui.client_health import ClientHealth
 from groundstation.ui.control_mode import POSITION_HOLD, mode_of
 from groundstation.ui.controller import Controller, Designer
@@ -46,6 +47,7 @@ class AppOptions:
     read_only: bool = False
     sim: bool = False
     title: str = "groundstation"
+    geometry: RobotGeometry | None = None  # the robot file's shape (None: the paper's robot)
 
 
 class LiveApp:
@@ -100,7 +102,7 @@ class LiveApp:
         server.gui.set_panel_label(options.title)
         # Docked, so the 3D canvas lies between the plots and the controls.
         server.gui.main_panel.dock_right()
-        self.scene = RobotScene(server.scene)
+        self.scene = RobotScene(server.scene, geometry=options.geometry)
         self.plots = LivePlots(server, sim=options.sim)
         self.status_md = server.gui.add_markdown("**Mode:** starting", order=0)
         # The simulator's supervisor: a restart is said here, under the status, for a while.

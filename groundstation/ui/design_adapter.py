@@ -16,24 +16,42 @@ from collections import OrderedDict
 from collections.abc import Callable
 
 from groundstation.design.lqr import design_lqr, validate_gains
-from groundstation.design.model import model_for_states
+from groundstation.design.model import Dynamics, LinearModel, model_for_states
 from groundstation.errors import DesignError
+from groundstation.robot import Robot
 from groundstation.ui.controller import GainPreview
 
 CACHE_SIZE = 256
 
 
 class StationDesigner:
-    """Continuous LQR of the paper's models: reduced (Tables 2 and 3) and full (position hold).
+    """Continuous LQR of the robot's models: 2 states (the paper's law) and 4 (position hold).
 
-    Thread-safe: the preview thread, viser's callbacks and the UI loop share one.
+    Without models, the paper's cart-pendulum (reduced: Tables 2 and 3; full); a
+    robot file's come from :meth:`for_robot`. Thread-safe: the preview thread,
+    viser's callbacks and the UI loop share one.
     """
 
-    def __init__(self, *, cache_size: int = CACHE_SIZE) -> None:
+    def __init__(
+        self,
+        *,
+        model2: LinearModel | None = None,
+        model4: LinearModel | None = None,
+        cache_size: int = CACHE_SIZE,
+    ) -> None:
+        self._model2 = model2 if model2 is not None else model_for_states(2)
+        self._model4 = model4 if model4 is not None else model_for_states(4)
         self._cache: OrderedDict[tuple[float, ...], GainPreview] = OrderedDict()
         self._cache_size = cache_size
         self._cache_lock = threading.Lock()
         self.designs = 0  # LQR designs computed (not answered from the cache)
+
+    @classmethod
+    def for_robot(cls, robot: Robot, dynamics: Dynamics = "wheeled") -> StationDesigner:
+        """The designer of a robot file's robot (wheeled on DC motors; cart for the ideal force)."""
+        from groundstation.design.robot_design import robot_model
+
+        return cls(model2=robot_model(robot, 2, dynamics), model4=robot_model(robot, 4, dynamics))
 
     def _cached(self, key: tuple[float, ...], design: Callable[[], GainPreview]) -> GainPreview:
         with self._cache_lock:
@@ -59,10 +77,9 @@ class StationDesigner:
             (q_x, q_xdot, q11, q22, r), lambda: self._lqr4(q_x, q_xdot, q11, q22, r)
         )
 
-    @staticmethod
-    def _lqr(q11: float, q22: float, r: float) -> GainPreview:
+    def _lqr(self, q11: float, q22: float, r: float) -> GainPreview:
         try:
-            d = design_lqr((q11, q22), r)
+            d = design_lqr((q11, q22), r, model=self._model2)
         except DesignError as exc:
             return GainPreview(q11, q22, r, None, None, (), False, None, None, None, str(exc))
         k1, k2 = d.gains["k_phi"], d.gains["k_phidot"]
@@ -70,10 +87,9 @@ class StationDesigner:
             q11, q22, r, k1, k2, d.poles, d.stable, d.settling_time_s, d.cost_x0, d.P, None
         )
 
-    @staticmethod
-    def _lqr4(q_x: float, q_xdot: float, q11: float, q22: float, r: float) -> GainPreview:
+    def _lqr4(self, q_x: float, q_xdot: float, q11: float, q22: float, r: float) -> GainPreview:
         try:
-            d = design_lqr((q_x, q_xdot, q11, q22), r)
+            d = design_lqr((q_x, q_xdot, q11, q22), r, model=self._model4)
         except DesignError as exc:
             return GainPreview(
                 q11, q22, r, None, None, (), False, None, None, None, str(exc),
@@ -89,7 +105,7 @@ class StationDesigner:
     def check_k(self, k1: float, k2: float) -> GainPreview:
         """Check expert gains on the nominal model (the paper's 2-state law)."""
         try:
-            c = validate_gains((0.0, 0.0, k1, k2))
+            c = validate_gains((0.0, 0.0, k1, k2), model=self._model2)
         except DesignError as exc:
             return GainPreview(None, None, None, k1, k2, (), False, None, None, None, str(exc))
         return GainPreview(
@@ -99,7 +115,7 @@ class StationDesigner:
     def check_k4(self, k_x: float, k_xdot: float, k1: float, k2: float) -> GainPreview:
         """Check expert position-hold gains on the full model (all four states must settle)."""
         try:
-            c = validate_gains((k_x, k_xdot, k1, k2), model=model_for_states(4))
+            c = validate_gains((k_x, k_xdot, k1, k2), model=self._model4)
         except DesignError as exc:
             return GainPreview(
                 None, None, None, k1, k2, (), False, None, None, None, str(exc),

@@ -21,6 +21,9 @@ from groundstation.session_types import RecordingStatus
 from groundstation.ui.status import RecordingState
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from groundstation.robot.geometry import RobotGeometry
     from groundstation.session import Session
 
 logger = logging.getLogger(__name__)
@@ -39,9 +42,18 @@ class SessionRecording:
 
     """
 
-    def __init__(self, session: Session, directory: Path) -> None:
+    def __init__(
+        self,
+        session: Session,
+        directory: Path,
+        *,
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+        geometry: RobotGeometry | None = None,
+    ) -> None:
         self._session = session
         self._dir = directory
+        self._metadata = metadata  # each recording's robot (and sim) records
+        self._geometry = geometry
         self._lock = threading.Lock()
         self._rec: Recorder | None = None
         self._started_s = 0.0
@@ -85,7 +97,13 @@ class SessionRecording:
             if snap.hello is not None:
                 h = snap.hello
                 info["firmware_version"] = f"{h.fw_major}.{h.fw_minor}.{h.fw_patch}"
-            rec = Recorder(path, info, on_failure=self._on_failure)
+            rec = Recorder(
+                path,
+                info,
+                on_failure=self._on_failure,
+                metadata=self._metadata,
+                geometry=self._geometry,
+            )
             self._dir = folder
             self._rec = rec
             self._failure = None

@@ -24,7 +24,9 @@ from groundstation.ui.server import ServerAddress, start_server
 if TYPE_CHECKING:
     import viser
 
+    from groundstation.robot import Robot
     from groundstation.session import Session
+    from groundstation.sim.headless import MotorModel
     from groundstation.ui.recording import SessionRecording
     from groundstation.ui.sim_supervisor import SimSupervisor
 
@@ -48,6 +50,8 @@ class StationOptions:
     recordings_dir: Path = DEFAULT_RECORD_DIR  # where Start recording writes without record_dir
     sim_seed: int = 1
     truth_rate_hz: float = 100.0
+    robot: Robot | None = None  # the robot file (None: the default, the paper's robot)
+    motor_model: MotorModel = "dc"  # how the simulator drives the wheels
 
 
 class LiveStation:
@@ -60,6 +64,7 @@ class LiveStation:
         self.recording: SessionRecording | None = None
         self.server: viser.ViserServer | None = None
         self.app: LiveApp | None = None
+        self.robot: Robot | None = None  # the robot file this station serves
         self.address: ServerAddress | None = None
         self.model = LiveModel()
         self.controller: Controller | None = None
@@ -70,10 +75,14 @@ class LiveStation:
             raise
 
     def _start(self) -> None:
-        from groundstation.session import Session
+        from groundstation.robot import load_robot
+        from groundstation.robot.geometry import RobotGeometry
+        from groundstation.session import Session, SessionOptions
         from groundstation.ui.recording import SessionRecording
 
         o = self.options
+        robot = o.robot if o.robot is not None else load_robot()
+        self.robot = robot
         # The port first: a busy port must fail before a simulator starts.
         self.server, self.address = start_server(
             o.host,
@@ -83,27 +92,42 @@ class LiveStation:
             remote_names=o.remote_names,
         )
         if o.serial is None:
-            from groundstation.sim import SimulatedRobot
+            from groundstation.sim import SimConfig, SimulatedRobot
             from groundstation.ui.sim_supervisor import SimNotice, SimSupervisor
 
             def sim_notice(notice: SimNotice) -> None:  # into the log panel and the recording
                 if self.session is not None:
                     self.session.emit(notice.level, "sim", "sim_restart", notice.text)
 
-            self.sim = SimSupervisor(lambda: SimulatedRobot(seed=o.sim_seed), notify=sim_notice)
+            config = SimConfig.from_robot(robot, motor_model=o.motor_model, seed=o.sim_seed)
+            self.sim = SimSupervisor(lambda: SimulatedRobot(config=config), notify=sim_notice)
             port = self.sim.port
         else:
             port = o.serial
-        self.session = Session(port)
+        # The simulated robot is this station's own: after a restart it gets its set again.
+        self.session = Session(port, options=SessionOptions(auto_reapply=self.sim is not None))
         self.session.add_listener(self.model)
-        designer = StationDesigner()
+        simulated = self.sim is not None
+        designer = StationDesigner.for_robot(
+            robot, "cart" if simulated and o.motor_model == "ideal_force" else "wheeled"
+        )
         self.controller = Controller(self.session, designer, sim=self.sim)
         self.session.add_listener(self.controller)
+        if not simulated:
+            from groundstation.ui.robot_file_check import RobotFileCheck
+
+            self.session.add_listener(RobotFileCheck(self.session, robot))
         self.session.start()
         if self.sim is not None:
             session = self.session
             self.sim.on_truth(lambda t: session.feed_truth(time.time_ns(), t), o.truth_rate_hz)
-        self.recording = SessionRecording(self.session, o.record_dir or o.recordings_dir)
+            self._apply_robot_file(robot, o.motor_model)
+        self.recording = SessionRecording(
+            self.session,
+            o.record_dir or o.recordings_dir,
+            metadata=self._recording_metadata(robot),
+            geometry=RobotGeometry.from_robot(robot),
+        )
         if o.record_dir is not None:
             self.recording.start()
         model = self.model
@@ -117,7 +141,11 @@ class LiveStation:
             self.server,
             self.model,
             None if o.read_only else self.controller,
-            options=AppOptions(read_only=o.read_only, sim=self.sim is not None),
+            options=AppOptions(
+                read_only=o.read_only,
+                sim=self.sim is not None,
+                geometry=RobotGeometry.from_robot(robot),
+            ),
             designer=designer,
             recorder=self.recording,
             kalman_preview=kalman,
@@ -125,6 +153,32 @@ class LiveStation:
             sim_notice=(lambda: sim.notice) if (sim := self.sim) is not None else None,
         )
         self.app.start()
+
+    def _apply_robot_file(self, robot: Robot, motor_model: MotorModel) -> None:
+        """Send the simulated robot its file's drive and the gains its weights design.
+
+        Sent without waiting: the robot answers once it has booted, before anyone can
+        arm it from the page; the Tune tab then shows the set as applied.
+        """
+        from groundstation.robot.firmware_params import params_for_robot
+        from groundstation.sim.headless import design_for_sim
+
+        assert self.session is not None
+        design = design_for_sim(robot, motor_model)
+        self.session.submit_params(params_for_robot(robot, design, drive=motor_model))
+        gains = ", ".join(f"{k} {v:.4g}" for k, v in zip(design.gain_fields, design.K, strict=True))
+        self.session.emit(
+            "info", "station", "robot_file", f"robot file {robot.name}: sent its gains ({gains})"
+        )
+
+    def _recording_metadata(self, robot: Robot) -> dict[str, dict[str, str]]:
+        meta = {"robot": {"name": robot.name, "toml": robot.toml_text}}
+        if self.sim is not None:
+            meta["sim"] = {
+                "motor_model": self.options.motor_model,
+                "seed": str(self.options.sim_seed),
+            }
+        return meta
 
     def close(self) -> None:
         """Stop everything this station started (idempotent, never raises)."""
@@ -177,6 +231,8 @@ def run_ui_command(
     duration_s: float | None = None,
     token_file: Path | None = None,
     remote_names: tuple[str, ...] = (),
+    robot: Robot | None = None,
+    motor_model: MotorModel = "dc",
 ) -> None:
     """``groundstation ui``: serve the live UI until Ctrl-C (or ``duration_s``).
 
@@ -218,6 +274,8 @@ def run_ui_command(
         remote_names=remote_names,
         read_only=read_only,
         record_dir=record_dir,
+        robot=robot,
+        motor_model=motor_model,
     )
 
     def _terminate(signum: int, frame: object) -> None:

@@ -36,6 +36,7 @@ from groundstation.review.compare import first_release_s
 from groundstation.review.overview_series import overview_series
 from groundstation.review.png import PlotSeries, plot_png
 from groundstation.review.whatif import MAX_WHATIF_S
+from groundstation.robot.geometry import recorded_geometry
 from groundstation.ui.decimate import minmax_envelope
 from groundstation.ui.plots import MAX_POINTS, ClientLag
 from groundstation.ui.rate import RateGovernor
@@ -129,7 +130,7 @@ class ReviewApp:
         name = getattr(review.path, "name", str(review.path))
         server.gui.set_panel_label(f"replay: {name}")
         server.gui.main_panel.dock_right()
-        self.scene = RobotScene(server.scene)
+        self.scene = RobotScene(server.scene, geometry=recorded_geometry(review.recording.robot))
         self.plots = ReviewPlots(server, truth=review.has_truth, compare=compare is not None)
         self.overview_plots = OverviewPlots(server, self.plots.overview_tab)
         self._show_overview()
