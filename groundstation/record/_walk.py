@@ -27,13 +27,16 @@ from __future__ import annotations
 import io
 import re
 import struct
+import sys
 import zlib
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import IO, Final
 
 import msgspec
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
@@ -150,7 +153,9 @@ class Piece:
     start: int
     end: int
     chunk: ChunkIndex | None = None
-    index_entries: dict[int, list[tuple[int, int]]] | None = None
+    index_entries: dict[int, array[int]] | None = None
+    fixed_length: int | None = None
+    """The chunk record's true length, when the one in its header was damaged."""
 
 
 @dataclass
@@ -202,17 +207,43 @@ class WalkResult:
 class _Contents:
     """A decompressed chunk's messages: index entries per channel and the time span."""
 
-    entries: dict[int, list[tuple[int, int]]]
+    entries: dict[int, array[int]]
+    """Per channel id, (log time, record offset) pairs, flat: a MessageIndex's entries."""
     start_ns: int
     end_ns: int
     messages: int
 
 
-def _contents(data: bytes) -> _Contents:
-    """Walk a decompressed chunk's records (``ValueError`` when one overruns it)."""
+def _check_records(data: bytes) -> None:
+    """``ValueError`` unless the records of a decompressed chunk fit it exactly."""
+    head = _RECORD_HEADER
+    pos = 0
+    size = len(data)
+    while pos < size:
+        if pos + head.size > size:
+            msg = "truncated record in chunk"
+            raise ValueError(msg)
+        opcode, length = head.unpack_from(data, pos)
+        pos += head.size + length
+        if pos > size:
+            msg = "record runs past the end of its chunk"
+            raise ValueError(msg)
+        if opcode == Opcode.MESSAGE and length < _MESSAGE_HEAD.size:
+            msg = "message record shorter than its fixed fields"
+            raise ValueError(msg)
+
+
+def _contents(  # noqa: PLR0912  (one branch per record kind, in one pass for speed)
+    data: bytes, result: WalkResult, on_message: MessageCallback | None
+) -> _Contents:
+    """Take an accepted chunk in one pass: index entries, time span, schemas, channels.
+
+    Every message goes to the callback; ``ValueError`` when a record overruns the chunk.
+    """
     head = _RECORD_HEADER
     message_head = _MESSAGE_HEAD
-    entries: dict[int, list[tuple[int, int]]] = {}
+    entries: dict[int, array[int]] = {}
+    channels = result.channels
     pos = 0
     size = len(data)
     start = end = 0
@@ -239,22 +270,40 @@ def _contents(data: bytes) -> _Contents:
             elif log_time > end:
                 end = log_time
             n += 1
-            entries.setdefault(channel_id, []).append((log_time, pos))
+            pairs = entries.get(channel_id)
+            if pairs is None:
+                pairs = entries[channel_id] = array("Q")
+            pairs.append(log_time)
+            pairs.append(pos)
+            channel = channels.get(channel_id)
+            if channel is None:
+                channel = _station_fallback(result, channel_id)
+            if on_message is not None and channel is not None:
+                on_message(channel, log_time, data[body + message_head.size : nxt])
+        elif opcode == Opcode.SCHEMA:
+            schema = Schema.read(ReadDataStream(io.BytesIO(data[body:nxt])))
+            result.schemas.setdefault(schema.id, schema)
+        elif opcode == Opcode.CHANNEL:
+            channel = Channel.read(ReadDataStream(io.BytesIO(data[body:nxt])))
+            channels.setdefault(channel.id, channel)
         pos = nxt
     return _Contents(entries, start, end, n)
 
 
-def message_index_records(entries: dict[int, list[tuple[int, int]]]) -> dict[int, bytes]:
+def message_index_records(entries: dict[int, array[int]]) -> dict[int, bytes]:
     """The MessageIndex records (header included) for a chunk's entries, per channel id.
 
     Byte for byte what ``mcap.writer.Writer`` writes after a chunk: entries in
     record order, channels in the order they first appear.
     """
     out: dict[int, bytes] = {}
-    for channel_id, items in entries.items():
-        n = len(items)
-        flat = [value for item in items for value in item]
-        body = struct.pack(f"<{2 * n}Q", *flat)
+    for channel_id, pairs in entries.items():
+        if sys.byteorder == "little":
+            body = pairs.tobytes()
+        else:  # MCAP is little-endian
+            swapped = array("Q", pairs)
+            swapped.byteswap()
+            body = swapped.tobytes()
         out[channel_id] = (
             _INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + len(body), channel_id, len(body)) + body
         )
@@ -282,32 +331,6 @@ def _station_fallback(result: WalkResult, channel_id: int) -> Channel | None:
     return channel
 
 
-def _chunk_records(data: bytes, result: WalkResult, on_message: MessageCallback | None) -> None:
-    """Take an accepted chunk: schemas, channels, and every message to the callback."""
-    head = _RECORD_HEADER
-    message_head = _MESSAGE_HEAD
-    pos = 0
-    size = len(data)
-    channels = result.channels
-    while pos < size:
-        opcode, length = head.unpack_from(data, pos)
-        body = pos + head.size
-        pos = body + length
-        if opcode == Opcode.MESSAGE:
-            channel_id, _seq, log_time, _pub = message_head.unpack_from(data, body)
-            channel = channels.get(channel_id)
-            if channel is None:
-                channel = _station_fallback(result, channel_id)
-            if on_message is not None and channel is not None:
-                on_message(channel, log_time, data[body + message_head.size : pos])
-        elif opcode == Opcode.SCHEMA:
-            schema = Schema.read(ReadDataStream(io.BytesIO(data[body:pos])))
-            result.schemas.setdefault(schema.id, schema)
-        elif opcode == Opcode.CHANNEL:
-            channel = Channel.read(ReadDataStream(io.BytesIO(data[body:pos])))
-            channels.setdefault(channel.id, channel)
-
-
 @dataclass(slots=True)
 class _OpenChunk:
     """A chunk read intact whose message indexes are still being read."""
@@ -316,12 +339,12 @@ class _OpenChunk:
     end: int
     chunk: Chunk
     data: bytes
-    contents: _Contents
+    fixed_length: int | None = None
     indexes: list[tuple[int, bytes]] = field(default_factory=list)
     """(offset, record bytes) of each MessageIndex record that follows it."""
 
 
-def _read_chunk(body: bytes) -> tuple[Chunk, bytes, _Contents]:
+def _read_chunk(body: bytes) -> tuple[Chunk, bytes]:
     chunk: Chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
     if chunk.uncompressed_size > _MAX_UNCOMPRESSED:
         msg = f"implausible uncompressed size {chunk.uncompressed_size}"
@@ -330,7 +353,9 @@ def _read_chunk(body: bytes) -> tuple[Chunk, bytes, _Contents]:
     if len(data) != chunk.uncompressed_size:
         msg = f"chunk holds {len(data)} bytes, its header says {chunk.uncompressed_size}"
         raise ValueError(msg)
-    return chunk, data, _contents(data)
+    if not chunk.uncompressed_crc:
+        _check_records(data)  # no CRC to vouch for them
+    return chunk, data
 
 
 def _close_chunk(
@@ -338,7 +363,22 @@ def _close_chunk(
 ) -> None:
     """Accept a chunk: verify (or rebuild) its message indexes, count its messages."""
     c = open_chunk
-    contents = c.contents
+    indexes_end = c.end + sum(len(record) for _o, record in c.indexes)
+    try:
+        contents = _contents(c.data, result, on_message)
+    except (ValueError, McapError) as exc:
+        # Its CRC held, so the writer wrote it so: not ours to repair.
+        result.damage.append(
+            Damage(
+                c.start,
+                indexes_end,
+                f"damaged chunk at byte {c.start}: {exc}",
+                c.chunk.message_start_time,
+                c.chunk.message_end_time,
+                "chunk header",
+            )
+        )
+        return
     expected = message_index_records(contents.entries)
     seen = {}
     for offset, record in c.indexes:
@@ -367,25 +407,24 @@ def _close_chunk(
         index.message_index_offsets = {ch: seen[ch][0] for ch in expected}
         index.message_index_length = sum(len(record) for _o, record in c.indexes)
         end = c.end + index.message_index_length
-        result.pieces.append(Piece(c.start, end, index))
+        result.pieces.append(Piece(c.start, end, index, fixed_length=c.fixed_length))
     else:
         if c.indexes:
             result.repaired.append(
                 f"the message indexes after the chunk at byte {c.start} do not match it: rebuilt"
             )
-        end = c.end + sum(len(record) for _o, record in c.indexes)
-        result.pieces.append(Piece(c.start, c.end, index, contents.entries))
+        end = indexes_end
+        result.pieces.append(Piece(c.start, c.end, index, contents.entries, c.fixed_length))
     result.chunk_indexes.append(index)
-    _chunk_records(c.data, result, on_message)
     if contents.messages:
         if result.messages == 0:
             result.start_ns, result.end_ns = contents.start_ns, contents.end_ns
         else:
             result.start_ns = min(result.start_ns, contents.start_ns)
             result.end_ns = max(result.end_ns, contents.end_ns)
-    for channel_id, items in contents.entries.items():
-        result.counts[channel_id] = result.counts.get(channel_id, 0) + len(items)
-        result.messages += len(items)
+    for channel_id, pairs in contents.entries.items():
+        result.counts[channel_id] = result.counts.get(channel_id, 0) + len(pairs) // 2
+        result.messages += len(pairs) // 2
     result.good_end = end
 
 
@@ -428,6 +467,22 @@ def _chunk_head_plausible(head: bytes, length: int) -> bool:
         return False
     (records_length,) = struct.unpack_from("<Q", head, fixed + name_len)
     return bool(records_length == length - (_CHUNK_HEAD.size + name_len + 8))
+
+
+def _chunk_own_length(f: IO[bytes], pos: int, size: int) -> int | None:
+    """A chunk record's length as its own fields give it (None: they make no sense)."""
+    head = _read_at(f, pos, _RECORD_HEADER.size + _CHUNK_HEAD.size + _MAX_COMPRESSION_NAME + 8)
+    fixed = _RECORD_HEADER.size + _CHUNK_HEAD.size
+    if len(head) < fixed:
+        return None
+    start_ns, end_ns, _usize, _crc, name_len = _CHUNK_HEAD.unpack_from(head, _RECORD_HEADER.size)
+    if name_len > _MAX_COMPRESSION_NAME or start_ns > end_ns or len(head) < fixed + name_len + 8:
+        return None
+    if head[fixed : fixed + name_len] not in (b"", b"zstd", b"lz4"):
+        return None
+    (records_length,) = struct.unpack_from("<Q", head, fixed + name_len)
+    length = _CHUNK_HEAD.size + name_len + 8 + records_length
+    return length if pos + _RECORD_HEADER.size + length <= size else None
 
 
 def _proves_intact(f: IO[bytes], q: int, head: bytes, size: int) -> bool:  # noqa: PLR0911
@@ -594,6 +649,23 @@ def walk(  # noqa: PLR0912, PLR0915  (one branch per record kind, read top to bo
         if open_chunk is not None:
             _close_chunk(open_chunk, result, on_message)
             open_chunk = None
+        if opcode == Opcode.CHUNK:
+            own = _chunk_own_length(f, pos, size)
+            if own is not None and own != length:
+                # A damaged record length: the chunk's own fields say where it ends.
+                try:
+                    chunk, data = _read_chunk(_read_at(f, pos + _RECORD_HEADER.size, own))
+                except Exception:  # then it is damaged for real: handled below
+                    pass
+                else:
+                    result.repaired.append(
+                        f"the chunk at byte {pos} said its record is {length} bytes, "
+                        f"its fields {own}: read (and written) as {own}"
+                    )
+                    end = pos + _RECORD_HEADER.size + own
+                    open_chunk = _OpenChunk(pos, end, chunk, data, fixed_length=own)
+                    pos = end
+                    continue
         if opcode >= _USER_OPCODES and end <= size:
             pos = end  # records for other tools (MCAP reserves 0x80-0xff): skipped
             continue
@@ -627,12 +699,12 @@ def walk(  # noqa: PLR0912, PLR0915  (one branch per record kind, read top to bo
             result.data_end_seen = True
             result.good_end = pos
             break
-        body = f.read(length)
+        body = _read_at(f, pos + _RECORD_HEADER.size, length)
         record_start = pos
         try:
             if opcode == Opcode.CHUNK:
-                chunk, data, contents = _read_chunk(body)
-                open_chunk = _OpenChunk(pos, end, chunk, data, contents)
+                chunk, data = _read_chunk(body)
+                open_chunk = _OpenChunk(pos, end, chunk, data)
                 pos = end
                 continue
             stream = ReadDataStream(io.BytesIO(body))

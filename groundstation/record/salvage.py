@@ -58,7 +58,13 @@ from groundstation import __version__ as STATION_VERSION
 from groundstation.errors import RecordError
 from groundstation.record._mcapfile import MAGIC, file_state, read_quick_summary
 from groundstation.record._scan import RecordScan
-from groundstation.record._walk import OverviewFeed, WalkResult, message_index_records, walk
+from groundstation.record._walk import (
+    OverviewFeed,
+    Piece,
+    WalkResult,
+    message_index_records,
+    walk,
+)
 from groundstation.record.overview import OVERVIEW_MEDIA_TYPE, OVERVIEW_NAME, OverviewBuilder
 from groundstation.record.recorder import CHUNK_SIZE_BYTES, PART_SUFFIX
 
@@ -74,6 +80,7 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 _NS: Final = 1_000_000_000
+_RECORD_HEAD: Final = struct.Struct("<BQ")
 _OVERVIEW_TOPICS: Final = frozenset({"/telemetry", "/link", "/params", "/log"})
 TMP_SUFFIX: Final = ".salvage-tmp"
 """The output is written as ``OUTPUT.salvage-tmp`` and renamed when complete."""
@@ -426,31 +433,10 @@ def _copy_intact(source: Path, target: Path, tmp: Path, size: int) -> SalvageRep
                 out.write(_end(builder))
             for piece in found.pieces:
                 at = out.offset
-                f_in.seek(piece.start)
-                remaining = piece.end - piece.start
-                while remaining:
-                    block = f_in.read(min(remaining, 1 << 20))
-                    if not block:
-                        msg = f"{source} changed while it was salvaged"
-                        raise RecordError(msg)
-                    out.write(block)
-                    remaining -= len(block)
+                index = _copy_piece(f_in, out, piece, source)
                 moved.append((piece.start, piece.end, at))
-                if piece.chunk is None:
-                    continue
-                index = copy.copy(piece.chunk)
-                shift = at - piece.start
-                index.chunk_start_offset = piece.chunk.chunk_start_offset + shift
-                index.message_index_offsets = {
-                    ch: offset + shift for ch, offset in piece.chunk.message_index_offsets.items()
-                }
-                if piece.index_entries is not None:
-                    index.message_index_offsets = {}
-                    first = out.offset
-                    for ch, record in message_index_records(piece.index_entries).items():
-                        index.message_index_offsets[ch] = out.write(record)
-                    index.message_index_length = out.offset - first
-                chunk_indexes.append(index)
+                if index is not None:
+                    chunk_indexes.append(index)
 
             def where(offset: int) -> int:
                 for start, end, at in moved:
@@ -523,6 +509,40 @@ def _lost(found: WalkResult) -> tuple[tuple[LostRange, ...], dict[str, int] | No
         for topic, n in (r.topics or {}).items():
             lost_topics[topic] = lost_topics.get(topic, 0) + n
     return lost, lost_topics, "message indexes"
+
+
+def _copy_piece(f_in: IO[bytes], out: _Out, piece: Piece, source: Path) -> ChunkIndex | None:
+    """Copy one intact piece; for a chunk, its index as it now lies in the output."""
+    at = out.offset
+    f_in.seek(piece.start)
+    remaining = piece.end - piece.start
+    if piece.fixed_length is not None:
+        # The chunk's header with its true length; the rest as it is.
+        out.write(_RECORD_HEAD.pack(Opcode.CHUNK, piece.fixed_length))
+        f_in.seek(piece.start + _RECORD_HEAD.size)
+        remaining -= _RECORD_HEAD.size
+    while remaining:
+        block = f_in.read(min(remaining, 1 << 20))
+        if not block:
+            msg = f"{source} changed while it was salvaged"
+            raise RecordError(msg)
+        out.write(block)
+        remaining -= len(block)
+    if piece.chunk is None:
+        return None
+    index = copy.copy(piece.chunk)
+    shift = at - piece.start
+    index.chunk_start_offset = piece.chunk.chunk_start_offset + shift
+    index.message_index_offsets = {
+        ch: offset + shift for ch, offset in piece.chunk.message_index_offsets.items()
+    }
+    if piece.index_entries is not None:
+        index.message_index_offsets = {}
+        first = out.offset
+        for ch, record in message_index_records(piece.index_entries).items():
+            index.message_index_offsets[ch] = out.write(record)
+        index.message_index_length = out.offset - first
+    return index
 
 
 _Index = TypeVar("_Index", MetadataIndex, AttachmentIndex)

@@ -180,19 +180,22 @@ def test_the_cli_reports_the_loss_and_exits_3(
     assert (tmp_path / "cli.mcap").exists()
 
 
-def test_a_damaged_chunk_length_skips_to_the_next_chunk(
-    recording: tuple[Path, Path, list[ChunkSpan]], tmp_path: Path
+@pytest.mark.parametrize(("byte", "xor"), [(1, 0x10), (1, 0x01), (2, 0x20), (8, 0x80)])
+def test_a_damaged_chunk_length_is_read_from_the_chunks_own_fields(
+    recording: tuple[Path, Path, list[ChunkSpan]], tmp_path: Path, byte: int, xor: int
 ) -> None:
+    """The record length (bytes 1-8 of the chunk) too long, too short, or past the file's end."""
     part, reference, spans = recording
     middle = spans[len(spans) // 2]
-    # The record length's low byte: the record now ends inside its own data.
-    broken = damaged_copy(part, tmp_path, "len.mcap.part", middle.offset + 1, xor=0x10)
+    broken = damaged_copy(part, tmp_path, "len.mcap.part", middle.offset + byte, xor=xor)
     report = salvage(broken)
     assert report.output is not None
-    assert messages_of(report.output) == messages_of(reference) - chunk_contents(reference, middle)
-    assert len(report.lost) == 1
-    assert report.lost[0].start_byte == middle.offset
-    assert broken.exists()
+    assert report.lost == ()
+    said = f"the chunk at byte {middle.offset} said its record is"
+    assert any(said in r for r in report.repaired)
+    assert messages_of(report.output) == messages_of(reference)
+    node = verify_with_node(report.output)
+    assert node["errors"] == []
 
 
 def test_a_damaged_first_chunk_keeps_the_later_topics(

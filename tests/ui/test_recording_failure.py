@@ -18,7 +18,7 @@ import pytest
 
 from groundstation.record import open_recording, salvage
 from tests.record.helpers import tmpfs
-from tests.ui.conftest import number_box, open_page, panel_of, screenshot, wait_for
+from tests.ui.conftest import number_box, open_page, panel_of, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(420)]
 
@@ -59,7 +59,6 @@ def test_a_full_disk_shows_on_the_page_and_a_new_recording_starts_elsewhere(
         assert "No space left on device (ENOSPC)" in text
         assert f"salvage with: groundstation salvage {parts[0]}" in text
         assert len(failures) == 1  # said once
-        screenshot(page, "recording-failed.png")
         # Nothing is running: Stop says so, Download offers no file that does not exist.
         click(page, "Stop recording")
         paragraph(page, "not recording").wait_for(timeout=10_000)
