@@ -6,7 +6,11 @@ iteration's CPU time, measured by the firmware with Timer1 from the tick to
 the end of its work, ISRs included) as a share of the loop period, in READY
 and while ARMED and balancing; plus the harness's speed and CPU use.
 
-    .venv/bin/python bench/firmware_cycles.py [--seconds S]
+    .venv/bin/python bench/firmware_cycles.py [--seconds S] [--motor-model dc|ideal_force]
+
+``--motor-model`` picks the simulated drive (default: the simulator's default); the
+firmware's ``drive_mode`` is set to match by PARAM_SET before ARM (1: the DC-motor
+drive, which inverts the motor model every iteration; 0: duty = u / u_max).
 
 Then the ARMED phase with the 4-state position-hold law at its worst case
 (``q_xdot`` non-zero, so no zero weight is skipped in J), its gains sent by
@@ -87,23 +91,26 @@ def summary(name: str, loops: list[int], period_us: float) -> float:
     return mean / period_us
 
 
-def worst_case_four_state() -> msg.Params:
+def worst_case_four_state(drive_mode: int) -> msg.Params:
     """POSITION_HOLD_WEIGHTS with q_xdot = 1: every J term computed (the slowest iteration)."""
     weights = (POSITION_HOLD_WEIGHTS[0], 1.0, *POSITION_HOLD_WEIGHTS[2:])
     gains = design_lqr(weights, 3.0).gains
     q = dict(zip(("q_x", "q_xdot", "q_phi", "q_phidot"), weights, strict=True))
-    return msgspec.structs.replace(msg.Params.defaults(), **gains, **q, r=3.0)
+    return msgspec.structs.replace(
+        msg.Params.defaults(), **gains, **q, r=3.0, drive_mode=drive_mode
+    )
 
 
 BUDGET_WINDOW_S = 5.0
 
 
-def armed_share_four_state(elf: Path) -> float:
+def armed_share_four_state(elf: Path, config: SimConfig, drive_mode: int) -> float:
     """Mean ARMED loop_us / period with the worst-case 4-state gains, over the budget window."""
-    with SimulatedRobot(elf, config=SimConfig(seed=1), fast=True) as robot:
+    with SimulatedRobot(elf, config=config, fast=True) as robot:
         rd = Reader(robot)
         rd.wait_ready()
-        rd.port.write(encode(msg.ParamSet(request_id=1, params=worst_case_four_state()), 0))
+        params = worst_case_four_state(drive_mode)
+        rd.port.write(encode(msg.ParamSet(request_id=1, params=params), 0))
         rd.run_until(rd.t_s() + 0.5)  # applied within a few iterations
         rd.port.write(encode(msg.CommandMsg(request_id=2, command=int(Command.ARM), arg=0.0), 1))
         t_released = robot.wait_event("released", timeout_s=30)["t"]
@@ -124,13 +131,24 @@ def armed_share_four_state(elf: Path) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per phase")
+    ap.add_argument(
+        "--motor-model",
+        choices=("dc", "ideal_force"),
+        default=SimConfig().motor_model,
+        help="the simulated drive (default: the simulator's)",
+    )
     args = ap.parse_args()
     elf = ensure_firmware()
+    config = SimConfig(seed=1, motor_model=args.motor_model)
+    drive_mode = 1 if args.motor_model == "dc" else 0
+    print(f"motor model {args.motor_model}, firmware drive_mode {drive_mode}")
 
-    with SimulatedRobot(elf, config=SimConfig(seed=1), fast=True) as robot:
+    with SimulatedRobot(elf, config=config, fast=True) as robot:
         rd = Reader(robot)
         rd.wait_ready()
         t_ready = rd.t_s()
+        drive = msgspec.structs.replace(msg.Params.defaults(), drive_mode=drive_mode)
+        rd.port.write(encode(msg.ParamSet(request_id=9, params=drive), 2))
         rd.run_until(t_ready + args.seconds)
         loop_hz = rd.hello[-1].loop_hz if rd.hello else 500
         period_us = 1e6 / loop_hz
@@ -192,7 +210,7 @@ def main() -> None:
             f"harness in real time (with a pyserial reader): {cpu * 100:.0f} % of one core,"
             f" real-time factor {rtf:.3f}, max lag {b['max_lag_s'] * 1000:.1f} ms"
         )
-    share4 = armed_share_four_state(elf)
+    share4 = armed_share_four_state(elf, config, drive_mode)
     print(f"loop_share_of_period={share:.4f}")
     print(f"loop_share_of_period_4state={share4:.4f}")
 

@@ -29,6 +29,16 @@ static uint8_t uart_tx(void *ctx, const uint8_t *buf, uint8_t len)
     return hal_uart_tx(buf, len);
 }
 
+/* The EEPROM image is needed only here: in its own frame, its bytes are not kept off the
+ * loop's stack for the robot's whole life (main never returns). */
+static __attribute__((noinline)) void boot(uint8_t reset_cause, uint8_t imu)
+{
+    uint8_t image[PARAMS_IMAGE_LEN];
+    hal_eeprom_read(PARAMS_EEPROM_ADDR, image, sizeof image);
+    static const robot_io_t io = {uart_rx, uart_tx, NULL};
+    robot_init(&robot, &io, image, reset_cause, imu, 2000u);
+}
+
 int main(void)
 {
     hal_motors_init(); /* first: the L298 inputs low before anything else runs */
@@ -40,12 +50,7 @@ int main(void)
     sei();
     hal_wdt_start();
 
-    uint8_t image[PARAMS_IMAGE_LEN];
-    hal_eeprom_read(PARAMS_EEPROM_ADDR, image, sizeof image);
-    const uint8_t imu = hal_imu_init();
-
-    static const robot_io_t io = {uart_rx, uart_tx, NULL};
-    robot_init(&robot, &io, image, reset_cause, imu, 2000u);
+    boot(reset_cause, hal_imu_init());
     robot_set_period(&robot, hal_tick_start(robot.params.loop_hz));
 
     robot_in_t in;

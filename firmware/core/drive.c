@@ -56,10 +56,10 @@ void drive_derive(drive_t *d, const proto_params_t *p, float dt_s)
     /* The force both wheels' friction is worth, u_fric = 2 T_c G eta / r: a stuck wheel gets
      * the full compensation from |u| = u_fric on (see fric_dir). */
     const float u_fric = 2.0f * p->motor_friction_nm * g_eta / p->wheel_radius_m;
-    d->u_fric = u_fric;
+    d->s_u_per_vm = u_fric > 0.0f ? 64.0f * 65536.0f / (u_fric * d->u_to_v * DRIVE_FULL64) : 0.0f;
     /* omega_rel = counts per tick * 2 pi / (cpr dt); the motor turns G times as fast. */
     d->bemf_v_per_q8 = p->motor_kt_nm_per_a * p->gear_ratio * (2.0f * FM_PI_F) /
-                       ((float)p->enc_cpr * dt_s * 256.0f);
+                       ((float)p->enc_cpr * dt_s * 256.0f) * 4096.0f; /* see battery() */
     d->batt_v_per_q6 = p->batt_divider * (DRIVE_ADC_VREF_V / DRIVE_ADC_COUNTS / 64.0f);
     d->batt_v_param = p->batt_v;
     d->drop_v = p->drive_drop_v;
@@ -74,24 +74,28 @@ static void battery(drive_t *d)
         /* no divider (batt_divider = 0), or a floating pin / no battery: the parameter */
         vb = d->batt_v_param;
     }
+    const float mv = vb * 1000.0f;
+    d->batt_mv = mv > 65535.0f ? 65535u : (uint16_t)mv;
+    if (d->mode == 0u) {
+        return; /* the force source uses none of the rest */
+    }
     float vm = vb - d->drop_v;
     if (vm < DRIVE_VM_MIN_V) {
         vm = DRIVE_VM_MIN_V;
     }
     const float k = (float)DRIVE_FULL64 / vm; /* 1/64 duty steps per volt at the motor */
     d->u64_per_n = d->u_to_v * k;
-    /* s_u = 64 u / u_fric from common64 = u u64_per_n, as an integer product (Q16) */
-    const float su = d->u_fric > 0.0f ? 64.0f * 65536.0f / (d->u_fric * d->u64_per_n) : 0.0f;
+    /* s_u = 64 u / u_fric from common64 = u u64_per_n, as an integer product (Q16):
+     * 64 * 2^16 / (u_fric u_to_v k) = s_u_per_vm vm, no second division */
+    const float su = d->s_u_per_vm * vm;
     d->s_u_q16 = su > 1048576.0f ? 1048576L : (int32_t)su;
     /* per 1/16 count per tick, Q8: the integer product in wheel() stays inside int32 for
      * |speed| <= 2047 counts a tick; a gain beyond 65535 (one count per tick worth a quarter
      * of the duty: an encoder far too coarse for a back-EMF term) is held there */
-    const float g = d->bemf_v_per_q8 * k * 4096.0f;
+    const float g = d->bemf_v_per_q8 * k;
     d->bemf64_q8 = g > 65535.0f ? 65535L : (int32_t)g;
     const float f = d->fric_v * k;
     d->fric64 = f > (float)DRIVE_FULL64 ? DRIVE_FULL64 : (int16_t)f;
-    const float mv = vb * 1000.0f;
-    d->batt_mv = mv > 65535.0f ? 65535u : (uint16_t)mv;
 }
 
 void drive_sense(drive_t *d, int32_t enc_left, int32_t enc_right, uint8_t dead, uint16_t adc1)
@@ -113,18 +117,24 @@ void drive_sense(drive_t *d, int32_t enc_left, int32_t enc_right, uint8_t dead, 
     int32_t dl = enc_left - d->enc_prev_left, dr = enc_right - d->enc_prev_right;
     d->enc_prev_left = enc_left;
     d->enc_prev_right = enc_right;
-    if (dead & 1u) {
-        dl = (dead & 2u) ? 0 : dr; /* the wheels turn together while balancing straight */
+    if (d->mode == 0u) {
+        /* The force source needs no speed: the loop's time goes elsewhere. A switch to the
+         * DC drive starts the filter from 0 (it settles within ~10 ms). */
+        d->speed_q8_left = d->speed_q8_right = 0;
+    } else {
+        if (dead & 1u) {
+            dl = (dead & 2u) ? 0 : dr; /* the wheels turn together while balancing straight */
+        }
+        if (dead & 2u) {
+            dr = (dead & 1u) ? 0 : dl;
+        }
+        /* |difference| <= 2047 counts per tick (1,400 rad/s at 1496 counts per revolution)
+         * keeps the back-EMF product in wheel() inside int32. */
+        const int32_t el = (int32_t)clamp16(dl, 2047) * 256 - d->speed_q8_left + 2; /* round */
+        const int32_t er = (int32_t)clamp16(dr, 2047) * 256 - d->speed_q8_right + 2;
+        d->speed_q8_left += ASR(el, 2);
+        d->speed_q8_right += ASR(er, 2);
     }
-    if (dead & 2u) {
-        dr = (dead & 1u) ? 0 : dl;
-    }
-    /* |difference| <= 2047 counts per tick (1,400 rad/s at 1496 counts per revolution) keeps
-     * the back-EMF product in wheel() inside int32. */
-    const int32_t el = (int32_t)clamp16(dl, 2047) * 256 - d->speed_q8_left + 2; /* rounded */
-    const int32_t er = (int32_t)clamp16(dr, 2047) * 256 - d->speed_q8_right + 2;
-    d->speed_q8_left += ASR(el, 2);
-    d->speed_q8_right += ASR(er, 2);
     /* Battery: alpha = 1/8 (16 ms) takes the PWM ripple and the ADC noise off, and still
      * follows the sag under the motors' current within a few tens of ms. */
     const int32_t eb = (int32_t)(adc1 & 0x3FFu) * 64 - d->batt_q6;

@@ -50,8 +50,10 @@ typedef struct {
     float duty64_per_n;    /* mode 0: 64 * 255 / u_max */
     float u_to_v;          /* V per N of u: R_a r / (2 G eta k_t) */
     float fric_v;          /* V of the friction current: R_a T_c / k_t */
-    float u_fric;          /* N of u both wheels' friction is worth: 2 T_c G eta / r */
-    float bemf_v_per_q8;   /* V of back-EMF per 1/256 count per tick: k_e G 2 pi / (cpr dt) / 256 */
+    float s_u_per_vm;      /* s_u_q16 per volt at the motor: 64 * 2^16 / (u_fric u_to_v 16320),
+                              u_fric = 2 T_c G eta / r, the N of u both wheels' friction is worth */
+    float bemf_v_per_q8;   /* V of back-EMF per 1/256 count per tick, k_e G 2 pi / (cpr dt) / 256,
+                              times 4096 (the Q8 of bemf64_q8 per 1/16 count) */
     float batt_v_per_q6;   /* V per 1/64 ADC count through the divider; 0: none wired */
     float batt_v_param, drop_v;
     /* From the battery, refreshed every DRIVE_BATT_EVERY iterations. */

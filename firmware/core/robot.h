@@ -37,7 +37,7 @@
 /* Sensor scales fixed by the hardware contract (ACCEL_CONFIG 0, GYRO_CONFIG 0). */
 #define ROBOT_GYRO_LSB_PER_DPS 131.0f
 /* Bytes of received data decoded per iteration at most: protocol/c's decoder costs ~230 AVR
- * cycles a byte, so this bounds it to ~350 us (a PARAM_SET frame arrives over 4 iterations). */
+ * cycles a byte, so this bounds it to ~350 us (a PARAM_SET frame arrives over 5 iterations). */
 #define ROBOT_RX_BUDGET 24u
 /*
  * Encoder fault: in position hold, a wheel whose count did not change over

@@ -373,8 +373,12 @@ static void test_arm_interlocks(void)
     CHECK(h.r.u > 0.0f);
     const float expect_u = -29.6942f * (-9.0f * 3.14159265f / 180.0f);
     CHECK_NEAR(h.r.u, expect_u, 0.02);
-    /* drive_mode 0 (the default): duty = u / u_max on both wheels */
-    CHECK_EQ_INT(h.out.duty_left, (int)lrintf(fminf(expect_u, 10.0f) / 10.0f * 255.0f));
+    /* Both wheels forward, equal (they stand still); with the force-source drive the duty is
+     * u / u_max (test_dc_drive_per_wheel_duties_and_telemetry covers the DC-motor drive). */
+    if (h.r.params.drive_mode == 0u) {
+        CHECK_EQ_INT(h.out.duty_left, (int)lrintf(fminf(expect_u, 10.0f) / 10.0f * 255.0f));
+    }
+    CHECK(h.out.duty_left > 0);
     CHECK_EQ_INT(h.out.duty_right, h.out.duty_left);
     /* J restarted at ARM and counts this iteration only. */
     CHECK(h.r.J > 0.0f && h.r.J < 1.0f);
