@@ -74,18 +74,13 @@ static uint8_t no_rx(void *ctx, uint8_t *b)
 static robot_t robot;
 uint16_t probe_t[8];
 
-int main(void)
+static uint16_t overhead;
+static void bench_robot(void);
+
+/* The pieces, in a frame of their own: with the robot's frames on top of it the stack would
+ * run into .bss (2 KiB of RAM in all). */
+static __attribute__((noinline)) void bench_parts(void)
 {
-    UCSR0A = _BV(U2X0);
-    UBRR0 = 1;
-    UCSR0B = _BV(TXEN0);
-    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
-    TCCR1A = 0;
-    TCCR1B = _BV(CS10);
-    cli();
-    uint16_t overhead;
-    TCNT1 = 0;
-    overhead = TCNT1;
 
     volatile float fa = 1.2345f, fb = 0.987f;
     volatile int16_t iv = 1234;
@@ -172,6 +167,10 @@ int main(void)
     link_init(&l, sink_tx, NULL);
     TIME("link_send_telemetry", link_send_telemetry(&l, &t));
     TIME("link_send(telemetry payload)", link_send(&l, PROTO_MSG_TELEMETRY, payload, sizeof payload));
+}
+
+static __attribute__((noinline)) void bench_robot(void)
+{
     const robot_io_t io = {no_rx, sink_tx, NULL};
     uint8_t img[PARAMS_IMAGE_LEN];
     memset(img, 0xFF, sizeof img);
@@ -206,6 +205,21 @@ int main(void)
     for (uint8_t i = 0; i < 6; i++) {
         report(part[i], parts[i]);
     }
+}
+
+int main(void)
+{
+    UCSR0A = _BV(U2X0);
+    UBRR0 = 1;
+    UCSR0B = _BV(TXEN0);
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+    TCCR1A = 0;
+    TCCR1B = _BV(CS10);
+    cli();
+    TCNT1 = 0;
+    overhead = TCNT1;
+    bench_parts();
+    bench_robot();
     puts_("done\n");
     sleep_enable();
     sleep_cpu();
