@@ -438,6 +438,7 @@ class Dispatcher:
         with self._cv:
             lane = self._lanes.pop(client_id, None)
             self._conns.pop(client_id, None)
+            self._received.pop(client_id, None)
             if lane is None:
                 return
             lane.closed = True
