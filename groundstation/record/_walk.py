@@ -542,7 +542,8 @@ def _damaged_chunk_facts(
     """What a damaged chunk held: times, counts (from its message indexes) and where they end.
 
     Returns start_ns, end_ns, where the times come from, counts per channel
-    id and the offset after its message indexes (``end`` when it has none).
+    id, and where to look for the next intact record: after its message
+    indexes, or (none found, so its length is in doubt) the byte after ``start``.
     """
     start_ns: int | None = None
     end_ns: int | None = None
