@@ -578,6 +578,11 @@ class Dispatcher:
 
     # -- reading (tests, status) -----------------------------------------------------
 
+    def client_count(self) -> int:
+        """Clients connected now."""
+        with self._cv:
+            return len(self._lanes)
+
     def stats(self, client_id: int) -> LaneStats | None:
         """One client's counters (also for a client that left recently)."""
         with self._cv:

@@ -159,12 +159,19 @@ class Guard:
         ``--remote-name`` values); IPv6 addresses with or without brackets.
     token : str or None
         Required from every client when given (``--allow-remote``).
+    max_clients : int
+        Websockets open at once; each client costs a control panel, so more are
+        refused (503) rather than let one page open hundreds.
 
     """
 
-    def __init__(self, names: Iterable[str] = (), *, token: str | None = None) -> None:
+    def __init__(
+        self, names: Iterable[str] = (), *, token: str | None = None, max_clients: int = 32
+    ) -> None:
         self.names = frozenset(_bracket(n) for n in (*LOOPBACK_NAMES, *names) if n)
         self.token = token
+        self.max_clients = max_clients
+        self.clients_open: Callable[[], int] = lambda: 0  # set by the server's dispatcher
         self.port: int | None = None  # set once bound; until then everything is refused
         self.refused = 0
         self._lock = threading.Lock()
@@ -172,7 +179,9 @@ class Guard:
 
     # -- the checks -------------------------------------------------------------------
 
-    def check(self, request: Request, local_address: object = None) -> Refusal | None:
+    def check(  # noqa: PLR0911 (one return per rule, in the order they are checked)
+        self, request: Request, local_address: object = None
+    ) -> Refusal | None:
         """None when ``request`` may be answered, else why not."""
         hosts = request.headers.get_all("Host")
         if len(hosts) != 1:
@@ -189,6 +198,11 @@ class Guard:
             )
         if self.token is not None and not self._has_token(request):
             return Refusal(http.HTTPStatus.UNAUTHORIZED, "no valid token (open the printed URL)")
+        upgrade = request.headers.get("Upgrade", "").lower() == "websocket"
+        if upgrade and self.clients_open() >= self.max_clients:
+            return Refusal(
+                http.HTTPStatus.SERVICE_UNAVAILABLE, f"{self.max_clients} clients already connected"
+            )
         return None
 
     def _own_host(self, host: tuple[str, int | None], local_address: object) -> bool:

@@ -187,6 +187,7 @@ def start_server(
     guard.port = actual
     dispatcher = Dispatcher()
     dispatcher.install(server)
+    guard.clients_open = dispatcher.client_count
     _SERVED[server] = Served(guard, dispatcher)
     stop = server.stop
 

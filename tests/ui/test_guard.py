@@ -118,3 +118,16 @@ def test_token_from_file_environment_or_new(tmp_path: Path) -> None:
         load_token(f, {})
     with pytest.raises(TokenError, match="cannot read the token file"):
         load_token(tmp_path / "missing", {})
+
+
+def test_websockets_beyond_the_client_limit_are_refused() -> None:
+    g = Guard(max_clients=2)
+    g.port = 8080
+    open_now = [0]
+    g.clients_open = lambda: open_now[0]
+    ws = {"upgrade": "websocket", "connection": "Upgrade"}
+    assert g.check(request("127.0.0.1:8080", **ws)) is None
+    open_now[0] = 2
+    refusal = g.check(request("127.0.0.1:8080", **ws))
+    assert refusal is not None and refusal.status == 503
+    assert g.check(request("127.0.0.1:8080")) is None  # the page itself is still served
