@@ -3,6 +3,7 @@
  */
 #include "drive.h"
 
+#include <stddef.h>
 #include <string.h>
 
 #include "fastmath.h"
@@ -39,6 +40,13 @@ DRIVE_INLINE int32_t to_i32(float v)
     return (int32_t)v;
 }
 
+/* The eight f32 motor fields are consecutive in proto_params_t (PARAMS order). */
+typedef char drive_motor_fields_check[(offsetof(proto_params_t, drive_drop_v) -
+                                       offsetof(proto_params_t, motor_r_ohm) ==
+                                       7u * sizeof(float))
+                                          ? 1
+                                          : -1];
+
 void drive_init(drive_t *d)
 {
     memset(d, 0, sizeof *d);
@@ -46,17 +54,33 @@ void drive_init(drive_t *d)
 
 void drive_derive(drive_t *d, const proto_params_t *p, float dt_s)
 {
+    /* Most parameter sets change gains only: then nothing here changes, and the ~5,000
+     * cycles (five divisions) stay out of the iteration that applies the set. */
+    drive_inputs_t in;
+    memset(&in, 0, sizeof in); /* compared as bytes: no stray padding */
+    in.u_max = p->u_max;
+    in.wheel_radius_m = p->wheel_radius_m;
+    in.dt_s = dt_s;
+    memcpy(in.motor, &p->motor_r_ohm, sizeof in.motor);
+    in.enc_cpr = p->enc_cpr;
+    in.drive_mode = p->drive_mode;
+    if (d->derived && memcmp(&in, &d->inputs, sizeof in) == 0) {
+        return;
+    }
+    d->inputs = in;
+    d->derived = 1;
     d->mode = (uint8_t)p->drive_mode;
     d->u_max_bits = fm_bits(p->u_max);
     d->duty64_per_n = (float)DRIVE_FULL64 / p->u_max;
-    const float g_eta = p->gear_ratio * p->gear_eff;
+    const float inv_kt = 1.0f / p->motor_kt_nm_per_a;
     /* i per N of u: tau = u r / 2 per wheel, then through the gearbox and k_t; times R_a. */
-    d->u_to_v = p->motor_r_ohm * p->wheel_radius_m / (2.0f * g_eta * p->motor_kt_nm_per_a);
-    d->fric_v = p->motor_r_ohm * p->motor_friction_nm / p->motor_kt_nm_per_a;
-    /* The force both wheels' friction is worth, u_fric = 2 T_c G eta / r: a stuck wheel gets
-     * the full compensation from |u| = u_fric on (see fric_dir). */
-    const float u_fric = 2.0f * p->motor_friction_nm * g_eta / p->wheel_radius_m;
-    d->s_u_per_vm = u_fric > 0.0f ? 64.0f * 65536.0f / (u_fric * d->u_to_v * DRIVE_FULL64) : 0.0f;
+    d->u_to_v = p->motor_r_ohm * p->wheel_radius_m * 0.5f * inv_kt / (p->gear_ratio * p->gear_eff);
+    d->fric_v = p->motor_r_ohm * p->motor_friction_nm * inv_kt;
+    /* A stuck wheel gets the full compensation from |u| = u_fric = 2 T_c G eta / r on, the
+     * force both wheels' friction is worth (see fric_dir): s_u = 64 u / u_fric. In battery()
+     * s_u_q16 = 64 * 2^16 / (u_fric u_to_v k) with k = 16320 / vm, and u_fric u_to_v is
+     * R_a T_c / k_t = fric_v: s_u_q16 = s_u_per_vm vm. */
+    d->s_u_per_vm = d->fric_v > 0.0f ? 64.0f * 65536.0f / ((float)DRIVE_FULL64 * d->fric_v) : 0.0f;
     /* omega_rel = counts per tick * 2 pi / (cpr dt); the motor turns G times as fast. */
     d->bemf_v_per_q8 = p->motor_kt_nm_per_a * p->gear_ratio * (2.0f * FM_PI_F) /
                        ((float)p->enc_cpr * dt_s * 256.0f) * 4096.0f; /* see battery() */
@@ -85,8 +109,8 @@ static void battery(drive_t *d)
     }
     const float k = (float)DRIVE_FULL64 / vm; /* 1/64 duty steps per volt at the motor */
     d->u64_per_n = d->u_to_v * k;
-    /* s_u = 64 u / u_fric from common64 = u u64_per_n, as an integer product (Q16):
-     * 64 * 2^16 / (u_fric u_to_v k) = s_u_per_vm vm, no second division */
+    /* s_u = 64 u / u_fric from common64 = u u64_per_n, as an integer product (Q16); see
+     * drive_derive, no second division */
     const float su = d->s_u_per_vm * vm;
     d->s_u_q16 = su > 1048576.0f ? 1048576L : (int32_t)su;
     /* per 1/16 count per tick, Q8: the integer product in wheel() stays inside int32 for

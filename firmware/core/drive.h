@@ -43,7 +43,16 @@
 /* The drive voltage (V_batt - V_drop) never counts as less than this (no division by ~0). */
 #define DRIVE_VM_MIN_V 1.0f
 
+/* What drive_derive computes from: the parameters it reads and the period. */
 typedef struct {
+    float u_max, wheel_radius_m, dt_s;
+    float motor[8]; /* motor_r_ohm .. drive_drop_v, in PARAMS order */
+    uint16_t enc_cpr, drive_mode;
+} drive_inputs_t;
+
+typedef struct {
+    drive_inputs_t inputs; /* of the last drive_derive: an unchanged set derives nothing */
+    uint8_t derived;
     /* From drive_derive (a parameter or rate change). */
     uint8_t mode;          /* params.drive_mode */
     uint32_t u_max_bits;   /* IEEE bits of u_max: |u_sat| equal to them is saturation (mode 0) */

@@ -147,6 +147,7 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->param_stage = 0;
     r->reset_cause = reset_cause;
     r->pending_payload = NULL;
+    r->pending_checked = 0;
     r->saving = 0;
     r->imu_fault_latched = 0;
     r->u = 0.0f;
@@ -305,21 +306,15 @@ static uint8_t handle_frame(robot_t *r, const proto_frame_t *f, robot_out_t *out
         }
         return 0;
     }
-    case PROTO_MSG_PARAM_SET: {
-        proto_param_set_t s;
-        if (proto_unpack_param_set(f->payload, f->len, &s) != 0) {
+    case PROTO_MSG_PARAM_SET:
+        if (f->len != PROTO_PARAM_SET_LEN) {
             return 0;
         }
-        uint8_t field;
-        const uint8_t st = params_validate(&s.params, &r->params, r->ctrl.mode, &field);
-        if (st != PROTO_PARAM_STATUS_OK) {
-            send_param_ack(r, s.request_id, st, field);
-            event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f);
-            return 0;
-        }
+        /* Checked and applied (or rejected) at the start of the next iteration: the frame's
+         * last bytes, its CRC and COBS pass and the check (~6,000 cycles over the 102-byte
+         * block) would not all fit in the iteration that received it. */
         r->pending_payload = f->payload;
-        return 1; /* one set per iteration, and no feed until it is applied (see robot_t) */
-    }
+        return 1; /* one set per iteration, and no feed until it is handled (see robot_t) */
     default:
         return 0; /* robot -> station ids echoed back: ignore */
     }
@@ -349,15 +344,24 @@ static void apply_pending(robot_t *r, robot_out_t *out)
     }
     proto_param_set_t set;
     proto_unpack_param_set(r->pending_payload, PROTO_PARAM_SET_LEN, &set);
-    r->pending_payload = NULL;
-    /* The bounds were checked on receipt; the mode may have changed since (ARM came first). */
-    if (r->ctrl.mode == PROTO_MODE_ARMED && set.params.loop_hz != r->params.loop_hz) {
-        send_param_ack(r, set.request_id, PROTO_PARAM_STATUS_REFUSED_MODE,
-                       PROTO_PARAM_LOOP_HZ_INDEX);
-        event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, PROTO_PARAM_LOOP_HZ_INDEX,
-              0.0f);
+    uint8_t field;
+    /* The check (~6,000 cycles) and the apply with its derived constants (~8,000) in
+     * iterations of their own: together they would not fit beside the loop's work. The
+     * bounds, and loop_hz against the mode (ARMED: refused): RX is paused meanwhile, so
+     * nothing can change the mode to ARMED between the check and the apply. */
+    if (!r->pending_checked) {
+        const uint8_t st = params_validate(&set.params, &r->params, r->ctrl.mode, &field);
+        if (st != PROTO_PARAM_STATUS_OK) {
+            r->pending_payload = NULL;
+            send_param_ack(r, set.request_id, st, field);
+            event(r, PROTO_EVENT_PARAMS_REJECTED, PROTO_LEVEL_WARNING, field, 0.0f);
+        } else {
+            r->pending_checked = 1;
+        }
         return;
     }
+    r->pending_payload = NULL;
+    r->pending_checked = 0;
     if (set.params.loop_hz != r->params.loop_hz) {
         out->new_loop_hz = set.params.loop_hz;
     }
@@ -453,9 +457,10 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     }
 
     ROBOT_PROBE(2);
-    /* 4. what the station sent: at most ROBOT_RX_BUDGET bytes, one PARAM_SET, none while the
-     *    last PARAM_SET's follow-up runs */
-    for (uint8_t n = 0; n < ROBOT_RX_BUDGET && r->param_stage == 0u; n++) {
+    /* 4. what the station sent: at most ROBOT_RX_BUDGET bytes, one PARAM_SET, none while a
+     *    PARAM_SET waits (its payload is in the decoder's buffer) or its follow-up runs */
+    for (uint8_t n = 0; n < ROBOT_RX_BUDGET && r->param_stage == 0u && r->pending_payload == NULL;
+         n++) {
         uint8_t b;
         proto_frame_t f;
         if (!r->rx(r->link.ctx, &b)) {

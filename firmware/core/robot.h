@@ -6,8 +6,9 @@
  * (motor duty and direction, timer rate, EEPROM save, reboot). Everything in
  * between lives here, so the host tests drive exactly the code the robot
  * runs:
- *   1. apply a pending PARAM_SET (atomically, start of the iteration); its
- *      hash, PARAM_ACK and PARAMS_APPLIED follow in the next three iterations
+ *   1. a pending PARAM_SET: checked in the iteration after its receipt (a
+ *      rejected one answered then), applied atomically at the start of the
+ *      next; its hash, PARAM_ACK and PARAMS_APPLIED follow in the next three
  *   2. the sample: accelerometer angle, gyro rate, Kalman predict + correct
  *   3. interlocks: IMU, loop timing, calibration, tilt
  *   4. received frames: COMMAND, PARAM_SET, PARAM_GET
@@ -88,11 +89,13 @@ typedef struct {
     proto_params_t params; /* applied */
     uint32_t param_hash;   /* FNV-1a of params (kept: ~7000 cycles to compute) */
     /*
-     * A validated PARAM_SET waiting for the next iteration: its payload in
-     * the frame decoder's buffer, which stays put because no byte is fed
-     * until it has been applied (the RX loop stops at it). NULL: none.
+     * A received PARAM_SET: the next iteration checks it (a rejected one is
+     * answered then), the one after applies it. Its payload is in the frame decoder's buffer,
+     * which stays put because no byte is fed until it has been handled (the
+     * RX loop stops at it). NULL: none.
      */
     const uint8_t *pending_payload;
+    uint8_t pending_checked; /* it passed the check last iteration: apply it now */
     /*
      * After a PARAM_SET is applied its follow-up is spread over the next
      * iterations, each well inside the period: 1 = compute the new hash,

@@ -565,7 +565,11 @@ static void test_param_set_applied_next_iteration(void)
     p.k_phidot = 6.2051f;
     p.r = 1.0f;
     send_param_set(&h, 77, &p);
-    step_until_pending(&h, &in); /* the whole frame is in: validated, waiting */
+    step_until_pending(&h, &in); /* the whole frame is in, waiting for the next iteration */
+    CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
+    CHECK_NEAR(h.r.params.k_phi, 29.6942, 1e-4);
+    step(&h, &in); /* checked (its own iteration: the check and the apply would not fit one) */
+    CHECK(h.r.pending_checked);
     CHECK_EQ_INT(count(&h, PROTO_MSG_PARAM_ACK), 0);
     CHECK_NEAR(h.r.params.k_phi, 29.6942, 1e-4);
     const float u_before = h.r.u;
@@ -1181,12 +1185,15 @@ static void test_position_hold_switch_while_armed_is_bumpless(void)
     CHECK_NEAR(u_before, u_two_state(&p2, &t), 1e-4);
     send_param_set(&h, 7, &p4);
     step_until_pending(&h, &in);
+    step(&h, &in); /* checked */
+    t = telemetry(&h);
+    const double u_checked = t.u; /* the Kalman angle moves ~1e-3 deg a step: u with it */
     step(&h, &in); /* applied at the start of this iteration */
     CHECK_NEAR(h.r.params.k_x, p4.k_x, 0.0);
     t = telemetry(&h);
     /* x is 0 where the robot stands now: only the phi/phidot gains' change shows. */
     const double du_gains = u_two_state(&p4, &t) - u_two_state(&p2, &t);
-    CHECK_NEAR(t.u - u_before, du_gains, 5e-4); /* the Kalman angle still settles ~1e-3 deg a step */
+    CHECK_NEAR(t.u - u_checked, du_gains, 5e-4); /* the Kalman angle still settles ~1e-3 deg a step */
     CHECK(fabs(t.u - u_before) < 0.05);
     /* Measured from boot, x would have jumped u by |k_x| * 4.1 m = 0.73 N. */
     const double m = 3.14159265358979 * p4.wheel_radius_m / p4.enc_cpr;

@@ -128,6 +128,7 @@ static __attribute__((noinline)) void bench_parts(void)
         drive_sense(&dr, 3, 5, 0, 570); /* the battery refresh (one division) */
         TIME("drive_sense", drive_sense(&dr, 6, 10, 0, 571));
         TIME("drive_duty(mode 1)", drive_duty(&dr, 2.5f));
+        TIME("drive_derive", drive_derive(&dr, &dp, 0.002f));
         sink = dr.duty_left;
     }
 
@@ -183,6 +184,7 @@ static __attribute__((noinline)) void bench_robot(void)
     in.gy = raw_gy;
     in.ticks = 1;
     robot_out_t out;
+    TIME("robot_set_period (derive_lqr + drive_derive)", robot_set_period(&robot, 2000u));
     TIME("robot_step(calibrating)", robot_step(&robot, &in, &out));
     /* READY then ARMED: the most expensive mode (J, duty). */
     for (int i = 0; i < 600; i++) {
