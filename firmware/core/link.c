@@ -3,6 +3,7 @@
  */
 #include "link.h"
 
+#include <stdint.h>
 #include <string.h>
 
 /* The largest message the robot sends is PARAM_ACK. */
@@ -66,8 +67,10 @@ static inline uint8_t link_rom(const uint8_t *a)
 #define LINK_R64(M, x) \
     LINK_R16(M, x), LINK_R16(M, (x) + 16), LINK_R16(M, (x) + 32), LINK_R16(M, (x) + 48)
 #define LINK_R256(M) LINK_R64(M, 0), LINK_R64(M, 64), LINK_R64(M, 128), LINK_R64(M, 192)
-static const LINK_FLASH uint8_t link_crc_hi[256] = {LINK_R256(LINK_TH)};
-static const LINK_FLASH uint8_t link_crc_lo[256] = {LINK_R256(LINK_TL)};
+/* [0, 256): the high bytes, [256, 512): the low bytes; page-aligned, so that on the AVR
+ * the index is ZL and the two halves are two values of ZH. */
+static const LINK_FLASH uint8_t link_crc_tab[512] __attribute__((aligned(256))) = {
+    LINK_R256(LINK_TH), LINK_R256(LINK_TL)};
 
 uint16_t link_crc16_update(uint16_t crc, uint8_t byte)
 {
@@ -79,8 +82,8 @@ uint16_t link_crc16_update(uint16_t crc, uint8_t byte)
 uint16_t link_crc16_table(uint16_t crc, uint8_t byte)
 {
     const uint8_t x = (uint8_t)((crc >> 8) ^ byte);
-    return (uint16_t)((uint16_t)(uint8_t)(crc ^ link_rom(link_crc_hi + x)) << 8 |
-                      link_rom(link_crc_lo + x));
+    return (uint16_t)((uint16_t)(uint8_t)(crc ^ link_rom(link_crc_tab + x)) << 8 |
+                      link_rom(link_crc_tab + 256 + x));
 }
 
 uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len)
@@ -162,11 +165,35 @@ uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len
     *code_at = (uint8_t)(w - code_at);
     uint8_t hi = (uint8_t)(PROTO_CRC_INIT >> 8), lo = (uint8_t)PROTO_CRC_INIT;
     const uint8_t *p = wire;
+#if defined(__AVR__)
+    {
+        /* The same loop in AVR assembler: the index goes straight into ZL and the table's
+         * page into ZH (18 cycles a byte; avr-gcc's address arithmetic made it ~24). The
+         * frame is never empty (version and msg_id at least), so n > 0. */
+        uint8_t n = (uint8_t)(w - wire);
+        const uint8_t page = (uint8_t)((uint16_t)(uintptr_t)link_crc_tab >> 8);
+        __asm__ volatile("1:  ld   __tmp_reg__, X+\n\t"
+                         "    eor  __tmp_reg__, %[hi]\n\t"
+                         "    mov  r30, __tmp_reg__\n\t"
+                         "    mov  r31, %[pg]\n\t"
+                         "    lpm  __tmp_reg__, Z\n\t"
+                         "    eor  __tmp_reg__, %[lo]\n\t"
+                         "    mov  %[hi], __tmp_reg__\n\t"
+                         "    inc  r31\n\t"
+                         "    lpm  %[lo], Z\n\t"
+                         "    dec  %[n]\n\t"
+                         "    brne 1b\n\t"
+                         : [hi] "+r"(hi), [lo] "+r"(lo), [n] "+r"(n), "+x"(p)
+                         : [pg] "r"(page)
+                         : "r30", "r31", "memory");
+    }
+#else
     for (uint8_t n = (uint8_t)(w - wire); n != 0u; n--) {
         const uint8_t x = (uint8_t)(hi ^ *p++);
-        hi = (uint8_t)(lo ^ link_rom(link_crc_hi + x));
-        lo = link_rom(link_crc_lo + x);
+        hi = (uint8_t)(lo ^ link_rom(link_crc_tab + x));
+        lo = link_rom(link_crc_tab + 256 + x);
     }
+#endif
     /* crc3: 7 bits per byte, top bit set (never 0x00; a format check). */
     *w++ = (uint8_t)(0x80u | lo);
     *w++ = (uint8_t)(0x80u | (uint8_t)(lo >> 7) | (uint8_t)(hi << 1));
