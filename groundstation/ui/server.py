@@ -157,10 +157,12 @@ def start_server(
                 "machine; add --allow-remote to do it anyway"
             )
             raise UiError(msg)
+        who = "anyone who can reach it and has the token" if token else "anyone who can reach it"
         logger.warning(
-            "serving the UI on %s: anyone who can reach it and has the token can change gains "
-            "and arm the robot (viser has no authentication of its own; consider --read-only)",
+            "serving the UI on %s: %s can use it (viser has no authentication of its own; "
+            "a live station can change gains and arm the robot: consider --read-only)",
             host,
+            who,
         )
     if token is not None and not allow_remote:
         msg = "a token is only used with --allow-remote"
