@@ -18,9 +18,23 @@ import pytest
 
 from groundstation.record import open_recording, salvage
 from tests.record.helpers import tmpfs
-from tests.ui.conftest import number_box, open_page, panel_of, wait_for
+from tests.ui.conftest import _OPEN_CONTEXTS, VIEWPORT, number_box, panel_of, wait_for
 
-pytestmark = [pytest.mark.browser, pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(420)]
+pytestmark = [pytest.mark.browser, pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(900)]
+
+PAGE_LOAD_TIMEOUT_MS = 400_000
+"""The controls took 142 s to appear on this 2-core VM at a load average of 17."""
+
+
+def open_page(browser: Any, url: str) -> Any:
+    """The page with its controls (``conftest.open_page``, with room for a loaded machine)."""
+    context = browser.new_context(viewport=VIEWPORT)
+    _OPEN_CONTEXTS.append(context)
+    page = context.new_page()
+    page.set_default_timeout(PAGE_LOAD_TIMEOUT_MS)
+    page.goto(url)
+    page.get_by_role("button", name="Apply", exact=True).wait_for(timeout=PAGE_LOAD_TIMEOUT_MS)
+    return page
 
 
 def click(page: Any, name: str) -> None:
