@@ -321,6 +321,17 @@ def sweep(  # noqa: PLR0917 (typer maps each option to a parameter)
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Run the simulator in real time, not fast.")
     ] = False,
+    robot: Annotated[
+        Path | None,
+        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
+    ] = None,
+    motor_model: Annotated[
+        str | None,
+        typer.Option(
+            help="dc: the robot file's DC motors (default); ideal_force: the paper's exact "
+            "force on a cart (the default with --paper: the paper's experiment).",
+        ),
+    ] = None,
 ) -> None:
     """Run LQR candidates on the simulated robot; print the paper's table (Markdown, CSV)."""
     from groundstation.review.commands import (
@@ -329,10 +340,16 @@ def sweep(  # noqa: PLR0917 (typer maps each option to a parameter)
         run_sweep_command,
     )
     from groundstation.review.sweep import SweepConfig
+    from groundstation.robot import load_robot
 
     del sim  # runs always go to the simulated robot: a sweep must not arm a real one
+    if motor_model is not None:
+        _dc_or_ideal_force(motor_model)
+    drive = motor_model or ("ideal_force" if paper else "dc")
     candidates = candidates_from_options(q11, q22, r, paper=paper)
     config = SweepConfig(
+        robot=load_robot(robot),
+        motor_model="ideal_force" if drive == "ideal_force" else "dc",
         out_dir=out if out is not None else default_out_dir(),
         duration_s=duration,
         push_at_s=push_at if push_at > 0 else None,

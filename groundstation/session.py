@@ -43,6 +43,7 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
 from enum import IntEnum
 from queue import Empty, SimpleQueue
+from typing import TYPE_CHECKING
 
 import msgspec
 
@@ -104,6 +105,9 @@ from protocol.spec import (
     ResetCause,
 )
 from protocol.spec import EventLevel as WireLevel
+
+if TYPE_CHECKING:
+    from groundstation.design.model import LinearModel
 
 __all__ = [
     "CommandResult",
@@ -438,7 +442,7 @@ class Session:
         wire = params
         status, name, reason = check_params_station(
             params,
-            model=self._options.model,
+            model=self._check_model(params),
             rate_hz=float(params.loop_hz) if self._options.check_at_loop_rate else None,
             gain_cache=self._gain_cache,
         )
@@ -480,6 +484,14 @@ class Session:
             book.in_flight = flight
             self._send_flight(flight, time.monotonic_ns())
         return future
+
+    def _check_model(self, params: Params) -> LinearModel | None:
+        """The nominal model the station checks ``params``' gains on."""
+        o = self._options
+        if o.model is not None or o.robot_models is None:
+            return o.model
+        reduced, full = o.robot_models
+        return reduced if params.k_x == 0.0 and params.k_xdot == 0.0 else full
 
     def set_params(self, params: Params, *, timeout_s: float | None = None) -> ParamResult:
         """Check, send and wait for the PARAM_ACK (retries included).

@@ -58,7 +58,11 @@ class SessionOptions:
         Telemetry rows kept for plots: 65536 are 131 s at 500 Hz.
     model
         Nominal model for the station-side gain check (``validate_gains``); ``None``
-        lets the gains choose (the paper's reduced model for ``k_x = k_xdot = 0``).
+        lets the gains choose between ``robot_models`` (the 2-state model for
+        ``k_x = k_xdot = 0``, else the 4-state one).
+    robot_models
+        The robot's 2-state and 4-state models (its robot file's: the wheeled robot);
+        ``None``: the paper's cart-pendulum (reduced and full).
     check_at_loop_rate
         Also check the gains sampled at the parameter set's ``loop_hz``.
     stats_period_s
@@ -74,6 +78,7 @@ class SessionOptions:
     command_timeout_s: float = 1.0
     buffer_capacity: int = 65536
     model: LinearModel | None = None
+    robot_models: tuple[LinearModel, LinearModel] | None = None
     check_at_loop_rate: bool = True
     stats_period_s: float = 1.0
     event_history: int = 200

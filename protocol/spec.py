@@ -363,7 +363,7 @@ PARAM_FIELDS: Final[tuple[ParamField, ...]] = (
     ),
     ParamField("drive_drop_v", "f32", "V", 1.8, 0.0, 5.0, "H-bridge (L298) voltage drop"),
     ParamField(
-        "drive_mode", "u16", "-", 0, 0, 1, "0: duty = u / u_max (force source); 1: DC-motor drive"
+        "drive_mode", "u16", "-", 1, 0, 1, "1: DC-motor drive; 0: duty = u / u_max (force source)"
     ),
 )
 """The PARAMS block in wire order (used by PARAM_SET, PARAM_ACK and the parameter hash).

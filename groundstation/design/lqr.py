@@ -70,20 +70,32 @@ than 0.7 deg of tilt. The price is a slow return: the push carries the robot
 12 s); nothing drifts (``|x| < 1e-4`` m after 60 s). K = [-0.1826, -1.0849,
 31.3530, 4.4504], poles -20.14, -8.26, -0.19 +- 0.19j.
 
-On the simulated robot (real firmware, sensor noise) it recovers in 0.93 s
-(0.12 s with ``kf_r = 100``) and wanders up to 6 cm: see
+On the simulated DC-motor robot (real firmware, wheeled design) it does not
+hold: the drive makes up for the motors' Coulomb friction (2.8 N at u) only in
+part at low wheel speed, and a k_x of -0.18 N/m answers the 0.3 N it falls
+short only 1.6 m away. Noise-free, it rolls back at ~0.05 m/s: 1.64 m peak to
+peak from 25 s to 65 s. On the ideal force source it recovers in 0.93 s (0.12 s
+with ``kf_r = 100``) and wanders up to 6 cm. See
 ``groundstation/design/README.md``, "On the simulated robot".
 """
 
-POSITION_HOLD_STIFF_WEIGHTS = (1000.0, 100.0, 1650.0, 25.0)
-"""A stiff alternative: back within 5 cm in 1 s, but tilt recovery is 4x slower.
+POSITION_HOLD_STIFF_WEIGHTS = (10000.0, 1000.0, 1650.0, 25.0)
+"""The stiff alternative: it holds 5 cm on the DC-motor robot, at the price of lean.
 
-K = [-18.2574, -15.2666, 58.3722, 9.4244]: a 1 rad/s push moves the robot
-only 0.10 m and it is back inside 5 cm after 1.0 s, but it has to lean up to
-5 deg to get there, so ``|phi| < 1 deg`` holds only from 0.72 s (2-state:
-0.18 s); the push's initial u (9.4 N) nearly saturates the default u_max.
-On the simulated robot: recovery 0.51 s (the paper's 0.16 s), back within 5 cm
-after 1.0 s, then within 1.7 cm for 60 s.
+Stiff enough for the motors' Coulomb friction. The firmware's drive
+compensates a stuck wheel's friction only in part below |u| = 2.8 N (both
+wheels' friction), so a wheel at rest starts to turn only from |u| = 1.4 N:
+the position error that the loop needs to command that is 1.4 N / |k_x|. With
+(1000, 100) that was 7.7 cm, and the robot stuck and slipped +-8 cm. Here it
+is 2.4 cm. On the wheeled model K = [-57.7350, -45.3608, 75.3860, 13.2298]
+(poles -14.66, -8.04, -2.59 +- 1.29j). On the paper's cart it would be K =
+[-57.7350, -40.5304, 116.0260, 19.4115]: the presets are for the wheeled model.
+
+On the simulated DC robot (the real firmware, seed 3, 5 deg release, 1 rad/s
+push): the push leans it 8.7 deg and moves it at most 4.0 cm. Over the 60 s
+after it, it stays within 2.9 cm of its start. It never comes to rest: it
+sticks and slips between -2.2 and +2.9 cm with |phi| up to 1.6 deg (see
+``groundstation/design/README.md``).
 """
 
 

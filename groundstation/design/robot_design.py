@@ -19,7 +19,7 @@ from groundstation.design.model import (
 from groundstation.errors import DesignError
 from groundstation.robot import Robot
 
-__all__ = ["design_for_robot", "robot_model", "robot_states", "robot_weights"]
+__all__ = ["design_for_robot", "robot_model", "robot_models", "robot_states", "robot_weights"]
 
 
 def robot_model(robot: Robot, n_states: int, dynamics: Dynamics = "wheeled") -> LinearModel:
@@ -50,6 +50,11 @@ def robot_model(robot: Robot, n_states: int, dynamics: Dynamics = "wheeled") -> 
             return full_model(params.body_base)
         raise DesignError(f"the model has 2 or 4 states, not {n_states}")
     raise DesignError(f"the model is wheeled or cart, not {dynamics!r}")
+
+
+def robot_models(robot: Robot, dynamics: Dynamics = "wheeled") -> tuple[LinearModel, LinearModel]:
+    """The robot's 2-state and 4-state models: what the station checks gains on."""
+    return robot_model(robot, 2, dynamics), robot_model(robot, 4, dynamics)
 
 
 def robot_states(robot: Robot) -> int:

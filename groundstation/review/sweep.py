@@ -1,8 +1,10 @@
 """The paper's tuning experiment, automated: every candidate on the simulated robot.
 
 For each candidate ``(Q11, Q22, R)``: design K with
-``groundstation.design.lqr.design_lqr`` (the paper's continuous LQR of the
-reduced model: the K columns of Tables 2 and 3), start the simulated robot
+``groundstation.design.lqr.design_lqr`` on the robot file's 2-state model (the
+wheeled robot on DC motors; with the ideal force source the paper's
+cart-pendulum, whose continuous LQR gives the K columns of Tables 2 and 3),
+start the simulated robot of that robot file
 (the real firmware ELF in simavr) held at the same release tilt with the same
 noise seed, connect a ``Session``, record it with the ``Recorder``, apply the
 gains with PARAM_SET (and wait for the PARAM_ACK), ARM (the harness lets go
@@ -47,10 +49,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
-import msgspec
 import numpy as np
 
-from groundstation.design.lqr import design_lqr
+from groundstation.design.lqr import LqrDesign, design_lqr
 from groundstation.errors import DesignError, GroundstationError, SimError
 from groundstation.link.stats import LinkStats
 from groundstation.listener import SimTruth, StationEvent
@@ -61,8 +62,10 @@ from protocol.messages import Params, Telemetry
 from protocol.spec import Fault, Mode
 
 if TYPE_CHECKING:
+    from groundstation.robot import Robot
     from groundstation.session import Session
-    from groundstation.sim import SimulatedRobot
+    from groundstation.sim import SimConfig, SimulatedRobot
+    from groundstation.sim.headless import MotorModel
 
 __all__ = [
     "PAPER_CANDIDATES",
@@ -161,6 +164,11 @@ class SweepConfig:
         Firmware ELF (default ``firmware/build/robot.elf``).
     ready_timeout_s : float
         Wall time to wait for the robot's calibration (READY).
+    robot : Robot or None
+        The robot file to simulate (default: the paper's robot).
+    motor_model : {"dc", "ideal_force"}
+        DC gear motors (the designs on the wheeled model), or the paper's exact force
+        (the designs on its cart-pendulum: the paper's experiment).
 
     """
 
@@ -173,6 +181,8 @@ class SweepConfig:
     fast: bool = True
     elf: Path | None = None
     ready_timeout_s: float = 30.0
+    robot: Robot | None = None
+    motor_model: MotorModel = "dc"
 
     def check(self) -> None:
         """Refuse settings that cannot make a run (one line)."""
@@ -266,9 +276,23 @@ class _Watch:
             return self.changed.wait_for(predicate, timeout=timeout_s)
 
 
-def _design(candidate: Candidate) -> tuple[float, float]:
-    design = design_lqr((candidate.q11, candidate.q22), candidate.r)
-    return float(design.K[0]), float(design.K[1])
+def _design(candidate: Candidate, robot: Robot, motor_model: MotorModel) -> LqrDesign:
+    from groundstation.design.robot_design import robot_model
+
+    model = robot_model(robot, 2, "wheeled" if motor_model == "dc" else "cart")
+    return design_lqr((candidate.q11, candidate.q22), candidate.r, model=model)
+
+
+def _sim_config(robot: Robot, config: SweepConfig) -> SimConfig:
+    from groundstation.sim import SimConfig
+
+    return SimConfig.from_robot(
+        robot,
+        motor_model=config.motor_model,
+        seed=config.seed,
+        tilt_deg=config.tilt_deg,
+        speed=0.0 if config.fast else 1.0,
+    )
 
 
 def run_candidate(
@@ -287,12 +311,19 @@ def run_candidate(
         The simulator, the link or the recording failed (one line).
 
     """
+    from groundstation.design.robot_design import robot_models
     from groundstation.record import Recorder
-    from groundstation.session import Session
+    from groundstation.robot import load_robot
+    from groundstation.robot.firmware_params import params_for_robot
+    from groundstation.robot.geometry import RobotGeometry
+    from groundstation.session import Session, SessionOptions
     from groundstation.sim import SimulatedRobot
+    from groundstation.sim.headless import recording_metadata
 
+    robot_file = config.robot if config.robot is not None else load_robot()
     try:
-        k1, k2 = _design(candidate)
+        design = _design(candidate, robot_file, config.motor_model)
+        k1, k2 = float(design.K[0]), float(design.K[1])
     except DesignError as exc:
         return SweepRow(candidate, math.nan, math.nan, None, None, None, None, None, None,
                         f"refused: {exc}", None)  # fmt: skip
@@ -313,11 +344,18 @@ def run_candidate(
             "fast": config.fast,
         },
     }
-    with SimulatedRobot(
-        config.elf, seed=config.seed, tilt_deg=config.tilt_deg, fast=config.fast
-    ) as robot:
-        recorder = Recorder(path, info, overwrite=True)
-        session = Session(robot.port)
+    with SimulatedRobot(config.elf, config=_sim_config(robot_file, config)) as robot:
+        recorder = Recorder(
+            path,
+            info,
+            overwrite=True,
+            metadata=recording_metadata(robot_file, config.motor_model, seed=config.seed),
+            geometry=RobotGeometry.from_robot(robot_file),
+        )
+        session = Session(
+            robot.port,
+            options=SessionOptions(robot_models=robot_models(robot_file, design.model.dynamics)),
+        )
         try:
             session.add_listener(recorder)
             session.add_listener(watch)
@@ -328,10 +366,7 @@ def run_candidate(
                     f"the simulated robot did not become ready within {config.ready_timeout_s:g} s"
                 )
             base = session.params_state().applied or Params.defaults()
-            params = msgspec.structs.replace(
-                base, k_phi=k1, k_phidot=k2, q_phi=candidate.q11, q_phidot=candidate.q22,
-                r=candidate.r,
-            )  # fmt: skip
+            params = params_for_robot(robot_file, design, drive=config.motor_model, base=base)
             applied = session.set_params(params)
             if applied.outcome != "applied":
                 outcome = f"params {applied.outcome}: {applied.reason}"

@@ -76,10 +76,11 @@ class SimConfig:
         Idealised accelerometer that senses gravity only (no cart or body acceleration):
         what the Kalman design assumes. For comparison runs; False is the real chip.
     motor_model
-        ``ideal_force`` (default for now): the paper's cart-pendulum pushed by the force
-        signed duty x ``u_max_n``, no wheel or rotor inertia, no reaction on the body.
-        ``dc``: the wheeled robot (motors in the body) on two DC gear motors, an L298 and
-        a battery, with the parameters below.
+        ``dc`` (default): the wheeled robot (motors in the body) on two DC gear motors, an
+        L298 and a battery, with the parameters below: a robot that could exist.
+        ``ideal_force``: the paper's cart-pendulum pushed by the force signed duty x
+        ``u_max_n``, no wheel or rotor inertia, no reaction on the body, for comparisons
+        with the paper; the firmware must then drive it linearly (``drive_mode = 0``).
     mass_body_kg, com_height_m, body_inertia_kg_m2
         The body (pendulum): mass m, axle to its centre of mass l, pitch inertia I about
         that centre (both models).
@@ -124,7 +125,7 @@ class SimConfig:
     plant_hz: float = 1000.0
     motor_vnl_mps: float = 0.0
     accel_gravity_only: bool = False
-    motor_model: MotorModel = "ideal_force"
+    motor_model: MotorModel = "dc"
     mass_body_kg: float = 0.285
     mass_base_kg: float = 0.285
     com_height_m: float = 0.0565
@@ -147,8 +148,8 @@ class SimConfig:
     def from_robot(cls, robot: Robot, **overrides: Any) -> SimConfig:
         """The simulated ``robot`` (a loaded robot file); ``overrides`` replace any field.
 
-        The motor model stays this class's default unless overridden
-        (``motor_model="dc"``): the file describes the robot, not how to simulate it.
+        The motor model stays this class's default (``dc``) unless overridden
+        (``motor_model="ideal_force"``): the file describes the robot, not how to simulate it.
 
         Raises
         ------

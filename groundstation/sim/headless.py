@@ -34,7 +34,15 @@ if TYPE_CHECKING:
     from groundstation.sim._robot import SimulatedRobot
     from protocol.codec import Received
 
-__all__ = ["HeadlessSummary", "MotorModel", "Push", "PushOutcome", "design_for_sim", "run_headless"]
+__all__ = [
+    "HeadlessSummary",
+    "MotorModel",
+    "Push",
+    "PushOutcome",
+    "design_for_sim",
+    "recording_metadata",
+    "run_headless",
+]
 
 MotorModel = Literal["dc", "ideal_force"]
 """How the simulator drives the wheels: DC gear motors (a robot that could exist) or the
@@ -311,9 +319,10 @@ def run_headless(
         The simulator or the robot did not come up, or the gains or ARM were refused.
 
     """
+    from groundstation.design.robot_design import robot_models
     from groundstation.robot import load_robot
     from groundstation.robot.firmware_params import params_for_robot
-    from groundstation.session import Session
+    from groundstation.session import Session, SessionOptions
     from groundstation.sim._robot import SimConfig, SimulatedRobot
 
     if duration_s <= 0:
@@ -327,8 +336,10 @@ def run_headless(
     plan = sorted(pushes, key=lambda p: p.t_s)
     collector = _Collector()
     recorder = None
+    dynamics = design.model.dynamics
+    checks = SessionOptions(robot_models=robot_models(described, dynamics))
     with SimulatedRobot(elf, config=config) as robot:
-        session = Session(robot.port)
+        session = Session(robot.port, options=checks)
         try:
             if record is not None:
                 from groundstation.record import Recorder

@@ -59,8 +59,9 @@ PRESETS: dict[str, tuple[float, ...]] = {
 }
 PRESET_R = 3.0
 PRESETS_TEXT = (
-    "_Presets (R = 3):_ **gentle** recovers from a push about as fast as the paper's robot "
-    "but wanders ~5 cm; **stiff** holds within 2 cm but leans up to 5 deg to come back."
+    "_Presets (R = 3):_ **gentle** leans least but is too soft for the motors' friction: "
+    "it rolls off metres; **stiff** holds within 3 cm, sticking and slipping there, and "
+    "leans up to 9 deg after a push."
 )
 
 

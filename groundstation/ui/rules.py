@@ -103,10 +103,10 @@ R = Range("R", 0.01, 100.0, 0.01, "r")
 K1 = Range("K1", 0.0, 500.0, 0.01, "k_phi")
 K2 = Range("K2", 0.0, 100.0, 0.01, "k_phidot")
 # Position hold (4-state): the weights span the gentle default (0.1, 0) to past the
-# stiff preset (1000, 100); the gains are negative in the LQR design (the robot
+# stiff preset (10000, 1000); the gains are negative in the LQR design (the robot
 # leans back toward its start), so their widget ranges are the protocol's.
-Q_X = Range("Q_x", 0.0, 2000.0, 0.1, "q_x")
-Q_XDOT = Range("Q_xdot", 0.0, 500.0, 0.1, "q_xdot")
+Q_X = Range("Q_x", 0.0, 20000.0, 0.1, "q_x")
+Q_XDOT = Range("Q_xdot", 0.0, 2000.0, 0.1, "q_xdot")
 K_X = Range("K_x", -500.0, 500.0, 0.01, "k_x")
 K_XDOT = Range("K_xdot", -500.0, 500.0, 0.01, "k_xdot")
 KF_Q_ANGLE = Range("Q_angle", 1e-6, 10.0, 1e-4, "kf_q_angle")

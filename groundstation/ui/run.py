@@ -24,6 +24,7 @@ from groundstation.ui.server import ServerAddress, start_server
 if TYPE_CHECKING:
     import viser
 
+    from groundstation.design.model import Dynamics
     from groundstation.robot import Robot
     from groundstation.session import Session
     from groundstation.sim.headless import MotorModel
@@ -104,13 +105,20 @@ class LiveStation:
             port = self.sim.port
         else:
             port = o.serial
-        # The simulated robot is this station's own: after a restart it gets its set again.
-        self.session = Session(port, options=SessionOptions(auto_reapply=self.sim is not None))
-        self.session.add_listener(self.model)
+        from groundstation.design.robot_design import robot_models
+
         simulated = self.sim is not None
-        designer = StationDesigner.for_robot(
-            robot, "cart" if simulated and o.motor_model == "ideal_force" else "wheeled"
+        dynamics: Dynamics = "cart" if simulated and o.motor_model == "ideal_force" else "wheeled"
+        # Gains are checked on this robot's models; the simulated robot is this station's
+        # own: after a restart it gets its set again.
+        self.session = Session(
+            port,
+            options=SessionOptions(
+                auto_reapply=simulated, robot_models=robot_models(robot, dynamics)
+            ),
         )
+        self.session.add_listener(self.model)
+        designer = StationDesigner.for_robot(robot, dynamics)
         self.controller = Controller(self.session, designer, sim=self.sim)
         self.session.add_listener(self.controller)
         if not simulated:

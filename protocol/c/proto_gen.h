@@ -260,9 +260,9 @@ enum proto_event_level {
 #define PROTO_PARAM_DRIVE_DROP_V_DEFAULT 1.8f
 #define PROTO_PARAM_DRIVE_DROP_V_MIN 0.0f
 #define PROTO_PARAM_DRIVE_DROP_V_MAX 5.0f
-/* drive_mode [-]: 0: duty = u / u_max (force source); 1: DC-motor drive */
+/* drive_mode [-]: 1: DC-motor drive; 0: duty = u / u_max (force source) */
 #define PROTO_PARAM_DRIVE_MODE_INDEX 26u
-#define PROTO_PARAM_DRIVE_MODE_DEFAULT 0u
+#define PROTO_PARAM_DRIVE_MODE_DEFAULT 1u
 #define PROTO_PARAM_DRIVE_MODE_MIN 0u
 #define PROTO_PARAM_DRIVE_MODE_MAX 1u
 
@@ -295,7 +295,7 @@ enum proto_event_level {
     X(23, batt_v, F32, 11.1f, 3.0f, 30.0f) \
     X(24, batt_divider, F32, 4.0f, 0.0f, 20.0f) \
     X(25, drive_drop_v, F32, 1.8f, 0.0f, 5.0f) \
-    X(26, drive_mode, U16, 0u, 0u, 1u) \
+    X(26, drive_mode, U16, 1u, 0u, 1u) \
     /* end */
 
 typedef struct {

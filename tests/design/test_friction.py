@@ -9,12 +9,15 @@ import numpy as np
 import pytest
 
 from groundstation.design.friction import identify_friction
-from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, design_lqr
+from groundstation.design.lqr import design_lqr
 from groundstation.design.model import PAPER_PLANT, PlantParams, full_model
 from groundstation.errors import DesignError
 from tests.design.nonlinear_plant import rk4_step
 
 ENCODER_STEP_M = 2 * math.pi * 0.0325 / 1496  # one encoder count of the default robot
+# A stiff position hold on the cart (the stiff preset before it was tuned for the DC robot's
+# friction): it tracks the sine with the wheels moving, and saturates only in part at 2.5 N.
+HOLD_WEIGHTS = (1000.0, 100.0, 1650.0, 25.0)
 
 
 def simulate(
@@ -31,7 +34,7 @@ def simulate(
     RK4 at 500 Hz, a sample per step with encoder quantisation and tilt noise. The recorded u
     is the commanded one; the plant gets it clamped to u_max_n, as from the firmware.
     """
-    gains = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0, model=full_model(plant)).K
+    gains = design_lqr(HOLD_WEIGHTS, 3.0, model=full_model(plant)).K
     rng = np.random.default_rng(11)
 
     h = 2e-3

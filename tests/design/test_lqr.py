@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from groundstation.design.lqr import (
-    POSITION_HOLD_STIFF_WEIGHTS,
     POSITION_HOLD_WEIGHTS,
     design_lqr,
     validate_gains,
@@ -29,6 +28,10 @@ PAPER_ROWS = [
 ]
 
 BOUNDS = {p.name: (p.min, p.max) for p in PARAM_FIELDS}
+
+# A stiff position loop on the paper's cart (the stiff preset until it was tuned for the
+# DC robot's friction, which needs 10x the position weight and more than u_max on a push).
+CART_STIFF_WEIGHTS = (1000.0, 100.0, 1650.0, 25.0)
 
 
 def closed_form(q1: float, q2: float, r: float) -> tuple[float, float, float]:
@@ -242,7 +245,7 @@ RELEASE = [0.0, 0.0, math.radians(5.0), 0.0]
 PUSH = [0.0, 0.0, 0.0, 1.0]  # an instant 1 rad/s, as the simulated robot's push
 
 
-@pytest.mark.parametrize("weights", [POSITION_HOLD_WEIGHTS, POSITION_HOLD_STIFF_WEIGHTS])
+@pytest.mark.parametrize("weights", [POSITION_HOLD_WEIGHTS, CART_STIFF_WEIGHTS])
 def test_four_state_design_stabilises_the_full_model(weights: tuple[float, ...]) -> None:
     design = design_lqr(weights, 3.0)
     assert len(design.K) == 4
@@ -267,7 +270,7 @@ def test_four_state_design_stabilises_the_full_model(weights: tuple[float, ...])
 
 def test_default_position_hold_recovers_as_fast_as_the_paper() -> None:
     # Issue 9: push recovery (|phi| < 1 deg for good) no slower than the 2-state design
-    # by more than 50 %. The stiff preset brings x back 14x sooner but recovers 4x slower.
+    # by more than 50 %. A stiff loop (1000, 100) brings x back 14x sooner but recovers 4x slower.
     paper = design_lqr((1650.0, 25.0), 3.0)
     t, x = closed_loop_response((0.0, 0.0, *paper.K), PUSH, 14.0)
     paper_recovery_s = settled_from_s(t, x[2], math.radians(1.0))
@@ -280,7 +283,7 @@ def test_default_position_hold_recovers_as_fast_as_the_paper() -> None:
     assert np.max(np.abs(x[2][t > 0.3])) < math.radians(0.75)
     assert settled_from_s(t, x[0], 0.05) == pytest.approx(14.2, abs=0.2)
 
-    stiff = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0)
+    stiff = design_lqr(CART_STIFF_WEIGHTS, 3.0)
     t, x = closed_loop_response(stiff.K, PUSH, 10.0)
     assert settled_from_s(t, x[2], math.radians(1.0)) > 3.0 * paper_recovery_s
     assert settled_from_s(t, x[0], 0.05) < 1.1
@@ -288,7 +291,7 @@ def test_default_position_hold_recovers_as_fast_as_the_paper() -> None:
 
 
 def test_four_state_friction_changes_the_design() -> None:
-    weights = POSITION_HOLD_STIFF_WEIGHTS
+    weights = CART_STIFF_WEIGHTS
     smooth = design_lqr(weights, 3.0, model=full_model(replace(PAPER_PLANT, b=0.0)))
     rough = design_lqr(weights, 3.0, model=full_model(replace(PAPER_PLANT, b=2.0)))
     assert rough.K[1] != pytest.approx(smooth.K[1], rel=1e-3)

@@ -96,7 +96,7 @@ def test_params_table_follows_the_contract() -> None:
     assert table["batt_v"] == ("f32", 11.1, 3.0, 30.0)
     assert table["batt_divider"] == ("f32", 4.0, 0.0, 20.0)
     assert table["drive_drop_v"] == ("f32", 1.8, 0.0, 5.0)
-    assert table["drive_mode"] == ("u16", 0, 0, 1)
+    assert table["drive_mode"] == ("u16", 1, 0, 1)  # the DC-motor drive: a real robot's
     for p in PARAM_FIELDS:
         assert p.min <= p.default <= p.max, p.name
 

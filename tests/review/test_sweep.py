@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from groundstation.design.lqr import design_lqr
+from groundstation.design.robot_design import design_for_robot
 from groundstation.errors import DesignError
 from groundstation.review import open_review
 from groundstation.review.commands import candidates_from_options, run_sweep_command, tilt_png
@@ -18,6 +19,7 @@ from groundstation.review.sweep import (
     run_sweep,
     svg_plot,
 )
+from groundstation.robot import load_robot
 
 # Tables 2 and 3 of the paper: (Q11, Q22, R) -> (K1, K2).
 PAPER_K = {
@@ -66,13 +68,21 @@ def test_bad_sweep_settings_are_refused_before_anything_runs(tmp_path, changes, 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_sweep_on_the_simulated_robot(tmp_path, capsys):
+    # The paper's experiment: its cart-pendulum pushed by an exact force, its designs.
     candidates = [Candidate(1650, 25, 3), Candidate(1650, 25, 1)]
-    config = SweepConfig(out_dir=tmp_path, duration_s=3.0, push_at_s=1.5, push_rad_s=3.0)
+    config = SweepConfig(
+        out_dir=tmp_path,
+        duration_s=3.0,
+        push_at_s=1.5,
+        push_rad_s=3.0,
+        motor_model="ideal_force",
+    )
     rows = run_sweep_command(candidates, config)
     assert [r.candidate for r in rows] == candidates
     for row in rows:
         design = design_lqr((row.candidate.q11, row.candidate.q22), row.candidate.r)
-        assert (row.k1, row.k2) == design.K
+        # The robot file states I = 0.003639165 where the paper computes m L^2: 1e-15 apart.
+        assert (row.k1, row.k2) == pytest.approx(design.K, rel=1e-12)
         assert row.J is not None and math.isfinite(row.J) and row.J > 0
         # The firmware of this build can fault (OVERRUN) on a loaded host: the row then says
         # so, and J still covers the armed time.
@@ -104,6 +114,22 @@ def test_sweep_on_the_simulated_robot(tmp_path, capsys):
     svg = svg_plot(rows)
     assert svg.startswith("<svg") and svg.count("<polyline") == 4  # 2 runs x (tilt, J)
     assert tilt_png(rows)[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_a_sweep_of_the_dc_robot_designs_on_its_wheeled_model(tmp_path):
+    robot = load_robot()
+    config = SweepConfig(out_dir=tmp_path, duration_s=3.0, push_at_s=1.5, push_rad_s=1.0)
+    (row,) = run_sweep([Candidate(robot.control.q11, robot.control.q22, robot.control.r)], config)
+    assert (row.k1, row.k2) == design_for_robot(robot).K
+    assert (row.k1, row.k2) != pytest.approx(PAPER_K[(1650, 25, 3)], rel=1e-3)
+    assert row.outcome == "ok", row.outcome
+    assert row.push_recovery_s is not None
+    with open_review(row.file) as review:
+        assert review.recording.sim["motor_model"] == "dc"
+        assert review.recording.robot["name"] == "paper"
 
 
 def test_first_settle_is_the_first_stretch_held_half_a_second():

@@ -7,8 +7,10 @@ MPU6050 8 cm above the axle measuring specific force in chip axes
 gyro rate = phi'), the chip's DLPF (first order, 44/42 Hz), the sample one
 period old when used (read at the tick, used at the next), the angle+bias
 filter of ``firmware/core/kalman.c`` (P += Q dt), the firmware's optional
-wheel-acceleration compensation (``firmware/core/accel_comp.c``: second
-difference of the encoder sum, low-passed with alpha 1/16), u = -K x and
+compensation of the chip's own acceleration (``firmware/core/accel_comp.c``:
+the encoder sum's second difference, the rim's acceleration, less (r + l_imu)
+phi'' from the gyro's difference, low-passed by four stages of alpha 1/4 in
+cascade), u = -K x and
 the motor update ~0.9 ms after the tick.
 
 ``loop_rate`` linearises one 2 ms period exactly (the dynamics are linear in
@@ -36,7 +38,8 @@ K_PAPER = (29.6942, 4.1158)
 WHEEL_R, CPR = 0.0325, 1496
 DT, WORK_S = 0.002, 0.0009
 W_ACC, W_GYR = 2 * math.pi * 44, 2 * math.pi * 42
-COMP_ALPHA = 1.0 / 16.0
+COMP_ALPHA, COMP_STAGES = 1.0 / 4.0, 4
+COMP_L_IMU = 0.08  # the firmware's compile-time chip height (ACCOMP_L_IMU_M)
 
 
 def kalman_gain(r: float, q_angle: float = 0.001, q_bias: float = 0.003) -> tuple[float, float]:
@@ -71,9 +74,9 @@ def loop_rate(
     h: float = 0.08,
 ) -> complex:
     """Fastest eigenvalue (1/s) of the linearised loop; z = plant 4, DLPF 2, sample 2, kf 2, u,
-    encoder position, encoder velocity, compensation state."""
+    encoder position, encoder velocity, the compensation's 4 stages, the previous gyro sample."""
     k0, k1 = kalman_gain(kf_r)
-    n = 14
+    n = 18
     z = np.eye(n)
 
     def deriv(p: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -93,12 +96,17 @@ def loop_rate(
 
     p6 = z[:6].copy()
     sa, sg, ang, bias, u_old = z[6].copy(), z[7], z[8], z[9], z[10]
-    xw_prev, v_prev, af = z[11], z[12], z[13]
+    xw_prev, v_prev, sg_prev = z[11], z[12], z[17]
     xw = p6[0] + WHEEL_R * p6[2]  # the encoders follow the wheel relative to the body
     v = (xw - xw_prev) / DT
-    af = af + COMP_ALPHA * ((v - v_prev) / DT - af)
+    # the chip's acceleration: the rim's less (r + l_imu) phi'' (the gyro's difference)
+    stage = (v - v_prev) / DT - (WHEEL_R + COMP_L_IMU) * (sg - sg_prev) / DT / DEG
+    stages = []
+    for i in range(COMP_STAGES):
+        stage = z[13 + i] + COMP_ALPHA * (stage - z[13 + i])
+        stages.append(stage)
     if compensate:
-        sa = sa - af / G * DEG
+        sa = sa - stage / G * DEG
     pred = ang + DT * (sg - bias)
     innov = sa - pred
     ang = pred + k0 * innov
@@ -107,7 +115,7 @@ def loop_rate(
     new_sa, new_sg = p6[4].copy(), p6[5].copy()
     p6 = integrate(p6, u_old, WORK_S, 4)
     p6 = integrate(p6, u_new, DT - WORK_S, 6)
-    step = np.vstack([p6, new_sa, new_sg, ang, bias, u_new, xw, v, af])
+    step = np.vstack([p6, new_sa, new_sg, ang, bias, u_new, xw, v, *stages, sg])
     ev = np.linalg.eigvals(step).astype(complex)
     ev = ev[np.abs(ev) > 1e-9]
     s = np.log(ev) / DT
@@ -187,8 +195,9 @@ def simulate(  # noqa: PLR0912
     ang = bias = p00 = p01 = p11 = 0.0
     calib: list[tuple[float, float]] = []
     enc_prev: int | None = None
-    dsum_prev, acc16, primed = 0, 0, 0
-    lsb_per_d2 = round(math.pi * WHEEL_R / CPR / DT**2 / 9.80665 * 16384)
+    dsum_prev, gy_prev, primed = 0, 0, 0
+    stages = [0.0] * COMP_STAGES
+    m_per_count = math.pi * WHEEL_R / CPR  # of the sum of both wheels' counts
     out: dict[str, list[float]] = {k: [] for k in ("t", "phi", "kf", "acc", "x")}
     released = push_t = None
     for k in range(int(t_end_s / DT)):
@@ -200,15 +209,19 @@ def simulate(  # noqa: PLR0912
             enc = 2 * math.floor((s[0] / WHEEL_R + s[2]) / (2 * math.pi) * CPR)
             dsum = enc - (enc_prev if enc_prev is not None else 0)
             enc_prev = enc
+            dgy, gy_prev = gy - gy_prev, gy
             if primed < 2:
                 dsum_prev, primed = dsum, primed + 1
             else:
                 d2 = max(-64, min(64, dsum - dsum_prev))
                 dsum_prev = dsum
-                acc16 += lsb_per_d2 * d2 - (acc16 >> 4)
-            rim = max(-32768, min(32767, acc16 >> 4)) if compensate and primed >= 2 else 0
+                # the chip's acceleration (m/s^2): the rim's less (r + l_imu) phi''
+                chip = m_per_count * d2 / DT**2 + (WHEEL_R + COMP_L_IMU) * dgy / 131.0 / DT / DEG
+                for i in range(COMP_STAGES):
+                    chip = stages[i] = stages[i] + COMP_ALPHA * (chip - stages[i])
+            comp_deg = stages[-1] / G * DEG if compensate and primed >= 2 else 0.0
             # taken off the angle, linearly, as robot.c does (accel_comp.h says why)
-            acc = math.degrees(math.atan2(ax, az)) - rim * (DEG / 16384.0)
+            acc = math.degrees(math.atan2(ax, az)) - comp_deg
             if not armed:
                 calib.append((acc, gyro))
                 if len(calib) == 500:

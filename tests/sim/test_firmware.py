@@ -1,14 +1,18 @@
 """The real firmware ELF in the simulated robot, through pyserial and the wire protocol.
 
 Needs ``firmware/build/robot.elf`` (built by ``make -C firmware`` if missing).
-Issue 4's acceptance with the paper's default gains: |phi| < 1 deg from 3 s
-after release, a 1.0 rad/s push recovered within 1 s, no lost frames (seeds
-3, 7, 11), and R = 1 against R = 0.03. The chip senses the wheels'
+Issue 4's acceptance with the paper's default gains, on the default robot (DC
+gear motors, the firmware's DC drive): |phi| < 1 deg from 3 s after release,
+a 1.0 rad/s push recovered within 1 s, no lost frames (seeds 3, 7, 11). What
+reproduces the paper (R = 1 against R = 0.03, the accelerometer's corruption,
+the gravity-only chip, a fall with --motor-vnl) runs on the paper's cart: the
+ideal force source with ``drive_mode = 0``. The chip senses the wheels'
 acceleration (a steady accelerating lean reads upright and still: an
 unstable mode of the paper's design, +0.70 /s, see ``test_loop_model``); the
 firmware takes the encoders' acceleration out of ax (``firmware/core/accel_comp.c``).
-Measured here (seed 3): recovery 0.17 s with R = 1, 0.55 s with R = 0.03;
-Kalman error 0.03 vs 0.16 deg RMS. The issue's "R = 0.03: 9-17 deg RMS,
+Measured (seed 3, push 1 rad/s): on the paper's cart recovery 0.15 s with R = 1,
+0.56 s with R = 0.03, Kalman error 0.019 vs 0.067 deg RMS; on the DC robot
+0.31 s and 0.50 s, 0.018 vs 0.056 deg. The issue's "R = 0.03: 9-17 deg RMS,
 never settles" came from a model with the acceleration's sign flipped
 (``test_loop_model``); the real-sign contrast is the one asserted here.
 """
@@ -24,7 +28,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
+from groundstation.sim import MotorModel, SimConfig, SimulatedRobot, ensure_firmware
 from protocol import messages as msg
 from protocol.spec import (
     PROTOCOL_VERSION,
@@ -53,17 +57,25 @@ class Run:
 
 
 def _start(cfg: SimConfig, *, kf_r: float | None = None, params: msg.Params | None = None) -> Run:
-    """Boot, apply ``params`` (or the defaults with ``kf_r``) if given, ARM, wait for release."""
+    """Boot, apply ``params`` (or the defaults with ``kf_r``) if given, ARM, wait for release.
+
+    On the ideal force source (the paper's cart) the firmware drives linearly,
+    ``drive_mode = 0`` (duty = u / u_max: the force is u), sent with the rest: its default
+    is the DC-motor drive, which on that plant would not deliver u.
+    """
     robot = SimulatedRobot(ensure_firmware(), config=cfg, fast=True)
     station = Station(robot)
     try:
         station.wait_for(lambda: any(t.mode == Mode.READY for t in station.telemetry()))
         if kf_r is not None:
             params = msgspec.structs.replace(params or msg.Params.defaults(), kf_r=kf_r)
+        if cfg.motor_model == "ideal_force":
+            params = msgspec.structs.replace(params or msg.Params.defaults(), drive_mode=0)
         if params is not None:
             ack = station.set_params(params)
             assert ack.status == 0, ack
             assert ack.params.kf_r == pytest.approx(params.kf_r)
+            assert ack.params.drive_mode == params.drive_mode
         ack = station.command(Command.ARM)
         assert ack.status == CommandStatus.OK
         assert ack.mode == Mode.ARMED
@@ -83,6 +95,15 @@ def _stop(run: Run) -> None:
 @pytest.fixture(scope="module")
 def balancing() -> Iterator[Run]:
     run = _start(SimConfig(seed=3, tilt_deg=5.0))
+    run.station.wait_t(run.released_t_s + 3.0)
+    yield run
+    _stop(run)
+
+
+@pytest.fixture(scope="module")
+def paper_balancing() -> Iterator[Run]:
+    """The paper's cart: the ideal force source, the paper's gains, ``drive_mode = 0``."""
+    run = _start(SimConfig(seed=3, tilt_deg=5.0, motor_model="ideal_force"))
     run.station.wait_t(run.released_t_s + 3.0)
     yield run
     _stop(run)
@@ -130,7 +151,8 @@ def test_released_once_armed_and_balances(balancing: Run) -> None:
     assert np.allclose(phi[before], 5.0)
 
 
-def test_kalman_angle_tracks_the_true_angle(balancing: Run) -> None:
+def test_kalman_angle_tracks_the_true_angle(paper_balancing: Run) -> None:
+    balancing = paper_balancing
     tt, phi = balancing.truth_arrays()
     tel = balancing.station.telemetry()
     kt = np.array([t.t_us * 1e-6 for t in tel])
@@ -192,9 +214,13 @@ class PushRun:
 
 
 @functools.cache
-def _pushed_run(seed: int, kf_r: float = 1.0, gravity_only: bool = False) -> PushRun:
+def _pushed_run(
+    seed: int, kf_r: float = 1.0, gravity_only: bool = False, motor_model: MotorModel = "dc"
+) -> PushRun:
     run = _start(
-        SimConfig(seed=seed, tilt_deg=5.0, accel_gravity_only=gravity_only),
+        SimConfig(
+            seed=seed, tilt_deg=5.0, accel_gravity_only=gravity_only, motor_model=motor_model
+        ),
         kf_r=None if kf_r == 1.0 else kf_r,
     )
     try:
@@ -237,7 +263,7 @@ def test_acceptance_stays_within_1_deg_from_3_s_after_release(seed: int) -> None
 def test_acceptance_push_of_1_rad_s_recovers_within_1_s(seed: int) -> None:
     run = _pushed_run(seed)
     assert np.max(np.abs(run.phi_deg[run.tt > run.push_t_s])) > 1.0  # the push did tip it
-    assert run.recovery_s() < 1.0  # measured 0.17 s (the paper's robot: 1.266 s)
+    assert run.recovery_s() < 1.0  # measured 0.31 s, seed 3 (the paper's robot: 1.266 s)
 
 
 @pytest.mark.parametrize("seed", ACCEPTANCE_SEEDS)
@@ -252,13 +278,15 @@ def test_acceptance_zero_lost_frames(seed: int) -> None:
 def test_kalman_r_1_beats_r_0_03() -> None:
     """Why the paper chose R = 1: with the library default 0.03 the estimate follows the
     accelerometer, which the body's motion still corrupts (the tangential h phi'' and what
-    the low-passed wheel compensation misses): a larger Kalman error and a slower recovery."""
-    good, worse = _pushed_run(3), _pushed_run(3, kf_r=0.03)
+    the low-passed wheel compensation misses): a larger Kalman error and a slower recovery.
+    The paper's comparison, so on the paper's cart (the ideal force source)."""
+    good = _pushed_run(3, motor_model="ideal_force")
+    worse = _pushed_run(3, kf_r=0.03, motor_model="ideal_force")
     window = (good.released_t_s + 0.2, good.push_t_s)
     rms_1 = good.kf_rms_deg(*window)
     rms_003 = worse.kf_rms_deg(worse.released_t_s + 0.2, worse.push_t_s)
-    assert rms_003 > 2.5 * rms_1  # measured 0.15 vs 0.03 deg
-    assert worse.recovery_s() > 2.0 * good.recovery_s()  # measured 0.55 vs 0.17 s
+    assert rms_003 > 2.5 * rms_1  # measured 0.067 vs 0.019 deg
+    assert worse.recovery_s() > 2.0 * good.recovery_s()  # measured 0.56 vs 0.15 s
     assert worse.lost_frames == 0
 
 
@@ -290,7 +318,8 @@ def test_a_fall_trips_the_tilt_cutoff() -> None:
     # interrupts (~80k/s) overrun the loop first (FAULT OVERRUN, Kalman 24 deg).
     # The DC motor model limits the wheels to the 25GA370's ~1 m/s, and with it
     # the paper's gains do not hold (+2.4 /s, test_loop_model): it falls by itself.
-    run = _start(SimConfig(seed=5, tilt_deg=5.0, motor_vnl_mps=1.0))
+    # --motor-vnl is the ideal force source's back-EMF: the paper's cart, drive_mode 0.
+    run = _start(SimConfig(seed=5, tilt_deg=5.0, motor_model="ideal_force", motor_vnl_mps=1.0))
     try:
         run.station.wait_t(run.released_t_s + 1.0)
         run.robot.push(8.0)  # far beyond what u_max can catch
@@ -333,10 +362,11 @@ def test_reboot_keeps_the_simulation_running() -> None:
 def test_with_a_gravity_only_accelerometer_the_compensation_overcorrects() -> None:
     """The firmware's compensation is matched to the real chip: with an idealised chip that
     senses gravity only, it subtracts an acceleration the chip never saw. The design still
-    holds within 1 deg, but the push takes ~3x longer than with the real chip's model
-    (measured 0.56 s vs 0.17 s; before the compensation, gravity-only was the only way to
-    hold: 0.18 s)."""
-    ideal, real = _pushed_run(3, gravity_only=True), _pushed_run(3)
+    holds within 1 deg, but the push takes ~4x longer than with the real chip's model
+    (measured 0.59 s vs 0.15 s; before the compensation, gravity-only was the only way to
+    hold: 0.18 s). The Kalman design's assumption against the chip, on the paper's cart."""
+    ideal = _pushed_run(3, gravity_only=True, motor_model="ideal_force")
+    real = _pushed_run(3, motor_model="ideal_force")
     steady = (ideal.tt > ideal.released_t_s + 1.5) & (ideal.tt < ideal.push_t_s)
     assert np.max(np.abs(ideal.phi_deg[steady])) < 1.0
     assert 2.0 * real.recovery_s() < ideal.recovery_s() < 1.0

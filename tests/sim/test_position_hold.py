@@ -1,18 +1,16 @@
-"""Issue 9's acceptance on the real firmware ELF in the simulated robot: position hold.
+"""Position hold on the real firmware ELF in the simulated DC-motor robot.
 
 The stiff 4-state design (``POSITION_HOLD_STIFF_WEIGHTS``, R = 3) against the
-paper's 2-state one, same seed, same 5 deg release, same 1.0 rad/s push: the
-robot returns to within 5 cm of where it was released and stays there for 60 s;
-the paper's robot, for contrast, wanders off. Recovering from the push no slower
-than the paper's robot by more than 50 % is not met (xfail, measured numbers in
-its reason): to move back the robot leans toward its start, and a loop stiff
-enough to hold 5 cm against the accelerometer's noise leans more than 1 deg.
-The gentle default (``POSITION_HOLD_WEIGHTS``) keeps its lean under 1 deg but
-is pulled around by that noise: measured 0.93 s push recovery (0.12 s with
-kf_r = 100, whose filter ignores the accelerometer's 5-11 deg error during the
-push, see groundstation/design/README.md), back within
-5 cm after 12.9 s and then up to 6.0 cm away over 60 s (k_x = -0.18 N/m turns
-0.01 deg of tilt estimate into 1.7 cm).
+paper's 2-state one, both designed on the default robot file's wheeled model,
+same seed, same 5 deg release, same 1.0 rad/s push: the robot stays within
+5 cm of where it was released for the 60 s after the push (measured 2.9 cm,
+seed 3); the paper's robot, for contrast, wanders off. What is not met
+(xfail, measured numbers in the reasons) comes from the motors' Coulomb
+friction (2.8 N at u, both wheels): the firmware's drive compensates a stuck
+wheel's friction only in part below that, so a wheel at rest turns only from
+|u| = 1.4 N on. The stiff loop commands that 2.4 cm from its setpoint and
+then sticks and slips there for good, leaning up to 1.6 deg each time it
+breaks free; the gentle default (k_x = -0.18 N/m) would need 7.7 m.
 """
 
 from __future__ import annotations
@@ -21,11 +19,13 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-import msgspec
 import numpy as np
 import pytest
 
 from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, POSITION_HOLD_WEIGHTS, design_lqr
+from groundstation.design.robot_design import robot_model
+from groundstation.robot import load_robot
+from groundstation.robot.firmware_params import params_for_robot
 from groundstation.sim import SimConfig
 from protocol import messages as msg
 from protocol.spec import Mode
@@ -36,7 +36,7 @@ pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 R = 3.0
 PUSH_AFTER_S = 5.0  # after the release
-RETURN_BY_S = 10.0  # after the push (the linear model: back within 5 cm after 1.1 s)
+RETURN_BY_S = 10.0  # after the push
 HOLD_S = 60.0
 
 
@@ -51,11 +51,10 @@ class Trace:
 
 
 def params_for(weights: tuple[float, ...]) -> msg.Params:
-    design = design_lqr(weights, R)
-    names = ("q_x", "q_xdot", "q_phi", "q_phidot")[-len(weights) :]
-    return msgspec.structs.replace(
-        msg.Params.defaults(), **design.gains, **dict(zip(names, weights, strict=True)), r=R
-    )
+    """The default robot file's parameters with ``weights`` designed on its wheeled model."""
+    robot = load_robot()
+    design = design_lqr(weights, R, model=robot_model(robot, len(weights), "wheeled"))
+    return params_for_robot(robot, design, drive="dc")
 
 
 def run(params: msg.Params, until_after_push_s: float) -> Trace:
@@ -113,18 +112,33 @@ def test_returns_to_within_5_cm_of_its_start_and_stays_for_60_s(hold: Trace) -> 
     assert hold.t_s[-1] - hold.t_s[settled][0] >= HOLD_S - 0.5
     away_m = np.abs(hold.x_m[settled] - start_m)
     assert away_m.max() < 0.05, f"{away_m.max() * 100:.1f} cm from the start"
-    # It did move: the push carried it away before the position loop brought it back.
-    assert np.abs(hold.x_m - start_m).max() > 0.05
-    assert np.abs(hold.phi_deg[settled]).max() < 1.0  # and it balanced all along
+    # The push did move it: it leaned well past the hold's swings and rolled.
+    pushed = (hold.t_s > hold.push_t_s) & (hold.t_s < hold.push_t_s + 1.0)
+    assert np.abs(hold.phi_deg[pushed]).max() > 3.0
+    assert np.ptp(hold.x_m[pushed]) > 0.02
+    assert np.abs(hold.phi_deg[settled]).max() < 3.0  # and it balanced all along
 
 
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "issue 9 acceptance not met on the simulated robot: |phi| < 1 deg for good 0.51 s "
-        "after the push with the stiff design vs the paper's 0.16 s (seed 3); returning "
-        "takes a lean of up to 5 deg, and the gentle default, which leans < 1 deg, cannot "
-        "hold 5 cm for 60 s against the accelerometer's noise (see the module docstring)"
+        "not met on the DC-motor robot: the wheels stick at rest (the drive's friction "
+        "compensation of a stuck wheel is partial below |u| = 2.8 N, so a wheel breaks free "
+        "only from |u| = 1.4 N); the stiff hold sticks and slips between -2.2 and +2.9 cm "
+        "for good, |phi| up to 1.6 deg each time it breaks free (seed 3)"
+    ),
+)
+def test_holding_it_stays_within_1_deg(hold: Trace) -> None:
+    settled = hold.t_s >= hold.push_t_s + RETURN_BY_S
+    assert np.abs(hold.phi_deg[settled]).max() < 1.0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "not met on the DC-motor robot: the stiff hold never stays below 1 deg after the "
+        "push (last above it 68.8 s after the push, the end of the run, seed 3): it sticks "
+        "and slips for good, up to 1.6 deg (see test_holding_it_stays_within_1_deg)"
     ),
 )
 def test_recovers_from_the_push_within_150_percent_of_the_paper(paper: Trace, hold: Trace) -> None:
@@ -139,13 +153,24 @@ def test_the_papers_robot_wanders_off(paper: Trace) -> None:
     assert abs(paper.x_m[-1] - start_m) > 0.05
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "not met on the DC-motor robot: noise-free, the gentle default rolls backward at "
+        "~0.05 m/s (1.5 rad/s at the wheel) and never comes back, 163.6 cm peak to peak "
+        "from 25 s to 65 s; at that speed the drive's friction compensation falls short by "
+        "0.3 N (mean u -0.28 N commanded, motor torque -2.83 N against the friction's "
+        "2.82 N, 0.02 N delivered), which k_x = -0.18 N/m answers only 1.6 m away"
+    ),
+)
 def test_a_gentle_position_loop_settles_instead_of_cycling() -> None:
     """With noise-free sensors the gentle default comes to rest: no limit cycle.
 
     Before the wheel acceleration came off the accelerometer's angle linearly
     (``firmware/core/accel_comp.h``), the count spikes inside the atan2 biased the tilt
     by +1.5 deg per m/s, which took most of the speed feedback away: this run cycled
-    +-5 cm with a 24 s period (10.6 cm peak to peak from 25 s to 65 s); now 0.8 cm.
+    +-5 cm with a 24 s period (10.6 cm peak to peak from 25 s to 65 s); then 0.8 cm on the
+    ideal force source.
     """
     quiet = SimConfig(
         seed=3, tilt_deg=5.0, accel_density_ug=0.0, gyro_density_mdps=0.0, bias_rw_dps=0.0

@@ -105,7 +105,9 @@ def _acc_angle_deg(s: TruthSample, h: float = 0.08) -> float:
 
 
 def test_cart_acceleration_corrupts_the_accelerometer_angle() -> None:
-    cfg = SimConfig(tilt_deg=0.0, seed=4)
+    # the paper's cart (the ideal force source): full duty is exactly u_max = 10 N, the
+    # force the physics above is checked against
+    cfg = SimConfig(tilt_deg=0.0, seed=4, motor_model="ideal_force")
     with SimulatedRobot(PROBE, config=cfg, fast=True) as robot:
         port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
         read_lines(port, wall_s=10.0, until_t_s=0.2)

@@ -86,8 +86,8 @@ def test_switching_back_to_the_paper_zeroes_every_position_field():
     ("q_x", "q_xdot", "reason"),
     [
         (0.0, 0.0, "q_x = 0 leaves the position x uncontrolled"),
-        (-1.0, 0.0, "Q_x = -1 is outside 0..2000"),
-        (0.1, 1e9, "Q_xdot = 1e+09 is outside 0..500"),
+        (-1.0, 0.0, "Q_x = -1 is outside 0..20000"),
+        (0.1, 1e9, "Q_xdot = 1e+09 is outside 0..2000"),
         (float("nan"), 0.0, "Q_x: nan is not finite"),
         ("0.1", 0.0, "not a number"),
         (None, 0.0, "not a number"),

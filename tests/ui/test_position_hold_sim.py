@@ -13,6 +13,8 @@ import time
 import pytest
 
 from groundstation.design.lqr import POSITION_HOLD_STIFF_WEIGHTS, POSITION_HOLD_WEIGHTS, design_lqr
+from groundstation.design.robot_design import design_for_robot, robot_model
+from groundstation.robot import load_robot
 from groundstation.ui.control_mode import MODE_LABELS, mode_of
 from groundstation.ui.plots import MAX_POINTS
 from protocol.spec import Command, Mode
@@ -20,6 +22,12 @@ from tests.ui.conftest import panel_of, wait_for
 from tests.ui.rawclient import RawClient
 
 pytestmark = [pytest.mark.sim, pytest.mark.timeout(180)]
+
+
+def wheeled_gains(weights: tuple[float, ...]) -> dict[str, float]:
+    """``weights``' gains (R = 3) on the default robot's wheeled model, as the station's."""
+    robot = load_robot()
+    return design_lqr(weights, 3.0, model=robot_model(robot, len(weights), "wheeled")).gains
 
 
 @pytest.fixture
@@ -65,7 +73,7 @@ def test_switching_to_position_hold_while_armed_and_back(station, raw):
         15,
         "the robot's PARAM_ACK with k_x",
     )
-    want = design_lqr(POSITION_HOLD_WEIGHTS, 3.0).gains
+    want = wheeled_gains(POSITION_HOLD_WEIGHTS)
     for name in ("k_x", "k_xdot", "k_phi", "k_phidot"):
         assert getattr(applied, name) == pytest.approx(want[name], rel=1e-6)
     assert (applied.q_x, applied.q_xdot) == pytest.approx(POSITION_HOLD_WEIGHTS[:2])
@@ -118,7 +126,7 @@ def test_switching_to_position_hold_while_armed_and_back(station, raw):
         "the 2-state ack",
     )
     assert (back.k_xdot, back.q_x, back.q_xdot) == (0.0, 0.0, 0.0)
-    assert back.k_phi == pytest.approx(29.6942, abs=1e-3)
+    assert back.k_phi == pytest.approx(design_for_robot(load_robot(), states=2).K[0], rel=1e-6)
     wait_for(lambda: "Paper (2-state)" in panel.robot_mode.content, 10, "paper shown again")
     assert session.snapshot().mode == Mode.ARMED
     # No position hold: the buttons go grey, and a click (a raw client ignores that)
@@ -150,7 +158,7 @@ def test_the_presets_set_the_design_and_apply_sends_it(station, raw):
     raw.send_update(preset, "turbo")  # no such button
     wait_for(lambda: "preset 'turbo' is not one of" in panel.notice.content, 10, "junk")
     raw.send_update(preset, "stiff")
-    stiff = design_lqr(POSITION_HOLD_STIFF_WEIGHTS, 3.0).gains
+    stiff = wheeled_gains(POSITION_HOLD_STIFF_WEIGHTS)
     wait_for(lambda: f"{stiff['k_x']:.4f}" in panel.preview.content, 10, "the stiff preview")
     assert (panel.q_x.good, panel.q_xdot.good) == POSITION_HOLD_STIFF_WEIGHTS[:2]
     assert panel.q_x.handle.value == POSITION_HOLD_STIFF_WEIGHTS[0]  # the page shows it
@@ -164,9 +172,11 @@ def test_the_presets_set_the_design_and_apply_sends_it(station, raw):
     )
     for name in ("k_x", "k_xdot", "k_phi", "k_phidot"):
         assert getattr(applied, name) == pytest.approx(stiff[name], rel=1e-6)
-    assert (applied.q_x, applied.q_xdot, applied.r) == pytest.approx((1000.0, 100.0, 3.0))
+    assert (applied.q_x, applied.q_xdot, applied.r) == pytest.approx(
+        (*POSITION_HOLD_STIFF_WEIGHTS[:2], 3.0)
+    )
 
     raw.send_update(preset, "gentle")
-    gentle = design_lqr(POSITION_HOLD_WEIGHTS, 3.0).gains
+    gentle = wheeled_gains(POSITION_HOLD_WEIGHTS)
     wait_for(lambda: f"{gentle['k_x']:.4f}" in panel.preview.content, 10, "the gentle preview")
     assert (panel.q_x.good, panel.q_xdot.good) == POSITION_HOLD_WEIGHTS[:2]

@@ -8,35 +8,17 @@ from typing import Any
 
 import pytest
 
-from groundstation.design.robot_design import design_for_robot
+from groundstation.design.lqr import design_lqr, validate_gains
+from groundstation.design.robot_design import design_for_robot, robot_model
+from groundstation.errors import DesignError
 from groundstation.link.pty_robot import PtyRobot
-from groundstation.listener import StationEvent
 from groundstation.record import open_recording
 from groundstation.robot import load_robot
+from groundstation.robot.firmware_params import params_for_robot
 
 from .conftest import wait_for
 
 TEST_ROBOTS = Path(__file__).resolve().parents[1] / "robots"
-
-
-class _Events:
-    def __init__(self) -> None:
-        self.events: list[StationEvent] = []
-
-    def on_received(self, t_ns: int, received: object) -> None:
-        pass
-
-    def on_event(self, t_ns: int, event: StationEvent) -> None:
-        self.events.append(event)
-
-    def on_link_stats(self, t_ns: int, stats: object) -> None:
-        pass
-
-    def on_truth(self, t_ns: int, truth: object) -> None:
-        pass
-
-    def texts(self, code: str) -> list[str]:
-        return [e.text for e in self.events if e.code == code]
 
 
 @pytest.mark.sim
@@ -62,6 +44,16 @@ def test_the_simulated_robot_is_the_files_with_its_designed_gains(
     # The Tune tab previews on the same model the gains came from.
     preview = st.controller.preview_lqr(robot.control.q11, robot.control.q22, robot.control.r)
     assert (preview.k1, preview.k2) == pytest.approx(design.K, rel=1e-6)
+    # The station checks gains on the robot's own model: a stiff wheeled position-hold
+    # design that the paper's cart would call unstable is sent and applied.
+    weights = (30000.0, 3000.0, robot.control.q11, robot.control.q22)
+    stiff = design_lqr(weights, 3.0, model=robot_model(robot, 4, "wheeled"))
+    with pytest.raises(DesignError):
+        validate_gains(stiff.K)  # on the paper's cart
+    result = st.session.set_params(
+        params_for_robot(robot, stiff, base=st.session.params_state().applied), timeout_s=10.0
+    )
+    assert result.ok, result.reason
     # The 3D view draws this robot.
     assert st.app.scene._geometry.body_height_m == robot.body.height_m
     st.recording.stop()
@@ -77,13 +69,12 @@ def test_a_real_robot_that_differs_from_its_file_is_told_not_changed(
     robot = load_robot(TEST_ROBOTS / "lipo_2s.toml")
     peer = PtyRobot(tmp_path / "ttyROBOT").start()
     try:
-        events = _Events()
         st = station_factory(serial=str(tmp_path / "ttyROBOT"), robot=robot)
-        st.session.add_listener(events)
-        st.session.request_params()
-        (line,) = wait_for(
-            lambda: events.texts("robot_file"), timeout_s=30.0, what="the robot-file check"
-        )
+
+        def checks() -> list[str]:
+            return [e.text for _, e in st.session.snapshot().events if e.code == "robot_file"]
+
+        (line,) = wait_for(checks, timeout_s=30.0, what="the robot-file check")
         assert line.startswith("the robot's parameters differ from robot file lipo_2s: ")
         assert f"batt_v: robot 11.1 V, file {robot.battery.voltage_v:g} V" in line
         # Nothing was sent: the robot still runs its own set.

@@ -574,8 +574,8 @@ static void usage(FILE *f)
 	      "  --friction B        rolling friction b, N s/m (default 0.1)\n"
 	      "  --wheel-radius M    (default 0.0325)\n"
 	      "  --enc-cpr N         encoder counts per wheel revolution (default 1496)\n"
-	      "  --motor-model M     dc: the wheeled robot on DC gear motors, an L298 and a battery;\n"
-	      "                      ideal_force (default): the paper's cart pushed by\n"
+	      "  --motor-model M     dc (default): the wheeled robot on DC gear motors, an L298 and\n"
+	      "                      a battery; ideal_force: the paper's cart pushed by\n"
 	      "                      F = signed duty * --u-max, no wheels, no reaction on the body\n"
 	      "  --u-max N           ideal_force: the force at full duty (default 10)\n"
 	      "  --motor-vnl MPS     ideal_force: a back-EMF, F = u_max (duty - v_rim / MPS); default 0\n"
@@ -629,7 +629,7 @@ static int parse(int argc, char **argv, options_t *o)
 	*o = (options_t){
 		.seed = 1, .tilt_deg = 5.0, .hold = 1, .speed = 1.0, .plant_hz = 1000.0,
 		.u_max_n = 10.0, .enc_cpr = 1496.0, .wheel_radius_m = 0.0325,
-		.motor_model = MODEL_IDEAL_FORCE, .batt_divider = 4.0,
+		.motor_model = MODEL_DC, .batt_divider = 4.0,
 		.plant = plant_default_params(), .wip = wip_default_params(), .imu = imu_default_params(),
 	};
 	enum { O_PTY = 256, O_CTL, O_SEED, O_TILT, O_NOHOLD, O_SPEED, O_FAST, O_DUR, O_PHZ,
