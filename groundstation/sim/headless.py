@@ -12,6 +12,7 @@ the body of ``groundstation sim --headless``.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
@@ -107,6 +108,7 @@ class HeadlessSummary:
     final_fault: str
     x_drift_m: float
     recording: Path | None
+    position_hold: bool = False
 
     def lines(self) -> list[str]:
         """The summary as short human-readable lines."""
@@ -122,7 +124,8 @@ class HeadlessSummary:
                 f"push {p.rate_rad_s:g} rad/s at t={p.t_s:.3f} s: {rec}"
                 f" (max tilt {p.max_tilt_deg:.2f} deg)"
             )
-        out.append(f"wheel drift: {self.x_drift_m:+.2f} m (the 2-state law does not hold x)")
+        why = "position hold" if self.position_hold else "the 2-state law does not hold x"
+        out.append(f"wheel drift: {self.x_drift_m:+.2f} m ({why})")
         if self.recording is not None:
             out.append(f"recorded to {self.recording}")
         return out
@@ -373,7 +376,8 @@ def run_headless(
             session.close()
             if recorder is not None:
                 recorder.close()
-        return _summarise(
+        summary = _summarise(
             collector, session.link_stats(), released=released, settle_s=settle_s,
             done=done, end_s=end_s, record=record,
         )  # fmt: skip
+        return dataclasses.replace(summary, position_hold="k_x" in design.gain_fields)

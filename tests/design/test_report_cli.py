@@ -344,5 +344,5 @@ def test_an_unknown_model_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -
 def test_the_table_names_the_robot_and_the_model(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run_in_process(capsys, "--robot", str(TEST_ROBOTS / "heavy_tall.toml"))
     assert code == 0, err
-    assert "robot 'heavy_tall': wheeled model (2 states)" in " ".join(out.split())
+    assert "robot 'heavy_tall': wheeled model (4 states)" in " ".join(out.split())
     assert f"{design_for_robot(load_robot(TEST_ROBOTS / 'heavy_tall.toml')).K[0]:.4f}" in out

@@ -75,12 +75,12 @@ def test_four_states_without_position_weights_take_the_gentle_preset() -> None:
 def test_the_design_is_design_lqr_on_the_robots_model() -> None:
     robot = load_robot(TEST_ROBOTS / "heavy_tall.toml")
     expected = design_lqr((1650.0, 25.0), 3.0, model=robot_model(robot, 2), rate_hz=500.0)
-    assert design_for_robot(robot, rate_hz=500.0) == expected
+    assert design_for_robot(robot, states=2, rate_hz=500.0) == expected
 
 
 def test_the_heavy_robot_needs_more_gain() -> None:
     paper = design_for_robot(load_robot())
-    heavy = design_for_robot(load_robot(TEST_ROBOTS / "heavy_tall.toml"))
+    heavy = design_for_robot(load_robot(TEST_ROBOTS / "heavy_tall.toml"), states=2)
     assert heavy.K[0] > paper.K[0]
 
 

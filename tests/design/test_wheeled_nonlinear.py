@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from groundstation.design.lqr import POSITION_HOLD_WEIGHTS, design_lqr
 from groundstation.design.model import WheeledParams
-from groundstation.design.robot_design import design_for_robot
+from groundstation.design.robot_design import design_for_robot, robot_model
 from groundstation.robot import Robot, load_robot
 from tests.design.wheeled_plant import rk4_step
 
@@ -59,7 +60,7 @@ def settled_after_s(t: np.ndarray, signal: np.ndarray, band: float, start_s: flo
 @pytest.mark.parametrize("robot_file", ROBOT_FILES, ids=lambda p: "paper" if p is None else p.stem)
 def test_the_files_paper_law_balances_and_recovers(robot_file: Path | None) -> None:
     robot = load_robot(robot_file)
-    design = design_for_robot(robot, rate_hz=robot.control.loop_hz)
+    design = design_for_robot(robot, states=2, rate_hz=robot.control.loop_hz)
     assert design.model.n_states == 2
     t, x, u = run(robot, design.K, 8.0)
     assert settled_after_s(t, x[:, 2], BAND_RAD, 0.0, PUSH_AT_S) < 0.5
@@ -71,7 +72,11 @@ def test_the_files_paper_law_balances_and_recovers(robot_file: Path | None) -> N
 @pytest.mark.parametrize("robot_file", ROBOT_FILES, ids=lambda p: "paper" if p is None else p.stem)
 def test_the_files_position_hold_comes_back(robot_file: Path | None) -> None:
     robot = load_robot(robot_file)
-    design = design_for_robot(robot, states=4, rate_hz=robot.control.loop_hz)
+    # The gentle preset's position weights on the file's tilt weights (a file may hold
+    # position more stiffly: heavy_tall does, leaning longer after a push).
+    c = robot.control
+    weights = (*POSITION_HOLD_WEIGHTS[:2], c.q11, c.q22)
+    design = design_lqr(weights, c.r, model=robot_model(robot, 4), rate_hz=c.loop_hz)
     t, x, _ = run(robot, design.K, 40.0)
     assert settled_after_s(t, x[:, 2], BAND_RAD, PUSH_AT_S, 8.0) < 0.5
     assert settled_after_s(t, x[:, 0], 0.05, PUSH_AT_S, 40.0) < 30.0

@@ -18,18 +18,26 @@ TEST_ROBOTS = Path(__file__).resolve().parents[1] / "robots"
 
 
 @pytest.mark.parametrize(
-    "robot_file",
-    [DEFAULT_ROBOT_FILE, TEST_ROBOTS / "heavy_tall.toml", TEST_ROBOTS / "lipo_2s.toml"],
+    ("robot_file", "settled_within_deg"),
+    [
+        (DEFAULT_ROBOT_FILE, 1.0),
+        # Its file holds position (see its [control]): the motors' friction makes that a
+        # stick-slip within ~2 cm, leaning up to ~1.4 deg as the wheels break free.
+        (TEST_ROBOTS / "heavy_tall.toml", 2.0),
+        (TEST_ROBOTS / "lipo_2s.toml", 1.0),
+    ],
     ids=["paper", "heavy_tall", "lipo_2s"],
 )
 def test_a_robot_file_balances_on_dc_motors_with_its_designed_gains(
-    robot_file: Path, tmp_path: Path
+    robot_file: Path, settled_within_deg: float, tmp_path: Path
 ) -> None:
     robot = load_robot(robot_file)
     lines: list[str] = []
     record = tmp_path / "run.mcap"
+    # A minute: a 2-state law drifts, and a robot that balances and then runs away is not
+    # balancing.
     summary = run_headless(
-        duration_s=12.0,
+        duration_s=60.0,
         seed=3,
         fast=True,
         record=record,
@@ -40,9 +48,11 @@ def test_a_robot_file_balances_on_dc_motors_with_its_designed_gains(
     assert any(line.startswith("gains from the robot file (wheeled model)") for line in lines)
     assert summary.lost == 0
     assert (summary.final_mode, summary.final_fault) == ("armed", "none")
-    # Released at 5 deg: within 1 deg from 3 s after arming, to the end.
+    # Released at 5 deg: settled from 3 s after arming, to the end of the minute.
     assert summary.max_tilt_after_settling_deg is not None
-    assert summary.max_tilt_after_settling_deg < 1.0, lines[-6:]
+    assert summary.max_tilt_after_settling_deg < settled_within_deg, lines[-6:]
+    if summary.position_hold:
+        assert abs(summary.x_drift_m) < 0.05
 
     with open_recording(record) as recording:
         assert recording.robot["name"] == robot.name
