@@ -36,14 +36,17 @@ def test_the_simulated_robot_is_the_files_with_its_designed_gains(
         return st.session.params_state().applied
 
     params = wait_for(
-        lambda: (a := applied()) is not None and a.k_phi > 0 and a.drive_mode == 1 and a,
+        lambda: (a := applied()) is not None and a.k_x != 0.0 and a,
         timeout_s=60.0,
         what="the robot file's set applied",
     )
-    assert (params.k_phi, params.k_phidot) == pytest.approx(design.K, rel=1e-5)
+    # Its file holds position: the 4-state design, all four gains.
+    assert design.model.n_states == 4
+    gains = (params.k_x, params.k_xdot, params.k_phi, params.k_phidot)
+    assert gains == pytest.approx(design.K, rel=1e-5)
     # The Tune tab previews on the same model the gains came from.
     preview = st.controller.preview_lqr(robot.control.q11, robot.control.q22, robot.control.r)
-    assert (preview.k1, preview.k2) == pytest.approx(design.K, rel=1e-6)
+    assert (preview.k1, preview.k2) == pytest.approx(design_for_robot(robot, states=2).K, rel=1e-6)
     # The station checks gains on the robot's own model: a stiff wheeled position-hold
     # design that the paper's cart would call unstable is sent and applied.
     weights = (30000.0, 3000.0, robot.control.q11, robot.control.q22)
