@@ -187,6 +187,7 @@ class ClientPanel:
             self.q11 = self._slider(rules.Q11, applied.q_phi)
             self.q22 = self._slider(rules.Q22, applied.q_phidot)
             self.r = self._slider(rules.R, applied.r)
+            self.notice = gui.add_markdown("")  # the sliders' refusals, right under them
             self.preview = gui.add_markdown("")
             self.live = gui.add_checkbox("Live (10 Hz, waits for acks)", False)
             self.apply = gui.add_button("Apply", color="green", icon=viser.Icon.SEND)
@@ -194,7 +195,6 @@ class ClientPanel:
             self.save = gui.add_button("Save to EEPROM", icon=viser.Icon.DEVICE_FLOPPY)
             self.save_text = gui.add_markdown("")  # Save's outcome, here rather than in Robot
             self.param_text = gui.add_markdown("")
-            self.notice = gui.add_markdown("")
             with gui.add_folder("Expert: K gains", expand_by_default=False):
                 self.k_x = self._number(rules.K_X, applied.k_x)
                 self.k_xdot = self._number(rules.K_XDOT, applied.k_xdot)
