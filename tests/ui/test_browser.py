@@ -17,7 +17,10 @@ from pathlib import Path
 
 import pytest
 
+from groundstation.design.lqr import design_lqr
+from groundstation.design.robot_design import robot_model
 from groundstation.record.reader import open_recording
+from groundstation.robot import load_robot
 from groundstation.ui.plots import MAX_POINTS
 from protocol.messages import params_hash
 from protocol.spec import Command, Mode
@@ -169,7 +172,12 @@ def test_tuning_applies_on_the_firmware_and_refuses_bad_values(browser, station)
     page.get_by_text("not asymptotically stable", exact=False).first.wait_for()
     assert station.session.params_state().applied == before
 
-    # 4. Q11/Q22/R typed into the boxes, Apply: the robot applies the paper's Table 2 row 2.
+    # 4. Q11/Q22/R typed into the boxes, Apply: the paper's Table 2 row 2 designed for the
+    # simulated robot's own (wheeled) model; the paper's cart gives 47.1937, 6.6090.
+    k1_want, k2_want = design_lqr(
+        (1700.0, 30.0), 1.0, model=robot_model(load_robot(), 2, "wheeled")
+    ).K
+    k1_text = f"K1 = {k1_want:.4f}"
     for label, value in (("Q11", "1700"), ("Q22", "30"), ("R", "1")):
         b = number_box(page, label)
         b.fill(value)
@@ -179,18 +187,18 @@ def test_tuning_applies_on_the_firmware_and_refuses_bad_values(browser, station)
         10,
         "the new weights on the server",
     )
-    page.get_by_text("K1 = 47.1937").wait_for()  # the preview before anything is sent
+    page.get_by_text(k1_text).wait_for()  # the preview before anything is sent
     click(page, "Apply")
     applied = wait_for(
         lambda: (a := station.session.params_state().applied) and a.q_phi == 1700.0 and a,
         10,
         "the PARAM_ACK",
     )
-    assert applied.k_phi == pytest.approx(47.1937, abs=1e-3)
-    assert applied.k_phidot == pytest.approx(6.6090, abs=1e-3)
+    assert applied.k_phi == pytest.approx(k1_want, abs=1e-3)
+    assert applied.k_phidot == pytest.approx(k2_want, abs=1e-3)
     # The ack is shown, in both tabs.
-    page.get_by_text("robot echoed K1 = 47.1937").wait_for()
-    other.wait_text("robot echoed K1 = 47.1937")
+    page.get_by_text(f"robot echoed {k1_text}").wait_for()
+    other.wait_text(f"robot echoed {k1_text}")
     # The robot's own heartbeat (HELLO, once a second) carries the hash of what it runs.
     want = params_hash(applied)
     wait_for(
