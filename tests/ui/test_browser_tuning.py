@@ -11,6 +11,8 @@ import time
 import pytest
 
 from groundstation.design.lqr import design_lqr
+from groundstation.design.robot_design import robot_model
+from groundstation.robot import load_robot
 from tests.ui.conftest import open_page, panel_of, screenshot, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.sim, pytest.mark.slow, pytest.mark.timeout(420)]
@@ -50,7 +52,9 @@ def test_after_a_fast_drag_the_preview_shows_k_of_the_last_value(browser, statio
         page.keyboard.press("ArrowRight")
     q11 = settled(lambda: panel.q11.good)
     assert q11 == pytest.approx(start + presses * 10.0)
-    want = design_lqr((q11, panel.q22.good), panel.r.good).gains
+    # The simulated robot's own (wheeled) model, as the station designs for it.
+    model = robot_model(load_robot(), 2, "wheeled")
+    want = design_lqr((q11, panel.q22.good), panel.r.good, model=model).gains
     k1, k2 = f"{want['k_phi']:.4f}", f"{want['k_phidot']:.4f}"
     wait_for(
         lambda: f"**K1** = {k1}, **K2** = {k2}" in panel.preview.content, 30, "the server preview"
