@@ -51,6 +51,13 @@ def _wheeled_or_cart(value: str) -> str:
     return value
 
 
+RobotFileOption = Annotated[
+    Path | None,
+    typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
+]
+"""``--robot FILE`` of every command that needs a robot."""
+
+
 def _dc_or_ideal_force(value: str) -> str:
     if value not in ("dc", "ideal_force"):
         raise typer.BadParameter(f"--motor-model must be dc or ideal_force, not {value!r}")
@@ -63,10 +70,7 @@ def _two_or_four_or_file(value: int | None) -> int | None:
 
 @app.command()
 def design(  # noqa: PLR0917 (typer maps each option to a parameter)
-    robot: Annotated[
-        Path | None,
-        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
-    ] = None,
+    robot: RobotFileOption = None,
     model: Annotated[
         str,
         typer.Option(
@@ -225,10 +229,7 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
     duration: Annotated[
         float | None, typer.Option(help="Stop after this many seconds (default: Ctrl-C).")
     ] = None,
-    robot: Annotated[
-        Path | None,
-        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
-    ] = None,
+    robot: RobotFileOption = None,
     motor_model: Annotated[
         str,
         typer.Option(
@@ -321,10 +322,7 @@ def sweep(  # noqa: PLR0917 (typer maps each option to a parameter)
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Run the simulator in real time, not fast.")
     ] = False,
-    robot: Annotated[
-        Path | None,
-        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
-    ] = None,
+    robot: RobotFileOption = None,
     motor_model: Annotated[
         str | None,
         typer.Option(
@@ -377,10 +375,7 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
     tilt: Annotated[float, typer.Option(help="Initial tilt (deg), held until armed.")] = 5.0,
     seed: Annotated[int, typer.Option(help="Noise seed of the simulated robot.")] = 1,
     fast: Annotated[bool, typer.Option("--fast", help="Free running, not real time.")] = False,
-    robot: Annotated[
-        Path | None,
-        typer.Option(help="The robot file (default: the paper's robot, robots/paper.toml)."),
-    ] = None,
+    robot: RobotFileOption = None,
     motor_model: Annotated[
         str,
         typer.Option(
