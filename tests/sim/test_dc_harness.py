@@ -326,13 +326,19 @@ def test_push_reset_and_tilt_act_on_the_wheeled_robot(probe_elf: Path) -> None:
         with pytest.raises(SimError, match="push while lifted"):
             robot.push(1.0)
         robot.set_tilt(3.0)
-        robot.reset()
-        back = _settle(robot, 0.01)
-    # put back on the floor at the set tilt (not held: the config's hold is off), falling again
+        t_reset = float(robot.request("reset")["t"])
+        back = _wait_truth(robot, t_reset)
+    # put back on the floor at the set tilt (not held: the config's hold is off), falling again;
+    # the simulator runs on while the truth stream starts, so the body has fallen for dt by the
+    # first record, at most as fast as the upright's unstable pole (a21 = 29 1/s^2, bounded by 40)
+    dt = back.t_sim_s - t_reset
+    assert 0.0 <= dt < 0.5
+    tilt = math.radians(3.0)
     assert not back.lifted
     assert not back.held
-    assert back.phi_rad == pytest.approx(math.radians(3.0), abs=math.radians(0.05))
-    assert abs(back.x_m) < 1e-4
+    assert tilt - math.radians(0.05) <= back.phi_rad
+    assert back.phi_rad <= tilt * math.cosh(math.sqrt(40.0) * dt) + math.radians(0.05)
+    assert abs(back.x_m) < 1e-4 + 0.5 * 9.81 * dt**2  # from x = 0, however it rolls meanwhile
 
 
 def test_ideal_force_runs_plant_c_step_for_step(probe_elf: Path) -> None:
