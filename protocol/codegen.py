@@ -22,7 +22,7 @@ from enum import IntEnum
 from pathlib import Path
 from typing import Final
 
-from protocol import spec
+from protocol import imu_mount, spec
 from protocol.codegen_doc import spec_markdown
 from protocol.codegen_vectors import vectors_header
 from protocol.spec import MESSAGES, PARAM_FIELDS, Field, MessageSpec, WireType
@@ -116,6 +116,7 @@ def _header() -> str:
         out.append("};\n")
 
     out.extend(_header_params())
+    out.extend(_header_imu_mounts())
     out.extend(_header_messages())
     out.append("\n#ifdef __cplusplus\n}\n#endif\n\n#endif /* PROTO_GEN_H */")
     return "\n".join(out) + "\n"
@@ -155,6 +156,20 @@ def _header_params() -> list[str]:
         decl = f"{_C_TYPES[p.wire_type]} {p.name};"
         out.append(f"    {decl:<36}/* {p.unit}, [{p.min:g}, {p.max:g}] */")
     out.append("} proto_params_t;\n")
+    return out
+
+
+def _header_imu_mounts() -> list[str]:
+    out = ["/* ---- IMU mountings (the imu_mount parameter; protocol/imu_mount.py) ----"]
+    out.append(" * X-macro: X(code, NAME, forward, left, up), each the signed chip axis along")
+    out.append(" * robot +x (forward), +y (left), +z (up): 1..3 = chip +X..+Z, -1..-3 = -X..-Z, so")
+    out.append(" * robot_i = sign * chip[|axis| - 1] for the accelerometer and the gyro alike. */")
+    out.append(f"#define PROTO_IMU_MOUNT_COUNT {len(imu_mount.MOUNTS)}u")
+    out.append(f"#define PROTO_IMU_MOUNT_STANDARD {imu_mount.STANDARD.code}u")
+    out.append("#define PROTO_IMU_MOUNT_TABLE(X) \\")
+    for m in imu_mount.MOUNTS:
+        out.append(f"    X({m.code}, {m.name.upper()}, {m.forward}, {m.left}, {m.up}) \\")
+    out.append("    /* end */\n")
     return out
 
 

@@ -328,6 +328,39 @@ typedef struct {
     uint16_t drive_mode;                /* -, [0, 1] */
 } proto_params_t;
 
+/* ---- IMU mountings (the imu_mount parameter; protocol/imu_mount.py) ----
+ * X-macro: X(code, NAME, forward, left, up), each the signed chip axis along
+ * robot +x (forward), +y (left), +z (up): 1..3 = chip +X..+Z, -1..-3 = -X..-Z, so
+ * robot_i = sign * chip[|axis| - 1] for the accelerometer and the gyro alike. */
+#define PROTO_IMU_MOUNT_COUNT 24u
+#define PROTO_IMU_MOUNT_STANDARD 0u
+#define PROTO_IMU_MOUNT_TABLE(X) \
+    X(0, STANDARD, 1, 2, 3) \
+    X(1, UPSIDE_DOWN, 1, -2, -3) \
+    X(2, X_FORWARD_Y_UP, 1, -3, 2) \
+    X(3, X_FORWARD_Y_DOWN, 1, 3, -2) \
+    X(4, X_BACKWARD, -1, -2, 3) \
+    X(5, X_BACKWARD_Z_DOWN, -1, 2, -3) \
+    X(6, X_BACKWARD_Y_UP, -1, 3, 2) \
+    X(7, X_BACKWARD_Y_DOWN, -1, -3, -2) \
+    X(8, Y_FORWARD_Z_UP, 2, -1, 3) \
+    X(9, Y_FORWARD_Z_DOWN, 2, 1, -3) \
+    X(10, Y_FORWARD_X_UP, 2, 3, 1) \
+    X(11, Y_FORWARD_X_DOWN, 2, -3, -1) \
+    X(12, Y_BACKWARD_Z_UP, -2, 1, 3) \
+    X(13, Y_BACKWARD_Z_DOWN, -2, -1, -3) \
+    X(14, Y_BACKWARD_X_UP, -2, -3, 1) \
+    X(15, Y_BACKWARD_X_DOWN, -2, 3, -1) \
+    X(16, Z_FORWARD_X_UP, 3, -2, 1) \
+    X(17, Z_FORWARD_X_DOWN, 3, 2, -1) \
+    X(18, Z_FORWARD_Y_UP, 3, 1, 2) \
+    X(19, Z_FORWARD_Y_DOWN, 3, -1, -2) \
+    X(20, Z_BACKWARD_X_UP, -3, 2, 1) \
+    X(21, Z_BACKWARD_X_DOWN, -3, -2, -1) \
+    X(22, Z_BACKWARD_Y_UP, -3, -1, 2) \
+    X(23, Z_BACKWARD_Y_DOWN, -3, 1, -2) \
+    /* end */
+
 /* HELLO 0x01 (robot): At boot and every 1 s as a heartbeat. */
 #define PROTO_HELLO_LEN 22u
 typedef struct {
