@@ -16,6 +16,9 @@ CFLAGS   ?= -O2 -g
 CFLAGS   += -std=gnu11 -Wall -Wextra -Werror
 # simavr's own headers are not -Wextra clean: include them as system headers.
 CPPFLAGS += -isystem $(SIMAVR)/sim -isystem $(SIMAVR)
+# The protocol's generated header: the IMU mounting table (one owner, protocol/imu_mount.py).
+PROTO_H  := ../../protocol/c/proto_gen.h
+CPPFLAGS += -I../../protocol/c
 LDLIBS   += -lelf -lm -lpthread
 
 SRCS := src/main.c src/plant.c src/wip.c src/drive.c src/imu.c src/rng.c src/mpu6050.c \
@@ -39,7 +42,7 @@ $(LIBSIMAVR): build-simavr.sh patches/avr_twi-timing-and-status.patch
 	./build-simavr.sh
 	@touch $@
 
-$(BUILD)/obj/%.o: src/%.c $(wildcard src/*.h) $(LIBSIMAVR)
+$(BUILD)/obj/%.o: src/%.c $(wildcard src/*.h) $(PROTO_H) $(LIBSIMAVR)
 	@mkdir -p $(dir $@)
 	$(CC) $(CPPFLAGS) $(CFLAGS) -c -o $@ $<
 

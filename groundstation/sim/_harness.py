@@ -17,10 +17,17 @@ SIM_DIR = REPO_ROOT / "firmware" / "sim"
 HARNESS = SIM_DIR / "build" / "robot-sim"
 DEFAULT_ELF = REPO_ROOT / "firmware" / "build" / "robot.elf"
 TEST_ELF_DIR = SIM_DIR / "build" / "tests"
+PROTOCOL_HEADER = REPO_ROOT / "protocol" / "c" / "proto_gen.h"
+"""The generated protocol header: the harness takes the IMU mounting table from it."""
 
 
 def _newest_source_mtime() -> float:
-    sources = [*SIM_DIR.glob("src/*.[ch]"), *SIM_DIR.glob("tests/*.c"), SIM_DIR / "Makefile"]
+    sources = [
+        *SIM_DIR.glob("src/*.[ch]"),
+        *SIM_DIR.glob("tests/*.c"),
+        SIM_DIR / "Makefile",
+        PROTOCOL_HEADER,
+    ]
     return max((p.stat().st_mtime for p in sources if p.exists()), default=0.0)
 
 

@@ -1,7 +1,11 @@
 /* imu.c: the MPU6050's measurements from the plant (see imu.h). */
 #include "imu.h"
 
+#include <ctype.h>
 #include <math.h>
+#include <stdlib.h>
+
+#include "proto_gen.h"
 
 #define ACC_LSB_PER_G 16384.0   /* ACCEL_CONFIG AFS_SEL = 0 (+-2 g) */
 #define GYRO_LSB_PER_DPS 131.0  /* GYRO_CONFIG FS_SEL = 0 (+-250 deg/s) */
@@ -16,8 +20,50 @@ imu_params_t imu_default_params(void)
 		.gyro_bias_rw_dps = 0.005,
 		.vib_g = 0.0,
 		.temp_c = 25.0,
+		.axes = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}},
 	};
 	return p;
+}
+
+/* The mounting table's names, as protocol/imu_mount.py spells them. */
+#define MOUNT_NAME(code, NAME, fwd, left, up) #NAME,
+static const char *const mount_names[] = {PROTO_IMU_MOUNT_TABLE(MOUNT_NAME)};
+#define MOUNT_AXES(code, NAME, fwd, left, up) {fwd, left, up},
+static const int mount_axes[][3] = {PROTO_IMU_MOUNT_TABLE(MOUNT_AXES)};
+
+int imu_mount_named(const char *name, int axes[3][3])
+{
+	for (int code = 0; code < (int)PROTO_IMU_MOUNT_COUNT; code++) {
+		const char *n = mount_names[code], *c = name;
+		while (*n && *c && tolower((unsigned char)*n) == *c) {
+			n++;
+			c++;
+		}
+		if (*n || *c)
+			continue;
+		/* The table gives the signed chip axis along robot x, y, z (v_robot =
+		 * R v_chip); the chip reads R^T v_robot: its axis i along robot r is
+		 * R[r][i]. */
+		for (int i = 0; i < 3; i++)
+			for (int r = 0; r < 3; r++) {
+				int a = mount_axes[code][r];
+				axes[i][r] = abs(a) - 1 == i ? (a > 0 ? 1 : -1) : 0;
+			}
+		return code;
+	}
+	return -1;
+}
+
+const char *imu_mount_name(int code)
+{
+	return code >= 0 && code < (int)PROTO_IMU_MOUNT_COUNT ? mount_names[code] : "";
+}
+
+/* The robot-frame vector v in the chip's axes. */
+static void to_chip(const int axes[3][3], const double v[3], double out[3])
+{
+	for (int i = 0; i < 3; i++)
+		out[i] = axes[i][0] * v[0] + axes[i][1] * v[1] + axes[i][2] * v[2];
 }
 
 void imu_init(imu_t *imu, const imu_params_t *p, uint64_t seed)
@@ -101,20 +147,25 @@ void imu_sample(imu_t *imu, const plant_params_t *pp, const plant_state_t *s,
 	double sa = imu->p.accel_density_ug * 1e-6 * sq;         /* g per sample */
 	double sg = imu->p.gyro_density_mdps * 1e-3 * sq;        /* deg/s per sample */
 	double sv = imu->p.vib_g * (duty_share < 0 ? 0 : duty_share > 1 ? 1 : duty_share);
-	double ax, az;
-	specific_force_g(imu, pp, s, x_ddot, phi_ddot, &ax, &az);
+	double f_robot[3] = {0.0, 0.0, 0.0}, w_robot[3] = {0.0, 0.0, 0.0}, f[3], w[3];
+	specific_force_g(imu, pp, s, x_ddot, phi_ddot, &f_robot[0], &f_robot[2]);
+	w_robot[1] = -s->phi_dot_rps * 180.0 / M_PI;
+	to_chip(imu->p.axes, f_robot, f);
+	to_chip(imu->p.axes, w_robot, w);
 
 	for (int i = 0; i < 3; i++)
 		imu->bias_dps[i] += imu->p.gyro_bias_rw_dps * sqrt(dt_s) * rng_gauss(r);
 
+	/* The draws keep their order (ax, ay, az, temp, gx, gy, gz), so a seed
+	 * gives the same noise whatever the mounting. */
 	double in[7];
-	in[0] = ax + sa * rng_gauss(r) + sv * rng_gauss(r);
-	in[1] = sa * rng_gauss(r) + sv * rng_gauss(r);
-	in[2] = az + sa * rng_gauss(r) + sv * rng_gauss(r);
+	in[0] = f[0] + sa * rng_gauss(r) + sv * rng_gauss(r);
+	in[1] = f[1] + sa * rng_gauss(r) + sv * rng_gauss(r);
+	in[2] = f[2] + sa * rng_gauss(r) + sv * rng_gauss(r);
 	in[3] = imu->p.temp_c + 0.02 * rng_gauss(r);
-	in[4] = imu->bias_dps[0] + sg * rng_gauss(r);
-	in[5] = -s->phi_dot_rps * 180.0 / M_PI + imu->bias_dps[1] + sg * rng_gauss(r);
-	in[6] = imu->bias_dps[2] + sg * rng_gauss(r);
+	in[4] = w[0] + imu->bias_dps[0] + sg * rng_gauss(r);
+	in[5] = w[1] + imu->bias_dps[1] + sg * rng_gauss(r);
+	in[6] = w[2] + imu->bias_dps[2] + sg * rng_gauss(r);
 
 	double aa = lp_alpha(imu_dlpf_hz(dlpf, 0), dt_s);
 	double ag = lp_alpha(imu_dlpf_hz(dlpf, 1), dt_s);

@@ -24,6 +24,15 @@
  * gives the exact discrete value. Gyro bias: an initial value per axis plus
  * a random walk. Vibration: extra accelerometer noise proportional to the
  * motor duty. Full scale and LSB size follow ACCEL_CONFIG / GYRO_CONFIG.
+ *
+ * Mounting: the frames above are the robot's (body-fixed: X forward, Y
+ * left, Z up along the body) and the chip's when it is mounted as the
+ * contract says ("standard"). A chip mounted another way round (one of the
+ * 24 axis-aligned orientations of protocol/imu_mount.py, by name) measures
+ * the same specific force and rate in its own axes: reading i = axes[i] . v,
+ * where axes[i] is the direction of chip axis i in the robot frame and v
+ * the robot-frame vector. Noise and bias belong to the chip's axes and are
+ * added after the rotation.
  */
 #ifndef SIM_IMU_H
 #define SIM_IMU_H
@@ -43,6 +52,8 @@ typedef struct imu_params_t {
 	double temp_c;               /* die temperature: 25 */
 	int gravity_only;            /* idealised: the accelerometer senses gravity only (no
 	                              * cart or body acceleration): what the Kalman design assumes */
+	int axes[3][3];              /* chip X, Y, Z in robot axes (a signed permutation,
+	                              * det +1): the identity as the contract mounts it */
 } imu_params_t;
 
 typedef struct imu_t {
@@ -54,8 +65,17 @@ typedef struct imu_t {
 	int16_t raw[7];              /* latest sample, register order */
 } imu_t;
 
-/* Datasheet-like defaults (see the struct). */
+/* Datasheet-like defaults (see the struct), mounted as the contract says. */
 imu_params_t imu_default_params(void);
+
+/* Set axes to the mounting called name (lower case, as
+ * protocol/imu_mount.py names them: "standard", "x_backward", ...; the table
+ * is the generated PROTO_IMU_MOUNT_TABLE). Returns its code, or -1 (axes
+ * untouched) when no mounting has that name. */
+int imu_mount_named(const char *name, int axes[3][3]);
+
+/* The table's name for code (upper case, as the C header spells it), "" if none. */
+const char *imu_mount_name(int code);
 
 void imu_init(imu_t *imu, const imu_params_t *p, uint64_t seed);
 

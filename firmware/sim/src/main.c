@@ -67,6 +67,9 @@ typedef struct options_t {
 	int motor_model;          /* MODEL_IDEAL_FORCE or MODEL_DC */
 	double batt_divider;      /* V_batt / V_pin on ADC1; 0: not wired */
 	int selftest;
+	int motor_reversed[2];    /* miswiring: a motor's leads swapped (left, right) */
+	int encoder_reversed[2];  /* miswiring: an encoder's A and B swapped */
+	int imu_mount;            /* miswiring: the chip's mounting, a code of the table */
 	plant_params_t plant;
 	wip_params_t wip;         /* the DC model's wheels, rotors and drive (its body: plant) */
 	imu_params_t imu;
@@ -93,6 +96,14 @@ typedef struct sim_t {
 	double force_n;           /* truth "u": the force (ideal), the motors' torque at the wheels / r (dc) */
 	double delivered_n;       /* truth "u_delivered": what acts on the plant, friction included */
 	double hold_x_m;
+	/* A hand turning the held or lifted body smoothly from p0 to p1 between
+	 * t0 and t1 (simulated s): phi = p0 + (p1 - p0) (1 - cos(pi tau)) / 2,
+	 * tau = (t - t0) / (t1 - t0); rate and acc are that profile's phi' and
+	 * phi'' now, what the gyro and the accelerometer sense. */
+	struct {
+		int on;
+		double t0, t1, p0, p1, rate, acc;
+	} turn;
 	/* pacing */
 	uint64_t wall0_ns;
 	avr_cycle_count_t cycle0;
@@ -211,12 +222,24 @@ static double wheel_rad_now(const sim_t *s)
 	return s->plant.s.x_m / s->o.wheel_radius_m + s->plant.s.phi_rad;
 }
 
-/* Accelerations now: zero while a hand holds the body still (or lifted). */
+/* Accelerations now: zero while a hand holds the body still (or lifted),
+ * the turn's while the hand turns it. */
 static void accel_now(const sim_t *s, double *x_ddot, double *phi_ddot)
 {
 	int still = s->held || (is_dc(s) && s->wip.lifted);
 	*x_ddot = still ? 0.0 : (is_dc(s) ? s->wip.x_ddot_mps2 : s->plant.x_ddot_mps2);
-	*phi_ddot = still ? 0.0 : (is_dc(s) ? s->wip.phi_ddot_rps2 : s->plant.phi_ddot_rps2);
+	*phi_ddot = still ? (s->turn.on ? s->turn.acc : 0.0)
+		: (is_dc(s) ? s->wip.phi_ddot_rps2 : s->plant.phi_ddot_rps2);
+}
+
+/* The body's motion as the IMU feels it: the lifted model keeps phi' at 0
+ * (it does not integrate a hand's turn), the turn knows the rate. */
+static plant_state_t sensed_state(const sim_t *s)
+{
+	plant_state_t st = *state_now(s);
+	if (s->turn.on)
+		st.phi_dot_rps = s->turn.rate;
+	return st;
 }
 
 /* The battery's terminal voltage through the divider on ADC1 (PC1). simavr
@@ -244,7 +267,8 @@ static void sample_sensors(sim_t *s)
 	double duty = 0.5 * (fabs(s->motors.duty_left) + fabs(s->motors.duty_right));
 	double xdd, pdd;
 	accel_now(s, &xdd, &pdd);
-	imu_sample(&s->imu, body_params(s), state_now(s), xdd, pdd,
+	plant_state_t st = sensed_state(s);
+	imu_sample(&s->imu, body_params(s), &st, xdd, pdd,
 			duty, 1.0 / s->o.plant_hz, s->mpu.regs[MPU_REG_CONFIG],
 			s->mpu.regs[MPU_REG_GYRO_CONFIG], s->mpu.regs[MPU_REG_ACCEL_CONFIG]);
 	mpu6050_set_sample(&s->mpu, s->imu.raw);
@@ -253,7 +277,8 @@ static void sample_sensors(sim_t *s)
 static void emit_truth(sim_t *s)
 {
 	char line[640];
-	const plant_state_t *st = state_now(s);
+	plant_state_t sensed = sensed_state(s);
+	const plant_state_t *st = &sensed;
 	double xdd, pdd;
 	accel_now(s, &xdd, &pdd);
 	const drive_out_t *d = &s->wip.out;
@@ -291,6 +316,44 @@ static void hold_at(sim_t *s, double tilt_deg)
 	set_state(s, &st);
 	s->hold_x_m = st.x_m;
 	s->held = 1;
+}
+
+/* Start turning the held or lifted body from where it is to p1_rad in
+ * dur_s (simulated). */
+static void turn_to(sim_t *s, double p1_rad, double dur_s)
+{
+	s->turn.on = 1;
+	s->turn.t0 = sim_time_s(s);
+	s->turn.t1 = s->turn.t0 + dur_s;
+	s->turn.p0 = state_now(s)->phi_rad;
+	s->turn.p1 = p1_rad;
+	s->turn.rate = s->turn.acc = 0.0;
+}
+
+/* The turn's pitch now (and its rate and acceleration); ends it at t1. */
+static double turn_phi(sim_t *s)
+{
+	double T = s->turn.t1 - s->turn.t0, d = s->turn.p1 - s->turn.p0;
+	double tau = (sim_time_s(s) - s->turn.t0) / T;
+	if (tau >= 1.0) {
+		s->turn.on = 0;
+		s->turn.rate = s->turn.acc = 0.0;
+		return s->turn.p1;
+	}
+	s->turn.rate = d * M_PI / (2.0 * T) * sin(M_PI * tau);
+	s->turn.acc = d * M_PI * M_PI / (2.0 * T * T) * cos(M_PI * tau);
+	return s->turn.p0 + d * (1.0 - cos(M_PI * tau)) / 2.0;
+}
+
+/* Place the lifted body at phi_rad: its wheels go with it (the gearboxes'
+ * friction holds them to the body in the air), so their angle relative to
+ * the body, what the encoders count, does not change. */
+static void lifted_pitch(sim_t *s, double phi_rad)
+{
+	double before = wip_wheel_rel_rad(&s->wip);
+	plant_state_t st = {phi_rad, 0.0, s->wip.s.x_m, 0.0};
+	wip_set_state(&s->wip, &st);
+	s->wip.lift_rad += before - wip_wheel_rel_rad(&s->wip);
 }
 
 static void handle(void *ctx, int id, char *line);
@@ -351,12 +414,18 @@ static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *pa
 		s->held = 0; /* the firmware drives the motors: it armed */
 		event(s, "released");
 	}
+	int lifted = is_dc(s) && s->wip.lifted;
+	if (!s->held && !lifted)
+		s->turn.on = 0; /* let go mid-turn: the body swings on by itself */
 	int was_fallen = fallen_now(s);
 	if (s->held) {
-		plant_state_t st = {state_now(s)->phi_rad, 0.0, s->hold_x_m, 0.0};
+		double phi = s->turn.on ? turn_phi(s) : state_now(s)->phi_rad;
+		plant_state_t st = {phi, s->turn.rate, s->hold_x_m, 0.0};
 		set_state(s, &st);
 	} else if (is_dc(s)) {
 		wip_step(&s->wip, dt);
+		if (lifted && s->turn.on)
+			lifted_pitch(s, turn_phi(s));
 	} else {
 		plant_step(&s->plant, s->force_n, dt);
 	}
@@ -462,23 +531,36 @@ static void handle(void *ctx, int id, char *line)
 		plant_state_t st = {s->o.tilt_deg * DEG, 0.0, 0.0, 0.0};
 		if (is_dc(s))
 			wip_set_lifted(&s->wip, 0);
+		s->turn.on = 0;
 		set_state(s, &st);
 		motors_encoders_jump(&s->motors, wheel_rad_now(s));
 		s->hold_x_m = 0.0;
 		s->held = s->o.hold;
 		reply(s, id, "reset", "");
 	} else if (!strcmp(cmd, "tilt") && n >= 2) {
+		s->turn.on = 0;
 		s->o.tilt_deg = a;
 		const plant_state_t *now = state_now(s);
 		int still = s->held || (is_dc(s) && s->wip.lifted);
 		plant_state_t st = {a * DEG, 0.0, now->x_m, still ? 0.0 : now->x_dot_mps};
 		set_state(s, &st);
 		reply(s, id, "tilt", "");
+	} else if (!strcmp(cmd, "hold") && n >= 3) {
+		/* Held where it is, then turned by hand to DEG over S seconds. */
+		if (!(b > 0.0) || b > 60.0) {
+			reply_error(s, id, "hold DEG S: S must be in (0, 60] seconds");
+			return;
+		}
+		hold_at(s, state_now(s)->phi_rad / DEG);
+		turn_to(s, a * DEG, b);
+		reply(s, id, "hold", "");
 	} else if (!strcmp(cmd, "hold")) {
+		s->turn.on = 0;
 		hold_at(s, n >= 2 ? a : s->o.tilt_deg);
 		reply(s, id, "hold", "");
 	} else if (!strcmp(cmd, "release")) {
 		s->held = 0;
+		s->turn.on = 0;
 		if (is_dc(s) && s->wip.lifted)
 			wip_set_lifted(&s->wip, 0); /* put down: the wheels stop at once */
 		reply(s, id, "release", "");
@@ -488,10 +570,17 @@ static void handle(void *ctx, int id, char *line)
 			reply_error(s, id, "lift needs --motor-model dc (the ideal force source has no wheels)");
 			return;
 		}
+		if (n >= 3 && (!(b > 0.0) || b > 60.0)) {
+			reply_error(s, id, "lift DEG S: S must be in (0, 60] seconds");
+			return;
+		}
 		s->held = 0;
-		plant_state_t st = {n >= 2 ? a * DEG : s->wip.s.phi_rad, 0.0, s->wip.s.x_m, 0.0};
+		s->turn.on = 0;
 		wip_set_lifted(&s->wip, 1);
-		wip_set_state(&s->wip, &st);
+		if (n >= 3)
+			turn_to(s, a * DEG, b); /* lifted where it is, then turned by hand */
+		else if (n >= 2)
+			lifted_pitch(s, a * DEG);
 		reply(s, id, "lift", "");
 	} else if (!strcmp(cmd, "truth")) {
 		s->ctl.c[id].truth = n >= 2 && a > 0;
@@ -592,6 +681,15 @@ static void usage(FILE *f)
 	      "  --batt-v V          battery open-circuit voltage (default 11.1)\n"
 	      "  --batt-r OHM        dc: battery internal resistance (default 0.15)\n"
 	      "  --batt-divider R    V_batt / V_pin on ADC1 (PC1; AVcc 5 V); 0 = not wired (default 4)\n"
+	      " miswiring (a robot built wrong; the firmware is not told):\n"
+	      "  --motor-left-reversed, --motor-right-reversed\n"
+	      "                      that motor's leads are swapped: its wheel turns backward\n"
+	      "                      when the pins say forward\n"
+	      "  --encoder-left-reversed, --encoder-right-reversed\n"
+	      "                      that encoder's A and B are swapped: it counts down rolling forward\n"
+	      "  --imu-mount NAME    how the chip is mounted, a name of protocol/imu_mount.py's table\n"
+	      "                      (e.g. x_backward: turned 180 deg about its z; upside_down);\n"
+	      "                      default standard (chip X forward, Y left, Z up)\n"
 	      "  --selftest          run until the first 14-byte TWI burst, check it, exit\n",
 	      f);
 }
@@ -635,7 +733,8 @@ static int parse(int argc, char **argv, options_t *o)
 	enum { O_PTY = 256, O_CTL, O_SEED, O_TILT, O_NOHOLD, O_SPEED, O_FAST, O_DUR, O_PHZ,
 		O_THZ, O_AD, O_GD, O_GB, O_RW, O_VIB, O_LIMU, O_B, O_UMAX, O_CPR, O_WR, O_SELF,
 		O_VNL, O_GRAV, O_MODEL, O_MB, O_MM, O_COM, O_BI, O_JW, O_JR, O_G, O_ETA, O_RA, O_KT,
-		O_COUL, O_VISC, O_DROP, O_DROPA, O_BV, O_BR, O_DIV, O_HELP };
+		O_COUL, O_VISC, O_DROP, O_DROPA, O_BV, O_BR, O_DIV, O_MLR, O_MRR, O_ELR, O_ERR,
+		O_MOUNT, O_HELP };
 	static const struct option opts[] = {
 		{"pty-link", 1, 0, O_PTY}, {"control", 1, 0, O_CTL}, {"seed", 1, 0, O_SEED},
 		{"tilt", 1, 0, O_TILT}, {"no-hold", 0, 0, O_NOHOLD}, {"speed", 1, 0, O_SPEED},
@@ -653,13 +752,16 @@ static int parse(int argc, char **argv, options_t *o)
 		{"motor-viscous", 1, 0, O_VISC}, {"drop-v", 1, 0, O_DROP},
 		{"drop-v-per-a", 1, 0, O_DROPA}, {"batt-v", 1, 0, O_BV}, {"batt-r", 1, 0, O_BR},
 		{"batt-divider", 1, 0, O_DIV},
+		{"motor-left-reversed", 0, 0, O_MLR}, {"motor-right-reversed", 0, 0, O_MRR},
+		{"encoder-left-reversed", 0, 0, O_ELR}, {"encoder-right-reversed", 0, 0, O_ERR},
+		{"imu-mount", 1, 0, O_MOUNT},
 		{"selftest", 0, 0, O_SELF}, {"help", 0, 0, O_HELP}, {0, 0, 0, 0},
 	};
 	drive_params_t *dp = &o->wip.drive;
 	int c, idx = -1;
 	while ((c = getopt_long(argc, argv, "", opts, &idx)) != -1) {
 		double v = 0.0;
-		if (optarg && c != O_PTY && c != O_CTL && c != O_SEED && c != O_MODEL) {
+		if (optarg && c != O_PTY && c != O_CTL && c != O_SEED && c != O_MODEL && c != O_MOUNT) {
 			const char *name = "?";
 			for (int i = 0; opts[i].name; i++)
 				if (opts[i].val == c)
@@ -718,6 +820,19 @@ static int parse(int argc, char **argv, options_t *o)
 		case O_BV: dp->batt_v = v; break;
 		case O_BR: dp->batt_r_ohm = v; break;
 		case O_DIV: o->batt_divider = v; break;
+		case O_MLR: o->motor_reversed[0] = 1; break;
+		case O_MRR: o->motor_reversed[1] = 1; break;
+		case O_ELR: o->encoder_reversed[0] = 1; break;
+		case O_ERR: o->encoder_reversed[1] = 1; break;
+		case O_MOUNT:
+			o->imu_mount = imu_mount_named(optarg, o->imu.axes);
+			if (o->imu_mount < 0) {
+				fprintf(stderr, "robot-sim: --imu-mount '%s' is not a mounting of "
+						"protocol/imu_mount.py (e.g. standard, x_backward, upside_down)\n",
+					optarg);
+				return -1;
+			}
+			break;
 		case O_SELF: o->selftest = 1; o->speed = 0; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: usage(stderr); return -1;
@@ -803,6 +918,10 @@ int main(int argc, char **argv)
 	twi_monitor_init(s->avr, &s->twi, AVR_IOCTL_TWI_GETIRQ(0));
 	motors_init(s->avr, &s->motors, s->o.u_max_n, s->o.enc_cpr);
 	s->motors.vnl_mps = s->o.motor_vnl_mps;
+	for (int w = 0; w < 2; w++) {
+		s->motors.motor_sign[w] = s->o.motor_reversed[w] ? -1 : 1;
+		motors_encoder_reverse(&s->motors, w, s->o.encoder_reversed[w]);
+	}
 	motors_encoders_jump(&s->motors, wheel_rad_now(s));
 	/* The ADC's references: AVcc (and Vcc) at 5 V; AREF is not wired. */
 	s->avr->avcc = s->avr->vcc = AVCC_MV;
@@ -846,12 +965,15 @@ int main(int argc, char **argv)
 	printf("{\"type\":\"ready\",\"pty\":\"%s\",\"link\":\"%s\",\"control\":\"%s\",\"mcu\":\"%s\","
 	       "\"f_cpu\":%u,\"plant_hz\":%.0f,\"seed\":%llu,\"tilt_deg\":%.3f,"
 	       "\"sigma_accel_lsb\":%.4f,\"sigma_gyro_lsb\":%.4f,\"dlpf_cfg_assumed\":3,"
-	       "\"motor_model\":\"%s\"}\n",
+	       "\"motor_model\":\"%s\",\"imu_mount\":%d,\"motor_reversed\":[%d,%d],"
+	       "\"encoder_reversed\":[%d,%d]}\n",
 	       s->pty.slave_path, s->o.pty_link ? s->o.pty_link : "",
 	       s->o.control_path ? s->o.control_path : "", fw.mmcu, fw.frequency, s->o.plant_hz,
 	       (unsigned long long)s->o.seed, s->o.tilt_deg,
 	       imu_expected_sigma_lsb(&s->imu, 0, 3, dt), imu_expected_sigma_lsb(&s->imu, 1, 3, dt),
-	       is_dc(s) ? "dc" : "ideal_force");
+	       is_dc(s) ? "dc" : "ideal_force", s->o.imu_mount,
+	       s->o.motor_reversed[0], s->o.motor_reversed[1], s->o.encoder_reversed[0],
+	       s->o.encoder_reversed[1]);
 	fflush(stdout);
 
 	s->start_ns = now_ns();

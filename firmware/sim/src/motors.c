@@ -64,10 +64,12 @@ void motors_inputs(motors_t *m, drive_in_t *in)
 		direction(out_bit(avr, R_PORTD, R_DDRD, 7), out_bit(avr, R_PORTB, R_DDRB, 0)),
 		direction(out_bit(avr, R_PORTB, R_DDRB, 1), out_bit(avr, R_PORTB, R_DDRB, 2)),
 	};
+	double pins[2] = {0.0, 0.0};
 	for (int k = 0; k < 2; k++) {
 		if (d[k] > 0.0 && (dir[k] == 1 || dir[k] == -1)) {
 			in->mode[k] = DRIVE_ON;
-			in->duty[k] = dir[k] * d[k];
+			pins[k] = dir[k] * d[k];
+			in->duty[k] = m->motor_sign[k] * pins[k];
 		} else if (d[k] > 0.0 && dir[k] == 2) {
 			in->mode[k] = DRIVE_BRAKE;
 			in->duty[k] = d[k];
@@ -76,8 +78,8 @@ void motors_inputs(motors_t *m, drive_in_t *in)
 			in->duty[k] = 0.0;
 		}
 	}
-	m->duty_left = in->mode[0] == DRIVE_ON ? in->duty[0] : 0.0;
-	m->duty_right = in->mode[1] == DRIVE_ON ? in->duty[1] : 0.0;
+	m->duty_left = pins[0];
+	m->duty_right = pins[1];
 }
 
 double motors_force_n(motors_t *m, double v_rel_mps)
@@ -87,8 +89,12 @@ double motors_force_n(motors_t *m, double v_rel_mps)
 	double dr = enable_duty(avr, 5, R_OCR0B, 5); /* COM0B1, OCR0B, PD5 */
 	int sl = direction(out_bit(avr, R_PORTD, R_DDRD, 7), out_bit(avr, R_PORTB, R_DDRB, 0));
 	int sr = direction(out_bit(avr, R_PORTB, R_DDRB, 1), out_bit(avr, R_PORTB, R_DDRB, 2));
-	double fl = wheel_force(m, sl, dl, v_rel_mps, &m->duty_left);
-	double fr = wheel_force(m, sr, dr, v_rel_mps, &m->duty_right);
+	/* A motor with swapped leads turns the other way: its direction flips,
+	 * braking (both inputs high) and coasting do not. */
+	double fl = wheel_force(m, sl == 2 ? 2 : sl * m->motor_sign[0], dl, v_rel_mps, &m->duty_left);
+	double fr = wheel_force(m, sr == 2 ? 2 : sr * m->motor_sign[1], dr, v_rel_mps, &m->duty_right);
+	m->duty_left *= m->motor_sign[0]; /* the pins' duty, as motors_inputs() reports it */
+	m->duty_right *= m->motor_sign[1];
 	return 0.5 * (fl + fr);
 }
 
@@ -142,7 +148,7 @@ static avr_cycle_count_t edge_timer(struct avr_t *avr, avr_cycle_count_t when, v
 
 static double counts_of(const motors_t *m, const encoder_t *e, double wheel_rad)
 {
-	return wheel_rad / (2.0 * M_PI) * m->enc_cpr + e->offset;
+	return e->sign * wheel_rad / (2.0 * M_PI) * m->enc_cpr + e->offset;
 }
 
 void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr)
@@ -152,6 +158,7 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr)
 	m->enc_cpr = enc_cpr;
 	m->duty_left = m->duty_right = 0.0;
 	m->vnl_mps = 0.0;
+	m->motor_sign[0] = m->motor_sign[1] = 1;
 	m->ext_c = m->ext_d = 0;
 	/* PD2/PD3 are also INT0/INT1. simavr 1.6 polls a low INT pin every
 	 * cycle for the (default) low-level trigger, even with the interrupt
@@ -178,9 +185,15 @@ void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr)
 		e->spacing = 1;
 		e->force = 1;
 		e->enabled = 1;
+		e->sign = 1;
 		e->offset = 0.0;
 		put_pins(e, 0);
 	}
+}
+
+void motors_encoder_reverse(motors_t *m, int wheel, int reversed)
+{
+	m->enc[wheel].sign = reversed ? -1 : 1;
 }
 
 void motors_encoders_update(motors_t *m, double wheel_rad, avr_cycle_count_t step_cycles)

@@ -23,6 +23,11 @@
  * push-pull outputs: they are declared to simavr as "external" levels,
  * which win over the pull-ups the firmware enables (else every PORTD write
  * would force them back to 1).
+ *
+ * Miswiring (a robot built wrong, the firmware not told): a motor with its
+ * leads swapped (motor_sign -1) turns its wheel backward for the pins'
+ * "forward"; an encoder wired backwards (sign -1: A and B swapped) counts
+ * down rolling forward. Both default to +1, the hardware contract.
  */
 #ifndef SIM_MOTORS_H
 #define SIM_MOTORS_H
@@ -44,6 +49,7 @@ typedef struct encoder_t {
 	uint8_t a, b;            /* pin levels now */
 	int force;               /* drive both pins on the next update */
 	int enabled;             /* 0: dead (unplugged): the pins stay where they are */
+	int sign;                /* +1, or -1 for an encoder wired backwards (A and B swapped) */
 	double offset;           /* counts: keeps the pins still across a reset or a re-plug */
 } encoder_t;
 
@@ -53,15 +59,23 @@ typedef struct motors_t {
 	double enc_cpr;
 	encoder_t enc[2];        /* left, right */
 	uint8_t ext_c, ext_d;    /* encoder levels driven on ports C and D */
-	double duty_left, duty_right;   /* signed, -1..1 */
+	double duty_left, duty_right;   /* signed, -1..1, as the pins command it */
 	double vnl_mps;          /* DC motor no-load wheel speed; 0 = ideal force source */
+	int motor_sign[2];       /* +1, or -1 for a motor whose leads are swapped (left, right) */
 } motors_t;
 
+/* Motor and encoder signs +1 (the contract's wiring); set motor_sign[] and
+ * motors_encoder_reverse() after this for a miswired robot. */
 void motors_init(struct avr_t *avr, motors_t *m, double u_max_n, double enc_cpr);
 
-/* Read the L298 inputs now: per wheel DRIVE_ON with the signed duty,
- * DRIVE_BRAKE with the enable share, or DRIVE_COAST (enable off or both
- * inputs low). Also sets duty_left/right. */
+/* Wire encoder `wheel` (0 left, 1 right) backwards (reversed = 1) or right
+ * (0), before the first update: its count runs against the wheel's angle. */
+void motors_encoder_reverse(motors_t *m, int wheel, int reversed);
+
+/* Read the L298 inputs now: per wheel DRIVE_ON with the signed duty the
+ * motor gets (the pins' times motor_sign), DRIVE_BRAKE with the enable
+ * share, or DRIVE_COAST (enable off or both inputs low). Also sets
+ * duty_left/right (the pins' duty). */
 void motors_inputs(motors_t *m, drive_in_t *in);
 
 /* Read the L298 inputs now; returns the force on the cart in N for a wheel
