@@ -24,8 +24,27 @@ from groundstation.ui.live_model import FloatArray, Window
 
 WINDOW_S = 10.0
 PANEL_WIDTH_PX = 460
-# uPlot's y axis and padding take about 60 px of the panel's width.
-MAX_POINTS = PANEL_WIDTH_PX - 60
+#: The y axis's width: uPlot's fixed default (50 px, 15 of them for its tick and
+#: gap) clipped the first characters of a long value, "-2.575" drawn as "2.575".
+#: 76 px hold ten characters of the 12 px font ("-1,250,000", "-0.00025").
+Y_AXIS_PX = 76
+#: uPlot puts the top value's label centred on the plot's top edge; viser's padding
+#: above it is 0, which cut that label in half. Half the font's height and a margin.
+PAD_TOP_PX = 8
+#: viser's right padding, kept.
+PAD_RIGHT_PX = 24
+# The y axis, the paddings and the panel's own margins leave about this many pixels of data.
+MAX_POINTS = PANEL_WIDTH_PX - Y_AXIS_PX - PAD_RIGHT_PX - 20
+
+#: The axes and paddings of every chart, live and review (``add_uplot(axes=, padding=)``).
+#: Given axes, viser draws their ticks in the text's colour; these keep the grid's.
+_TICKS_STROKE = "#e9ecef"
+CHART_AXES: tuple[viser.uplot.Axis, ...] = (
+    {"ticks": {"stroke": _TICKS_STROKE}},
+    {"size": Y_AXIS_PX, "gap": 4, "ticks": {"size": 5, "stroke": _TICKS_STROKE}},
+)
+CHART_PADDING = (PAD_TOP_PX, PAD_RIGHT_PX, 0, 0)
+
 
 _COLORS = {
     "acc": "#e69f00",
@@ -107,6 +126,8 @@ class LivePlots:
                     },
                     legend={"show": True, "live": False},
                     height=150,
+                    axes=CHART_AXES,
+                    padding=CHART_PADDING,
                 )
         self._panel.dock_left()
         self._panel.set_width(PANEL_WIDTH_PX)

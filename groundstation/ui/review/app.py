@@ -38,7 +38,7 @@ from groundstation.review.png import PlotSeries, plot_png
 from groundstation.review.whatif import MAX_WHATIF_S
 from groundstation.robot.geometry import recorded_geometry
 from groundstation.ui.decimate import minmax_envelope
-from groundstation.ui.plots import MAX_POINTS, ClientLag
+from groundstation.ui.plots import CHART_AXES, CHART_PADDING, MAX_POINTS, ClientLag
 from groundstation.ui.rate import RateGovernor
 from groundstation.ui.review.plots import (
     COLORS,
@@ -245,6 +245,8 @@ class ReviewApp:
                 scales={"x": {"time": False, "auto": True}, "y": {"auto": True}},
                 legend={"show": True, "live": False},
                 height=160,
+                axes=CHART_AXES,
+                padding=CHART_PADDING,
             )
         self.whatif_result: Any = None
 

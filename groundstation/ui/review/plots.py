@@ -19,7 +19,7 @@ from groundstation.review.compare import resample
 from groundstation.review.overview_series import OverviewSeries
 from groundstation.review.timeline import FloatArray, Window
 from groundstation.ui.decimate import minmax_envelope
-from groundstation.ui.plots import MAX_POINTS, PANEL_WIDTH_PX
+from groundstation.ui.plots import CHART_AXES, CHART_PADDING, MAX_POINTS, PANEL_WIDTH_PX
 
 __all__ = ["COLORS", "HALF_WINDOW_S", "OverviewPlots", "ReviewPlots", "WindowData", "window_data"]
 
@@ -148,6 +148,8 @@ class ReviewPlots:
                     },
                     legend={"show": True, "live": False},
                     height=150,
+                    axes=CHART_AXES,
+                    padding=CHART_PADDING,
                 )
         self.overview_tab = self.panel.add_tab("Session", viser.Icon.TIMELINE)
         self.panel.dock_left()
@@ -187,6 +189,8 @@ class OverviewPlots:
                     scales={"x": {"time": False, "auto": True}, "y": {"auto": True}},
                     legend={"show": True, "live": False},
                     height=130,
+                    axes=CHART_AXES,
+                    padding=CHART_PADDING,
                 )
 
     def show(self, s: OverviewSeries) -> None:
