@@ -2,11 +2,12 @@
 
 The schema is the dataclasses of :mod:`groundstation.robot._types`: their
 field names are the keys, their annotations the types (``float`` takes a
-TOML integer too, a boolean is never a number) and their metadata the range
-each value must lie in. On top of that come the checks that relate keys
-(a centre of mass inside the body, wheels no heavier than the base, a
-battery above the driver's drop, a divider the ADC can read) and, last,
-whether the motors can hold the robot (:mod:`groundstation.robot._physics`).
+TOML integer too, a boolean is never a number, a dataclass is a sub-table)
+and their metadata the range each value must lie in (or, for a name, the
+names it may be). A field with a default is an optional key. On top of that
+come the checks that relate keys (a centre of mass inside the body, wheels no
+heavier than the base, a battery above the driver's drop, a divider the ADC
+can read) and, last, whether the motors can hold the robot (:mod:`groundstation.robot._physics`).
 The first problem found is raised as :class:`RobotFileError`, whose message is
 one line naming the file, the key and the problem.
 """
@@ -35,6 +36,7 @@ from groundstation.robot._types import (
     Range,
     Robot,
     Sim,
+    Wiring,
 )
 
 __all__ = ["DEFAULT_ROBOT_FILE", "load_robot", "parse_robot", "robot_as_dict"]
@@ -54,7 +56,7 @@ _TABLES: dict[str, type[Any]] = {
 }
 """The required tables, in the order they are checked."""
 
-_OPTIONAL_TABLES: dict[str, type[Any]] = {"sim": Sim}
+_OPTIONAL_TABLES: dict[str, type[Any]] = {"sim": Sim, "wiring": Wiring}
 
 _ADC_REFERENCE_V = 5.0
 """The ATmega328P's ADC reference (AVcc): the divider must bring the battery below it."""
@@ -120,22 +122,58 @@ def _number(key: str, value: object, annotation: type[Any], rule: Range) -> floa
     return number
 
 
+def _flag(key: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise _Problem(
+            f"{key} = {_show(value)} must be a boolean (true or false), not {_type_name(value)}"
+        )
+    return value
+
+
+def _choice(key: str, value: object, choices: tuple[str, ...], what: str) -> str:
+    if not isinstance(value, str):
+        raise _Problem(f"{key} = {_show(value)} must be a string, not {_type_name(value)}")
+    if value not in choices:
+        close = difflib.get_close_matches(value, choices, n=1)
+        hint = f"did you mean {close[0]}?" if close else f"one of: {', '.join(choices)}"
+        raise _Problem(f"{key} = {_show(value)} is not {what} ({hint})")
+    return value
+
+
+def _has_default(f: dataclasses.Field[Any]) -> bool:
+    return f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+
+
 def _table(name: str, cls: type[Any], raw: object) -> Any:
     if not isinstance(raw, dict):
         raise _Problem(f"{name} must be a table [{name}], not {_type_name(raw)}")
     fields = dataclasses.fields(cls)
-    known = [f.name for f in fields]
-    for key, value in raw.items():
-        if key not in known:
-            if isinstance(value, dict):
-                raise _Problem(f"unknown table [{name}.{key}]")
-            raise _unknown(name, key, known)
     hints = typing.get_type_hints(cls)
-    values: dict[str, float | int] = {}
+    tables = [f.name for f in fields if dataclasses.is_dataclass(hints[f.name])]
+    known = [f.name for f in fields if f.name not in tables]
+    for key, value in raw.items():
+        if key in known or key in tables:
+            continue
+        if isinstance(value, dict):
+            raise _Problem(f"unknown table [{name}.{key}]")
+        if not known and tables:
+            only = ", ".join(f"[{name}.{t}]" for t in tables)
+            raise _Problem(f"unknown key {name}.{key} ([{name}] holds only the table {only})")
+        raise _unknown(name, key, known)
+    values: dict[str, Any] = {}
     for f in fields:
+        key, hint = f"{name}.{f.name}", hints[f.name]
         if f.name not in raw:
-            raise _Problem(f"missing key {name}.{f.name}")
-        values[f.name] = _number(f"{name}.{f.name}", raw[f.name], hints[f.name], f.metadata["rule"])
+            if not _has_default(f):
+                raise _Problem(f"missing key {key}")
+        elif f.name in tables:
+            values[f.name] = _table(key, hint, raw[f.name])
+        elif hint is bool:
+            values[f.name] = _flag(key, raw[f.name])
+        elif hint is str:
+            values[f.name] = _choice(key, raw[f.name], f.metadata["choices"], f.metadata["what"])
+        else:
+            values[f.name] = _number(key, raw[f.name], hint, f.metadata["rule"])
     return cls(**values)
 
 
@@ -291,7 +329,7 @@ def load_robot(path: Path | str | None = None) -> Robot:
 
 
 def robot_as_dict(robot: Robot) -> dict[str, Any]:
-    """The robot's tables as the nested dict its TOML parses to (``sim`` included, maybe empty)."""
+    """The robot's tables as the nested dict its TOML parses to, the optional keys' defaults in."""
     out: dict[str, Any] = {"name": robot.name}
     for table in (*_TABLES, *_OPTIONAL_TABLES):
         out[table] = dataclasses.asdict(getattr(robot, table))

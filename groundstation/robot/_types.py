@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from protocol.imu_mount import MOUNTS, STANDARD
+
 __all__ = [
     "Base",
     "Battery",
@@ -22,10 +24,12 @@ __all__ = [
     "Driver",
     "Encoder",
     "Imu",
+    "Miswire",
     "Motor",
     "Range",
     "Robot",
     "Sim",
+    "Wiring",
 ]
 
 
@@ -75,6 +79,22 @@ ANY = Range()
 def _rule(rule: Range) -> Any:
     """A required field whose metadata holds the rule its value must satisfy."""
     return field(metadata={"rule": rule})
+
+
+MOUNT_NAMES: tuple[str, ...] = tuple(m.name for m in MOUNTS)
+"""The names ``imu_mount`` takes: :mod:`protocol.imu_mount`'s table."""
+
+
+def _flag() -> Any:
+    """An optional boolean key, false when absent."""
+    return field(default=False)
+
+
+def _mount() -> Any:
+    """An optional IMU mounting name, the standard mounting when absent."""
+    return field(
+        default=STANDARD.name, metadata={"choices": MOUNT_NAMES, "what": "an IMU mounting"}
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,8 +180,43 @@ class Control:
 
 
 @dataclass(frozen=True, slots=True)
+class Miswire:
+    """``[sim.miswire]``: how the *simulated* robot is wired wrong; the firmware is not told.
+
+    Every key is optional; the defaults are the hardware contract's wiring. A
+    real robot's mistakes are found by bring-up and written to ``[wiring]``.
+    """
+
+    motor_left_reversed: bool = _flag()  # its leads swapped: the wheel turns backward
+    motor_right_reversed: bool = _flag()
+    encoder_left_reversed: bool = _flag()  # A and B swapped: it counts down rolling forward
+    encoder_right_reversed: bool = _flag()
+    imu_mount: str = _mount()  # how the chip really sits (a protocol.imu_mount name)
+
+
+@dataclass(frozen=True, slots=True)
 class Sim:
-    """``[sim]``: reserved for simulator-only options; empty today, unknown keys refused."""
+    """``[sim]``: simulator-only options (sub-tables only today)."""
+
+    miswire: Miswire = field(default_factory=Miswire)
+
+
+@dataclass(frozen=True, slots=True)
+class Wiring:
+    """``[wiring]``: the robot's wiring as bring-up found it; the station gives it to the firmware.
+
+    ``imu_mount`` and the reversal flags say how to undo the robot's mistakes
+    (a reversed motor is driven the other way, a reversed encoder's count
+    negated); ``confirmed`` says they were checked on this robot. Every key is
+    optional: a file without the table was never brought up (not confirmed).
+    """
+
+    imu_mount: str = _mount()
+    motor_left_reversed: bool = _flag()
+    motor_right_reversed: bool = _flag()
+    encoder_left_reversed: bool = _flag()
+    encoder_right_reversed: bool = _flag()
+    confirmed: bool = _flag()  # bring-up checked the above on this robot
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,7 +231,7 @@ class Robot:
         The file's text as read (what a recording stores).
     path : pathlib.Path
         Where it was read from (absolute).
-    body, base, motor, driver, battery, encoder, imu, control, sim
+    body, base, motor, driver, battery, encoder, imu, control, sim, wiring
         One value object per table.
 
     """
@@ -193,6 +248,7 @@ class Robot:
     imu: Imu
     control: Control
     sim: Sim = field(default_factory=Sim)
+    wiring: Wiring = field(default_factory=Wiring)
 
     @property
     def tilt_cutoff_rad(self) -> float:

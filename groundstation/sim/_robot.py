@@ -101,9 +101,18 @@ class SimConfig:
     batt_divider
         V_batt / V_pin of the divider into ADC1 (PC1; AVcc = 5 V); 0: none wired (the pin
         reads 0).
+    motor_left_reversed, motor_right_reversed
+        Miswiring: that motor's leads are swapped, so its wheel turns backward when the pins
+        say forward. The firmware is not told (it finds out as on hardware).
+    encoder_left_reversed, encoder_right_reversed
+        Miswiring: that encoder's A and B are swapped, so it counts down rolling forward.
+    imu_mount
+        Miswiring: how the chip really sits on the body, a name of
+        :mod:`protocol.imu_mount` (``"standard"``: as the firmware assumes; ``"x_backward"``:
+        turned 180 deg about its Z; ``"upside_down"``: 180 deg about its X).
 
-    Defaults are ``groundstation/robots/paper.toml``'s values; :meth:`from_robot` takes them
-    from a robot file.
+    Defaults are ``groundstation/robots/paper.toml``'s values, wired right; :meth:`from_robot`
+    takes them from a robot file (the miswiring from its ``[sim.miswire]``).
 
     """
 
@@ -143,6 +152,11 @@ class SimConfig:
     batt_v: float = 11.1
     batt_r_ohm: float = 0.15
     batt_divider: float = 4.0
+    motor_left_reversed: bool = False
+    motor_right_reversed: bool = False
+    encoder_left_reversed: bool = False
+    encoder_right_reversed: bool = False
+    imu_mount: str = "standard"
 
     @classmethod
     def from_robot(cls, robot: Robot, **overrides: Any) -> SimConfig:
@@ -161,6 +175,7 @@ class SimConfig:
         if unknown:
             raise TypeError(f"SimConfig has no field {', '.join(unknown)}")
         b, base, mot, drv = robot.body, robot.base, robot.motor, robot.driver
+        miswire = robot.sim.miswire
         fields: dict[str, Any] = {
             "l_imu_m": b.imu_height_m,
             "mass_body_kg": b.mass_kg,
@@ -186,6 +201,11 @@ class SimConfig:
             "accel_density_ug": robot.imu.accel_noise_ug_per_rt_hz,
             "gyro_density_mdps": robot.imu.gyro_noise_mdps_per_rt_hz,
             "u_max_n": robot.control.u_max_n,
+            "motor_left_reversed": miswire.motor_left_reversed,
+            "motor_right_reversed": miswire.motor_right_reversed,
+            "encoder_left_reversed": miswire.encoder_left_reversed,
+            "encoder_right_reversed": miswire.encoder_right_reversed,
+            "imu_mount": miswire.imu_mount,
         }
         fields.update(overrides)
         return cls(**fields)
@@ -226,7 +246,15 @@ class SimConfig:
             f"--batt-v={self.batt_v!r}",
             f"--batt-r={self.batt_r_ohm!r}",
             f"--batt-divider={self.batt_divider!r}",
+            f"--imu-mount={self.imu_mount}",
         ]
+        flags = {
+            "--motor-left-reversed": self.motor_left_reversed,
+            "--motor-right-reversed": self.motor_right_reversed,
+            "--encoder-left-reversed": self.encoder_left_reversed,
+            "--encoder-right-reversed": self.encoder_right_reversed,
+        }
+        out += [flag for flag, on in flags.items() if on]
         if not self.hold:
             out.append("--no-hold")
         if self.accel_gravity_only:
@@ -572,27 +600,52 @@ class SimulatedRobot:
         """Place the body at ``tilt_deg`` (phi_dot = 0); also the tilt of later resets."""
         self.request(f"tilt {tilt_deg!r}")
 
-    def hold(self, tilt_deg: float | None = None) -> None:
-        """Hold the body (at ``tilt_deg`` or the set tilt) until the firmware drives."""
+    def hold(self, tilt_deg: float | None = None, *, over_s: float | None = None) -> None:
+        """Hold the body (at ``tilt_deg`` or the set tilt) until the firmware drives.
+
+        With ``over_s`` the hand takes the body where it is and turns it to ``tilt_deg`` in
+        that many simulated seconds (a smooth half-cosine: the gyro and the accelerometer
+        feel the turn, as when tilting a robot by hand), then holds it there.
+
+        Raises
+        ------
+        SimError
+            ``over_s`` without ``tilt_deg``, or not in (0, 60] s; or the harness is gone.
+
+        """
+        if over_s is not None:
+            if tilt_deg is None:
+                raise SimError("hold(over_s=...) needs the tilt to turn to")
+            self.request(f"hold {tilt_deg!r} {over_s!r}")
+            return
         self.request("hold" if tilt_deg is None else f"hold {tilt_deg!r}")
 
     def release(self) -> None:
         """Let go of the body now."""
         self.request("release")
 
-    def lift(self, tilt_deg: float | None = None) -> None:
+    def lift(self, tilt_deg: float | None = None, *, over_s: float | None = None) -> None:
         """Hold the body in the air (at ``tilt_deg`` or where it is), the wheels free.
 
         The motors then spin the wheels against their own friction and inertia only (a
         robot on a stand); ``release()`` or ``reset()`` puts it down, the wheels stopped.
-        Only with ``motor_model="dc"``.
+        Tilting the lifted body turns its wheels with it (the gearboxes hold them), so the
+        encoders do not count a tilt. With ``over_s`` the body is lifted where it is and
+        turned to ``tilt_deg`` smoothly in that many simulated seconds, as :meth:`hold`
+        does. Only with ``motor_model="dc"``.
 
         Raises
         ------
         SimError
-            The simulator runs the ideal force source (it has no wheels), or is gone.
+            The simulator runs the ideal force source (it has no wheels), ``over_s`` without
+            ``tilt_deg`` or not in (0, 60] s, or the harness is gone.
 
         """
+        if over_s is not None:
+            if tilt_deg is None:
+                raise SimError("lift(over_s=...) needs the tilt to turn to")
+            self.request(f"lift {tilt_deg!r} {over_s!r}")
+            return
         self.request("lift" if tilt_deg is None else f"lift {tilt_deg!r}")
 
     def set_noise(self, accel_density_ug: float, gyro_density_mdps: float) -> None:

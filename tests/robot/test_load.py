@@ -12,8 +12,10 @@ import pytest
 from groundstation.errors import GroundstationError
 from groundstation.robot import (
     DEFAULT_ROBOT_FILE,
+    Miswire,
     Robot,
     RobotFileError,
+    Wiring,
     hold_check,
     load_robot,
     parse_robot,
@@ -79,7 +81,10 @@ def test_load_robot_takes_a_str_or_a_path() -> None:
 def test_values_round_trip(path: Path) -> None:
     robot = load_robot(path)
     expected = tomllib.loads(path.read_text(encoding="utf-8"))
-    expected.setdefault("sim", {})
+    # The optional tables' keys come back with their defaults where the file leaves them out.
+    defaults = {"miswire": dataclasses.asdict(Miswire())}
+    expected["sim"] = {**defaults, **expected.get("sim", {})}
+    expected["wiring"] = {**dataclasses.asdict(Wiring()), **expected.get("wiring", {})}
     assert robot_as_dict(robot) == expected
     # Integer keys stay integers, every float key is a float even when written as an integer.
     assert type(robot.encoder.counts_per_rev) is int
@@ -146,7 +151,7 @@ def test_a_toml_syntax_error_names_its_line(tmp_path: Path) -> None:
             "[driver]",
             "[drivers]",
             "unknown table [drivers] (tables: body, base, motor, driver, "
-            "battery, encoder, imu, control, sim)",
+            "battery, encoder, imu, control, sim, wiring)",
         ),
         ("gear_ratio = 34.0 ", "# ", "missing key motor.gear_ratio"),
         (
@@ -163,7 +168,7 @@ def test_a_toml_syntax_error_names_its_line(tmp_path: Path) -> None:
             'name = "paper"',
             'name = "paper"\nmass_kg = 1.0',
             "unknown key mass_kg (the file has: name, body, base, motor, driver, battery, "
-            "encoder, imu, control, sim)",
+            "encoder, imu, control, sim, wiring)",
         ),
     ],
     ids=["no-name", "unknown-table", "missing-key", "misspelt-key", "unknown-key", "top-level-key"],
@@ -420,9 +425,11 @@ def test_the_sim_table_is_allowed_empty_and_refuses_keys(tmp_path: Path) -> None
     robot = load_robot(variant(tmp_path, "[encoder]", "[sim]\n\n[encoder]"))
     assert robot.sim == load_robot().sim
     path = variant(tmp_path, "[encoder]", "[sim]\nspeed = 2\n\n[encoder]", "sim_key.toml")
-    assert one_line_error(path) == "unknown key sim.speed ([sim] has no keys yet)"
-    path = variant(tmp_path, "[encoder]", "[sim.miswire]\nleft = true\n\n[encoder]", "sub.toml")
-    assert one_line_error(path) == "unknown table [sim.miswire]"
+    assert (
+        one_line_error(path) == "unknown key sim.speed ([sim] holds only the table [sim.miswire])"
+    )
+    path = variant(tmp_path, "[encoder]", "[sim.other]\nleft = true\n\n[encoder]", "sub.toml")
+    assert one_line_error(path) == "unknown table [sim.other]"
 
 
 def test_robot_is_a_value() -> None:
