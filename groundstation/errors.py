@@ -10,6 +10,7 @@ from __future__ import annotations
 from protocol.errors import GroundstationError, ProtocolError
 
 __all__ = [
+    "BringupError",
     "DesignError",
     "GroundstationError",
     "LinkError",
@@ -38,3 +39,7 @@ class RobotFileError(GroundstationError, ValueError):
 
 class SimError(GroundstationError, RuntimeError):
     """The simulated robot could not be started or stopped working."""
+
+
+class BringupError(GroundstationError, RuntimeError):
+    """A bring-up step could not reach a verdict (what the user should do is in the message)."""
