@@ -151,7 +151,7 @@ def find_mount(
         )
     mount = _mount(forward=-backward, up=up)
     # phi grows backward, so a forward tilt integrates phi_dot to minus the tilt
-    gyro_tilt = -_phi_change_deg(mount, turn) if turn else None
+    gyro_tilt = -_phi_change_deg(mount, turn, _mean_gyro(upright)) if turn else None
     if gyro_tilt is not None and abs(gyro_tilt - tilt_deg) > GYRO_AGREEMENT * tilt_deg:
         raise BringupError(
             f"the gyro disagrees with the accelerometer: it turned {gyro_tilt:.1f} deg forward "
@@ -170,12 +170,24 @@ def _mean_accel(samples: Sequence[ImuSample]) -> tuple[float, float, float]:
     )
 
 
-def _phi_change_deg(mount: ImuMount, turn: Sequence[tuple[float, ImuSample]]) -> float:
-    """Integral of phi_dot (deg) over the turn: phi_dot = -(rate about the robot's left axis)."""
+def _mean_gyro(samples: Sequence[ImuSample]) -> ImuSample:
+    n = float(len(samples))
+    return (0.0, 0.0, 0.0, *(sum(s[3 + i] for s in samples) / n for i in range(3)))  # type: ignore[return-value]
+
+
+def _phi_change_deg(
+    mount: ImuMount, turn: Sequence[tuple[float, ImuSample]], still: ImuSample
+) -> float:
+    """Integral of phi_dot (deg) over the turn: phi_dot = -(rate about the robot's left axis).
+
+    ``still`` is the gyro's reading at rest (its zero-rate offset, up to 20 deg/s on an
+    uncalibrated MPU6050), taken off each sample before the integral.
+    """
+    offset = mount.to_robot(still)[4]
     total = 0.0
     for (t0, s0), (t1, s1) in itertools.pairwise(turn):
-        rate0 = -mount.to_robot(s0)[4] / GYRO_LSB_PER_DPS
-        rate1 = -mount.to_robot(s1)[4] / GYRO_LSB_PER_DPS
+        rate0 = -(mount.to_robot(s0)[4] - offset) / GYRO_LSB_PER_DPS
+        rate1 = -(mount.to_robot(s1)[4] - offset) / GYRO_LSB_PER_DPS
         total += 0.5 * (rate0 + rate1) * (t1 - t0)
     return total
 

@@ -105,3 +105,21 @@ def test_no_telemetry_and_a_broken_accelerometer_are_one_line_each() -> None:
     dead: list[ImuSample] = [(0.0, 0.0, 3000.0, 0.0, 0.0, 0.0)] * 10
     with pytest.raises(BringupError, match=r"reads 0\.18 g at rest, not 1 g"):
         find_mount(dead, dead)
+
+
+def test_the_gyros_zero_rate_offset_does_not_count_as_a_turn() -> None:
+    mount = mount_named("y_forward_z_up")
+    upright, tilted, turn = _session(mount, 15.0)
+    # an uncalibrated chip: 4 deg/s on each of its axes at rest (the MPU6050 allows 20)
+    offset = 4.0 * GYRO_LSB_PER_DPS
+
+    def biased(s: ImuSample) -> ImuSample:
+        return (s[0], s[1], s[2], s[3] + offset, s[4] + offset, s[5] + offset)
+
+    found = find_mount(
+        [biased(s) for s in upright],
+        [biased(s) for s in tilted],
+        [(t, biased(s)) for t, s in turn],
+    )
+    assert found.mount == mount
+    assert found.gyro_tilt_deg == pytest.approx(15.0, abs=0.3)  # 6 deg more without the offset
