@@ -273,7 +273,8 @@ class TruthSample:
     current flows); ``u_delivered_n`` is what acts on the plant, the Coulomb and viscous
     friction included (wheel torque / r; equal to ``u_n`` for ``ideal_force``). Duties are
     signed (-1..1, 0 when coasting or braking), currents positive forward, ``v_batt_v``
-    the battery's terminal voltage.
+    the battery's terminal voltage; ``lifted`` and ``guided`` say where a hand holds the body
+    (in the air; at its pitch on the floor).
     """
 
     t_sim_s: float
@@ -293,6 +294,7 @@ class TruthSample:
     v_batt_v: float = 0.0
     u_delivered_n: float = 0.0
     lifted: bool = False
+    guided: bool = False
 
     @classmethod
     def from_record(cls, r: dict[str, Any]) -> TruthSample:
@@ -315,6 +317,7 @@ class TruthSample:
             v_batt_v=float(r["v_batt"]),
             u_delivered_n=float(r["u_delivered"]),
             lifted=bool(r["lifted"]),
+            guided=bool(r["guided"]),
         )
 
     def to_sim_truth(self) -> SimTruth:
@@ -647,6 +650,23 @@ class SimulatedRobot:
             self.request(f"lift {tilt_deg!r} {over_s!r}")
             return
         self.request("lift" if tilt_deg is None else f"lift {tilt_deg!r}")
+
+    def guide(self, tilt_deg: float | None = None) -> None:
+        """Hold the body's pitch by hand (at ``tilt_deg`` or where it is), the wheels on the floor.
+
+        A driven wheel then rolls the robot along, x'' = tau / r - b x' over the whole
+        mass (the hand takes the reaction on the body): the accelerometer feels the roll
+        and the encoders count it, so the drive's direction can be told from an encoder's.
+        The motors do not release it; ``release()``, ``hold()``, ``lift()`` or ``reset()``
+        end it. Only with ``motor_model="dc"``.
+
+        Raises
+        ------
+        SimError
+            The simulator runs the ideal force source (it has no wheels), or is gone.
+
+        """
+        self.request("guide" if tilt_deg is None else f"guide {tilt_deg!r}")
 
     def set_noise(self, accel_density_ug: float, gyro_density_mdps: float) -> None:
         """Change the white-noise densities (ug/sqrt(Hz), mdeg/s/sqrt(Hz))."""

@@ -251,3 +251,48 @@ def test_the_robot_files_miswire_table_reaches_the_harness(probe_elf: Path) -> N
     paper = SimConfig.from_robot(load_robot())
     assert paper.imu_mount == "standard"
     assert "--motor-left-reversed" not in paper.args()
+
+
+@pytest.mark.parametrize(
+    "key", [None, "motor_left_reversed", "encoder_left_reversed", "motor_right_reversed"]
+)
+def test_guided_on_the_floor_a_wheel_rolls_the_robot_its_way_and_the_chip_feels_it(
+    probe_elf: Path, key: str | None
+) -> None:
+    """``guide``: the pitch held by hand, the wheels on the floor. The roll's direction
+    (felt by the accelerometer) is the motor's, the count's sign the motor's times the
+    encoder's: the two mistakes that look alike on a lifted wheel are told apart."""
+    cfg = DC if key is None else dataclasses.replace(DC, **{key: True})
+    motor = -1 if cfg.motor_left_reversed else 1
+    encoder = -1 if cfg.encoder_left_reversed else 1
+    with SimulatedRobot(probe_elf, config=cfg, fast=True) as robot:
+        port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
+        robot.guide(0.0)
+        start = robot.status()
+        lines = read_lines(port, wall_s=20.0, until_t_s=start["t"] + 0.2)
+        t_drive = _now(robot)
+        _send(port, "N 120 0")  # the left wheel alone, forward on the pins
+        lines += read_lines(port, wall_s=20.0, until_t_s=t_drive + 0.3)
+        s = _truth_at(robot, _now(robot))
+        _send(port, "N 0 0")
+        rest = _truth_at(robot, _now(robot) + 0.5)  # the gearboxes' friction stops the roll
+        end = robot.status()
+        port.close()
+    assert rest.x_dot_mps == pytest.approx(0.0, abs=1e-12)
+    assert s.guided
+    assert not (s.held or s.lifted or s.fallen)
+    assert s.phi_rad == 0.0  # the hand holds the pitch
+    assert s.x_dot_mps * motor > 0.05
+    samples = imu_lines(lines)
+    still = _window(samples, start["t"] + 0.05, t_drive)[:, 0].mean()
+    rolling = _window(samples, t_drive + 0.02, t_drive + 0.1)[:, 0].mean()
+    assert abs(still) < 40
+    assert rolling * motor > 0.1 * ACC_LSB_PER_G  # x'' along chip X: > 0.1 g the motor's way
+    # the encoders count the roll, x / r turns of the wheel, each with its own sign
+    counts = rest.x_m / (2 * math.pi * cfg.wheel_radius_m) * cfg.enc_cpr
+    d_left = end["enc_left"] - start["enc_left"]
+    d_right = end["enc_right"] - start["enc_right"]
+    assert d_left == pytest.approx(encoder * counts, abs=3)
+    assert d_right == pytest.approx(counts, abs=3)
+    # the motors drove and it is still guided: the hand does not let go
+    assert end["guided"] == 1

@@ -93,6 +93,7 @@ typedef struct sim_t {
 	int io_every;             /* plant steps per 1 ms service */
 	int truth_every;          /* plant steps per truth record, 0 = off */
 	int held;
+	int guided;               /* dc: a hand holds the pitch, the wheels roll it on the floor */
 	double force_n;           /* truth "u": the force (ideal), the motors' torque at the wheels / r (dc) */
 	double delivered_n;       /* truth "u_delivered": what acts on the plant, friction included */
 	double hold_x_m;
@@ -196,9 +197,33 @@ static const plant_state_t *state_now(const sim_t *s)
 	return is_dc(s) ? &s->wip.s : &s->plant.s;
 }
 
+/* Guided, the wheeled model runs its "body still, the wheels roll it"
+ * configuration (wip.h's fallen one) at the hand's pitch: not a fall. */
 static int fallen_now(const sim_t *s)
 {
-	return is_dc(s) ? s->wip.fallen : s->plant.fallen;
+	return is_dc(s) ? s->wip.fallen && !s->guided : s->plant.fallen;
+}
+
+/* Guide the body (dc): held at phi_rad by a hand, at rest, rolling freely on
+ * its wheels: a x'' = tau / r - b x', the hand taking the reaction. */
+static void guide_at(sim_t *s, double phi_rad)
+{
+	wip_set_lifted(&s->wip, 0);
+	plant_state_t st = {phi_rad, 0.0, s->wip.s.x_m, 0.0};
+	wip_set_state(&s->wip, &st);
+	s->wip.fallen = 1;
+	wip_update(&s->wip);
+	s->guided = 1;
+}
+
+/* Let go of a guided body: the model back on the floor at its pitch. */
+static void unguide(sim_t *s)
+{
+	if (!s->guided)
+		return;
+	s->guided = 0;
+	plant_state_t st = s->wip.s;
+	wip_set_state(&s->wip, &st);
 }
 
 static const plant_params_t *body_params(const sim_t *s)
@@ -287,12 +312,13 @@ static void emit_truth(sim_t *s)
 		"{\"type\":\"truth\",\"t\":%.6f,\"phi\":%.7g,\"phi_dot\":%.7g,\"x\":%.7g,"
 		"\"x_dot\":%.7g,\"x_ddot\":%.7g,\"u\":%.5g,\"acc_deg\":%.6g,\"held\":%d,\"fallen\":%d,"
 		"\"duty_left\":%.5g,\"duty_right\":%.5g,\"i_left\":%.5g,\"i_right\":%.5g,"
-		"\"v_batt\":%.5g,\"u_delivered\":%.5g,\"lifted\":%d}",
+		"\"v_batt\":%.5g,\"u_delivered\":%.5g,\"lifted\":%d,\"guided\":%d}",
 		sim_time_s(s), st->phi_rad, st->phi_dot_rps, st->x_m, st->x_dot_mps, xdd, s->force_n,
 		imu_true_acc_angle_deg(&s->imu, body_params(s), st, xdd, pdd),
 		s->held, fallen_now(s), s->motors.duty_left, s->motors.duty_right,
 		dc ? d->i_a[0] : 0.0, dc ? d->i_a[1] : 0.0,
-		dc ? d->v_term_v : s->o.wip.drive.batt_v, s->delivered_n, dc ? s->wip.lifted : 0);
+		dc ? d->v_term_v : s->o.wip.drive.batt_v, s->delivered_n, dc ? s->wip.lifted : 0,
+		s->guided);
 	control_stream(&s->ctl, line);
 }
 
@@ -310,6 +336,7 @@ static void event(sim_t *s, const char *what)
 
 static void hold_at(sim_t *s, double tilt_deg)
 {
+	unguide(s);
 	if (is_dc(s))
 		wip_set_lifted(&s->wip, 0);
 	plant_state_t st = {tilt_deg * DEG, 0.0, state_now(s)->x_m, 0.0};
@@ -464,7 +491,7 @@ static int format_status(sim_t *s, char *out, int cap)
 		"\"bytes_in\":%llu,\"overflows\":%llu,\"stalls\":%llu,\"stall_s\":%.3f,"
 		"\"wall_s\":%.3f,\"realtime_factor\":%.4f,\"sim_mhz\":%.3f,\"cpu_share\":%.4f,"
 		"\"max_lag_s\":%.4f,\"mpu_reads\":%u,\"avr_resets\":%u,\"enc_left\":%lld,\"enc_right\":%lld,"
-		"\"enc_left_on\":%d,\"enc_right_on\":%d",
+		"\"enc_left_on\":%d,\"enc_right_on\":%d,\"guided\":%d",
 		sim_time_s(s), (unsigned long long)s->avr->cycle, s->held, fallen_now(s),
 		s->mpu.connected, s->pty.attached, (unsigned long long)s->pty.bytes_out,
 		(unsigned long long)s->pty.bytes_written, (unsigned long long)s->pty.bytes_dropped,
@@ -473,7 +500,7 @@ static int format_status(sim_t *s, char *out, int cap)
 		wall > 0 ? simt / wall : 0.0, wall > 0 ? simt * (double)s->avr->frequency / wall * 1e-6 : 0.0,
 		wall > 0 ? cpu_s() / wall : 0.0, s->max_lag_s, s->mpu.reads, s->resets,
 		(long long)s->motors.enc[0].emitted, (long long)s->motors.enc[1].emitted,
-		s->motors.enc[0].enabled, s->motors.enc[1].enabled);
+		s->motors.enc[0].enabled, s->motors.enc[1].enabled, s->guided);
 }
 
 static void set_truth_rate(sim_t *s, double hz)
@@ -520,6 +547,10 @@ static void handle(void *ctx, int id, char *line)
 			reply_error(s, id, "push while lifted: release first");
 			return;
 		}
+		if (s->guided) {
+			reply_error(s, id, "push while guided: release first");
+			return;
+		}
 		plant_state_t st = *state_now(s);
 		st.phi_dot_rps += a;
 		set_state(s, &st);
@@ -529,6 +560,7 @@ static void handle(void *ctx, int id, char *line)
 		/* Picked up and put back at the set tilt; the encoders keep counting
 		 * from where they were (no edges for the jump). */
 		plant_state_t st = {s->o.tilt_deg * DEG, 0.0, 0.0, 0.0};
+		unguide(s);
 		if (is_dc(s))
 			wip_set_lifted(&s->wip, 0);
 		s->turn.on = 0;
@@ -539,6 +571,7 @@ static void handle(void *ctx, int id, char *line)
 		reply(s, id, "reset", "");
 	} else if (!strcmp(cmd, "tilt") && n >= 2) {
 		s->turn.on = 0;
+		unguide(s);
 		s->o.tilt_deg = a;
 		const plant_state_t *now = state_now(s);
 		int still = s->held || (is_dc(s) && s->wip.lifted);
@@ -561,6 +594,7 @@ static void handle(void *ctx, int id, char *line)
 	} else if (!strcmp(cmd, "release")) {
 		s->held = 0;
 		s->turn.on = 0;
+		unguide(s);
 		if (is_dc(s) && s->wip.lifted)
 			wip_set_lifted(&s->wip, 0); /* put down: the wheels stop at once */
 		reply(s, id, "release", "");
@@ -576,12 +610,25 @@ static void handle(void *ctx, int id, char *line)
 		}
 		s->held = 0;
 		s->turn.on = 0;
+		unguide(s);
 		wip_set_lifted(&s->wip, 1);
 		if (n >= 3)
 			turn_to(s, a * DEG, b); /* lifted where it is, then turned by hand */
 		else if (n >= 2)
 			lifted_pitch(s, a * DEG);
 		reply(s, id, "lift", "");
+	} else if (!strcmp(cmd, "guide")) {
+		/* A hand holds the body at DEG (default: where it is), the wheels on
+		 * the floor: a driven wheel rolls the robot along (the accelerometer
+		 * feels it, the encoders count it); the motors do not release it. */
+		if (!is_dc(s)) {
+			reply_error(s, id, "guide needs --motor-model dc (the ideal force source has no wheels)");
+			return;
+		}
+		s->held = 0;
+		s->turn.on = 0;
+		guide_at(s, n >= 2 ? a * DEG : s->wip.s.phi_rad);
+		reply(s, id, "guide", "");
 	} else if (!strcmp(cmd, "truth")) {
 		s->ctl.c[id].truth = n >= 2 && a > 0;
 		if (n >= 2)
