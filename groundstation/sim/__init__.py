@@ -3,11 +3,13 @@
 ``SimulatedRobot`` starts ``firmware/sim/build/robot-sim`` (building it if
 needed) with a firmware ELF, exposes the UART as a pty path that pyserial
 opens exactly like ``/dev/ttyUSB0``, and talks to the harness's scenario
-socket: hold/release, lift, push, reset, tilt, noise, IMU unplug, encoders off/on
+socket: hold/release (also turning the held body by hand), lift, guide (the pitch held,
+the wheels rolling), push, reset, tilt, noise, IMU unplug, encoders off/on
 (``set_encoders``), and the ground-truth stream (``groundstation.listener.SimTruth``).
 ``SimConfig`` picks the plant (``motor_model``: the wheeled robot on DC motors, or the
-paper's cart on an ideal force source) and its physical values
-(``SimConfig.from_robot`` reads them from a robot file).
+paper's cart on an ideal force source), its physical values and how it is miswired
+(reversed motors or encoders, the IMU mounted another way; the firmware is not told);
+``SimConfig.from_robot`` reads them from a robot file (its ``[sim.miswire]``).
 See ``firmware/sim/README.md`` for the harness and its socket protocol.
 """
 
