@@ -227,6 +227,7 @@ def _event_detail(event: Event) -> str:
         EventCode.BOOT: lambda: f"reset cause {_name_of(ResetCause, arg)}",
         EventCode.MODE_CHANGE: lambda: f"mode {_name_of(Mode, arg).lower()}",
         EventCode.FAULT: lambda: f"fault {_name_of(Fault, arg)}",
+        EventCode.PARAMS_APPLIED: lambda: f"hash 0x{arg & 0xFFFFFFFF:08x}",
         EventCode.PARAMS_REJECTED: lambda: f"field {field_name(arg) or arg}",
         EventCode.TX_OVERFLOW: lambda: f"{arg} frames dropped",
         EventCode.CALIBRATION_DONE: lambda: f"gyro bias {event.value:.3f} dps",
@@ -842,6 +843,13 @@ class Session:
                 log.exception("listener %r failed on a frame", listener)
 
     def _set_mode(self, t_ns: int, mode_value: int, fault_value: int) -> None:
+        """The one owner of the mode and fault lines, whoever told first.
+
+        The robot's MODE_CHANGE and FAULT events, its telemetry and its HELLO all
+        report the same transition; only the first that knows it says it, once: a
+        fault as one line that names the fault ("fault OVERRUN (mode fault)"), any
+        other mode as "mode ready".
+        """
         mode, fault = _mode(mode_value), _fault(fault_value)
         old_mode, old_fault = self._mode, self._fault
         if mode == old_mode and fault == old_fault:
@@ -852,10 +860,11 @@ class Session:
                 # The firmware ends a fallback at every transition (and restarts x at ARM).
                 self._enc_fallback = 0
                 self._hold_origin_m = None
-        if mode != old_mode and mode is not None:
-            self._event(t_ns, "info", "robot", "mode", f"mode {MODE_NAMES[mode]}")
         if fault != old_fault and fault not in (None, Fault.NONE):
-            self._event(t_ns, "error", "robot", "fault", f"fault {fault.name}")
+            where = f" (mode {MODE_NAMES[mode]})" if mode is not None else ""
+            self._event(t_ns, "error", "robot", "fault", f"fault {fault.name}{where}")
+        elif mode != old_mode and mode is not None:
+            self._event(t_ns, "info", "robot", "mode", f"mode {MODE_NAMES[mode]}")
 
     def _on_telemetry(self, t_ns: int, seq: int, telemetry: Telemetry) -> None:
         self._ring.append(t_ns, seq, telemetry)
@@ -962,11 +971,21 @@ class Session:
             )
 
     def _on_robot_event(self, t_ns: int, event: Event) -> None:
+        if event.code == EventCode.MODE_CHANGE:
+            if event.arg != Mode.FAULT:  # a fault's line waits for its FAULT event (or frame)
+                fault = self._fault if event.arg == self._mode else Fault.NONE
+                self._set_mode(t_ns, event.arg, int(fault or Fault.NONE))
+            return
+        if event.code == EventCode.FAULT:
+            self._set_mode(t_ns, Mode.FAULT, event.arg)
+            return
         if event.code == EventCode.ENCODER_FALLBACK:
             with self._lock:
                 self._enc_fallback = event.arg or 3
                 self._hold_origin_m = None  # the robot dropped the x terms until DISARM
         level = _LEVELS.get(event.level, "info")
+        if event.code == EventCode.PARAMS_APPLIED:
+            level = "debug"  # the station's own line says it, with the round trip
         code = _enum_name(EventCode, event.code)
         text = event.text or code.replace("_", " ")
         detail = _event_detail(event)

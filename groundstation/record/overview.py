@@ -21,7 +21,10 @@ Definitions (the numbers ``inspect`` prints):
 - push recovery: the same, from a push event (a ``/log`` entry whose name
   ends in ``.push``) to the start of the last in-band stretch before the
   next push, disarm, fault or the end.
-- max tilt: the largest ``|kf_angle_deg|`` while armed.
+- max tilt: the largest ``|kf_angle_deg|`` while armed (of a window: within it).
+- steady max tilt of a release: the largest ``|kf_angle_deg|`` from
+  ``STEADY_AFTER_S`` (3 s) after the release to the end of its window: how
+  still it stands once the release is over.
 - J at the end: the last ``J`` of a frame while armed (J restarts at each arm).
 
 Times are station receive times (``log_time``); ``t_s`` fields are seconds
@@ -40,6 +43,7 @@ __all__ = [
     "OVERVIEW_NAME",
     "SETTLE_BAND_DEG",
     "SETTLE_HOLD_S",
+    "STEADY_AFTER_S",
     "EventEntry",
     "LinkSeries",
     "Overview",
@@ -58,10 +62,12 @@ OVERVIEW_FORMAT: Final = "groundstation.overview"
 OVERVIEW_VERSION: Final = 1
 SETTLE_BAND_DEG: Final = 1.0
 SETTLE_HOLD_S: Final = 0.5
+STEADY_AFTER_S: Final = 3.0
 MAX_EVENTS: Final = 20_000
 """Events kept in the overview; a flood beyond this is counted, not stored."""
 
 _NS: Final = 1_000_000_000
+_NEVER: Final = 2**63
 
 
 class TelemetryBins(msgspec.Struct, kw_only=True):
@@ -129,6 +135,8 @@ class Release(msgspec.Struct, kw_only=True):
     max_tilt_deg: float
     ended: str
     """What closed the window: ``push``, ``disarm``, ``fault`` or ``end``."""
+    max_tilt_steady_deg: float | None = None
+    """Largest tilt from ``STEADY_AFTER_S`` after the release on (None: the window was shorter)."""
 
 
 class PushRecovery(msgspec.Struct, kw_only=True):
@@ -271,6 +279,9 @@ class OverviewBuilder:
         """``release`` or ``push`` while a window is open."""
         self._window_start_ns = 0
         self._window_max_deg = 0.0
+        self._steady_from_ns = _NEVER
+        """Steady max tilt from here (a release window's start + STEADY_AFTER_S)."""
+        self._steady_max_deg: float | None = None
         self._stretch_ns: int | None = None
         """Start of the current in-band stretch while armed (None: out of band)."""
         self._x_start: float | None = None
@@ -339,6 +350,8 @@ class OverviewBuilder:
         self._j_end = j
         tilt = abs(angle_deg)
         self._window_max_deg = max(self._window_max_deg, tilt)
+        if t_ns >= self._steady_from_ns:
+            self._steady_max_deg = max(self._steady_max_deg or 0.0, tilt)
         if not tilt < SETTLE_BAND_DEG:  # NaN counts as out of band
             self._stretch_ns = None
         elif self._stretch_ns is None:
@@ -390,6 +403,7 @@ class OverviewBuilder:
         if kind is None:
             return
         self._window = None
+        self._steady_from_ns = _NEVER
         start_ns = self._window_start_ns
         stretch = self._stretch_ns
         candidate = None if stretch is None else max(stretch, start_ns)
@@ -407,6 +421,7 @@ class OverviewBuilder:
                     settling_time_s=seconds,
                     max_tilt_deg=self._window_max_deg,
                     ended=ended,
+                    max_tilt_steady_deg=self._steady_max_deg,
                 )
             )
         else:
@@ -424,6 +439,9 @@ class OverviewBuilder:
         self._window = kind
         self._window_start_ns = t_ns
         self._window_max_deg = 0.0
+        steady = kind == "release"
+        self._steady_from_ns = t_ns + round(STEADY_AFTER_S * _NS) if steady else _NEVER
+        self._steady_max_deg = None
 
     def push(self, t_ns: int) -> None:
         """A push (disturbance) at ``t_ns``: closes the open window, opens a push window."""

@@ -12,6 +12,10 @@ disk, EIO, the file or its directory removed) ends the recording at once:
 it logs one line, ``failure`` says why with the salvage command,
 ``on_failure`` is called, and the ``.part`` keeps all that was flushed.
 
+The robot's EVENT frames reach ``/log`` as the session's events (``on_event``):
+the session owns their words (one line per fact, a fault with its name), so
+the recorder does not write them a second time from the frame.
+
 Topics, fields and units: ``_schemas.py`` and ARCHITECTURE.md. Frames:
 ``world`` -> ``base`` (the axle: wheel travel ``x_m`` along x, at wheel
 radius height) -> ``body`` (pitch ``kf_angle_deg`` about y; positive tilts
@@ -59,14 +63,13 @@ from groundstation.record._schemas import (
 )
 from groundstation.record.overview import OVERVIEW_MEDIA_TYPE, OVERVIEW_NAME, OverviewBuilder
 from groundstation.robot.geometry import RobotGeometry
-from protocol.messages import CommandAck, Event, Hello, ParamAck, Params, Telemetry
+from protocol.messages import CommandAck, Hello, ParamAck, Params, Telemetry, params_hash
 from protocol.spec import (
     MODE_NAMES,
     PROTOCOL_VERSION,
     SPEC_HASH,
     Command,
     CommandStatus,
-    EventCode,
     Fault,
     ParamSource,
     ParamStatus,
@@ -125,7 +128,6 @@ def _enum_names(enum: type[Any]) -> dict[int, str]:
 
 _MODE: Final[dict[int, str]] = {int(k): v for k, v in MODE_NAMES.items()}
 _FAULT: Final = _enum_names(Fault)
-_EVENT_CODE: Final = _enum_names(EventCode)
 _COMMAND: Final = _enum_names(Command)
 _COMMAND_STATUS: Final = _enum_names(CommandStatus)
 _PARAM_STATUS: Final = _enum_names(ParamStatus)
@@ -256,6 +258,10 @@ class Recorder:
         and the simulator's options).
     geometry : RobotGeometry, optional
         The robot's drawn shape for ``/scene`` (default: the default robot file's).
+    params : Params, optional
+        The set the robot runs when the recording starts (the session's applied
+        set): the first ``/params`` message (request id 0), so that a recording
+        started mid-session holds its gains from its first frame.
 
     Examples
     --------
@@ -277,6 +283,7 @@ class Recorder:
         on_failure: Callable[[Recorder], None] | None = None,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
         geometry: RobotGeometry | None = None,
+        params: Params | None = None,
     ) -> None:
         final = Path(path)
         if final.suffix != ".mcap":
@@ -329,6 +336,8 @@ class Recorder:
         self._last_uptime_ms = 0
         self._firmware: str | None = None
         self._param_hash: int | None = None
+        self._params_written: int | None = None
+        """Hash of the last ``/params`` written (a set already in the file is not repeated)."""
         self._session_info = self._session_metadata(session_info or {})
         # Further metadata records, e.g. ``robot`` (the robot file) and ``sim``.
         self._metadata = {name: dict(record) for name, record in (metadata or {}).items()}
@@ -348,6 +357,16 @@ class Recorder:
         self._flusher = threading.Thread(
             target=self._flush_loop, name=f"recorder-flush:{final.name}", daemon=True
         )
+        if params is not None:
+            t_ns = time.time_ns()
+            with self._lock:
+                try:
+                    self._params = params  # its wheel draws the scene
+                    self._set_geometry(params)
+                    self._write_scene(t_ns)
+                    self._write_params(t_ns, 0, params_hash(params), params)
+                except Exception as exc:
+                    self._fail(exc)
         self._flusher.start()
         _OPEN.add(self)
         _log.info("recording to %s", self.part_path)
@@ -434,8 +453,6 @@ class Recorder:
                     self._hello(t_ns, message)  # type: ignore[arg-type]
                 elif kind is ParamAck:
                     self._param_ack(t_ns, message)  # type: ignore[arg-type]
-                elif kind is Event:
-                    self._robot_event(t_ns, message)  # type: ignore[arg-type]
                 elif kind is CommandAck:
                     self._command_ack(t_ns, message)  # type: ignore[arg-type]
                 self._sequence(seq)
@@ -527,6 +544,26 @@ class Recorder:
                 self._dirty = True
             except Exception as exc:
                 self._fail(exc)
+
+    def params_in_effect(self, params: Params) -> None:
+        """Write ``params`` as ``/params`` (request id 0) unless it is the last set written.
+
+        For the set the robot runs when the recording starts: called after the
+        recorder joined the session, it catches an acknowledgement that arrived
+        while the recorder was being set up (one the recorder did not see).
+        """
+        digest = params_hash(params)
+        with self._lock:
+            if self._closed or digest == self._params_written:
+                return
+            try:
+                t_ns = time.time_ns()
+                if self._last_scene_ns is None:
+                    self._write_scene(t_ns)
+                self._write_params(t_ns, 0, digest, params)
+            except Exception as exc:
+                self._fail(exc)
+        self._notify_failure()
 
     # -- per message ------------------------------------------------------------------------
 
@@ -750,11 +787,14 @@ class Recorder:
             )
             self._write_log(t_ns, 3, "robot.param_ack", text)
             return
-        p = m.params
+        self._write_params(t_ns, m.request_id, m.param_hash, m.params)
+
+    def _write_params(self, t_ns: int, request_id: int, param_hash: int, p: Params) -> None:
+        """One ``/params`` message: a set the robot acknowledged as applied."""
         record = ParamsRecord(
-            request_id=m.request_id,
+            request_id=request_id,
             status="ok",
-            hash=m.param_hash,
+            hash=param_hash,
             k1=p.k_phi,
             k2=p.k_phidot,
             q11=p.q_phi,
@@ -784,7 +824,8 @@ class Recorder:
             drive_mode=p.drive_mode,
         )
         self._add(self._ch_params, t_ns, self._enc.encode(record))
-        self._param_hash = m.param_hash
+        self._param_hash = param_hash
+        self._params_written = param_hash
         self._overview.params(t_ns, msgspec.structs.asdict(record))
         geometry_changed = (p.wheel_radius_m, p.enc_cpr) != (
             self._params.wheel_radius_m,
@@ -794,20 +835,6 @@ class Recorder:
         if geometry_changed:
             self._set_geometry(p)
             self._write_scene(t_ns)
-
-    def _robot_event(self, t_ns: int, m: Event) -> None:
-        code = _name(_EVENT_CODE, m.code)
-        detail = f"arg={m.arg}, value={m.value:g}"
-        if m.code == EventCode.MODE_CHANGE:
-            detail = f"mode {_name(_MODE, m.arg)}"
-        elif m.code == EventCode.FAULT:
-            detail = f"fault {_name(_FAULT, m.arg)}"
-        elif m.code == EventCode.PARAMS_REJECTED:
-            field = _PARAM_NAMES[m.arg] if 0 <= m.arg < len(_PARAM_NAMES) else str(m.arg)
-            detail = f"field {field}"
-        text = f"{m.text}: {detail}" if m.text else detail
-        level = m.level if 0 <= m.level <= 5 else 0
-        self._write_log(t_ns, level, f"robot.{code}", text)
 
     def _command_ack(self, t_ns: int, m: CommandAck) -> None:
         ok = m.status == CommandStatus.OK

@@ -11,14 +11,19 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import msgspec
 
-from groundstation.record.overview import SETTLE_BAND_DEG, SETTLE_HOLD_S
+from groundstation.record.overview import SETTLE_BAND_DEG, SETTLE_HOLD_S, STEADY_AFTER_S
 from groundstation.record.reader import Recording
 
-__all__ = ["SessionSummary", "summarize"]
+__all__ = ["OPERATOR_PREFIX", "OPERATOR_SOURCE", "SessionSummary", "summarize"]
+
+OPERATOR_SOURCE: Final = "ui"
+"""The event source of the live UI's operator actions (``ui.push``, ``ui.arm``, ``ui.refused``)."""
+OPERATOR_PREFIX: Final = f"{OPERATOR_SOURCE}."
+"""Their ``/log`` names start with it (the recorder names an entry ``source.code``)."""
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,7 @@ class SessionSummary:
     param_changes: list[dict[str, Any]]
     J_end: float | None
     settling_time_s: float | None
+    steady_tilt_deg: float | None
     max_tilt_deg: float | None
     push_count: int
     pushes_recovered: int
@@ -55,6 +61,7 @@ class SessionSummary:
     releases: list[dict[str, Any]]
     drifts: list[dict[str, Any]]
     overview_rebuilt: bool
+    operator_actions: list[dict[str, Any]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -67,9 +74,17 @@ class SessionSummary:
                 f"|kf_angle_deg| < {SETTLE_BAND_DEG:g} before the first push, disarm or end, "
                 f"held >= {SETTLE_HOLD_S:g} s"
             ),
+            "steady_tilt_deg": (
+                f"largest |kf_angle_deg| from {STEADY_AFTER_S:g} s after the first release to "
+                "the first push, disarm, fault or end"
+            ),
             "push_recoveries": "the same, from each push event to the next push, disarm or end",
             "max_tilt_deg": "largest |kf_angle_deg| while armed",
             "J_end": "last J of a frame while armed",
+            "operator_actions": (
+                f"the /log entries whose name starts with {OPERATOR_PREFIX!r}: each action "
+                "taken in the live UI, sent or refused, with the client that took it"
+            ),
             "drifts": (
                 "per armed stretch: wheel position x (encoders) at its end minus at arming "
                 "(drift_m), and the largest |x - x at arming| (max_away_m)"
@@ -105,9 +120,13 @@ class SessionSummary:
             )
         out += [
             f"J at the end  {fmt(self.J_end, '', 2)}",
-            f"settling time {fmt(self.settling_time_s, ' s')}",
-            f"max tilt      {fmt(self.max_tilt_deg, ' deg', 2)}",
-            f"pushes        {self.push_count}, recovered {self.pushes_recovered}",
+            f"settling time {fmt(self.settling_time_s, ' s')}  (arming -> |kf tilt| < "
+            f"{SETTLE_BAND_DEG:g} deg for good, held >= {SETTLE_HOLD_S:g} s)",
+            f"steady tilt   {fmt(self.steady_tilt_deg, ' deg', 2)}  (largest |kf tilt| from "
+            f"{STEADY_AFTER_S:g} s after arming to the first push, disarm, fault or end)",
+            f"max tilt      {fmt(self.max_tilt_deg, ' deg', 2)}  (largest |kf tilt| while armed)",
+            f"pushes        {self.push_count}, recovered {self.pushes_recovered}  (push -> "
+            f"|kf tilt| < {SETTLE_BAND_DEG:g} deg for good)",
         ]
         for push in self.push_recoveries:
             state = (
@@ -123,6 +142,10 @@ class SessionSummary:
                 f"drift         t={d['t_s']:9.3f} s  {d['drift_m'] * 100:+.1f} cm over "
                 f"{d['armed_s']:.1f} s armed, at most {d['max_away_m'] * 100:.1f} cm away"
             )
+        out.append(f"operator      {len(self.operator_actions)} actions")
+        for action in self.operator_actions:
+            code = action["name"].removeprefix(OPERATOR_PREFIX)
+            out.append(f"  t={action['t_s']:9.3f} s  {code:<11} {action['message']}")
         out += [f"note: {note}" for note in self.notes]
         return out
 
@@ -154,7 +177,8 @@ def summarize(recording: Recording) -> SessionSummary:
     pushes: list[dict[str, Any]] = []
     releases: list[dict[str, Any]] = []
     drifts: list[dict[str, Any]] = []
-    j_end = settling = max_tilt = None
+    actions: list[dict[str, Any]] = []
+    j_end = settling = max_tilt = steady = None
     if overview is not None:
         s = overview.summary
         if s.link_lost is not None:
@@ -170,6 +194,10 @@ def summarize(recording: Recording) -> SessionSummary:
         releases = [msgspec.structs.asdict(r) for r in s.releases]
         drifts = [msgspec.structs.asdict(d) for d in s.drifts]
         j_end, settling, max_tilt = s.J_end, s.settling_time_s, s.max_tilt_deg
+        steady = s.releases[0].max_tilt_steady_deg if s.releases else None
+        actions = [
+            msgspec.structs.asdict(e) for e in overview.events if e.name.startswith(OPERATOR_PREFIX)
+        ]
     start_utc = (
         datetime.fromtimestamp(recording.start_ns / 1e9, UTC).isoformat(timespec="milliseconds")
         if recording.start_ns
@@ -193,6 +221,7 @@ def summarize(recording: Recording) -> SessionSummary:
         param_changes=params,
         J_end=j_end,
         settling_time_s=settling,
+        steady_tilt_deg=steady,
         max_tilt_deg=max_tilt,
         push_count=len(pushes),
         pushes_recovered=sum(1 for p in pushes if p["recovered"]),
@@ -200,5 +229,6 @@ def summarize(recording: Recording) -> SessionSummary:
         releases=releases,
         drifts=drifts,
         overview_rebuilt=overview.rebuilt if overview is not None else False,
+        operator_actions=actions,
         notes=list(recording.notes),
     )

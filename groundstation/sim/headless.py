@@ -5,16 +5,22 @@ connects a ``Session`` (and a ``Recorder`` when asked), applies the gains
 designed from the file's weights once the robot is ready (and reports them),
 arms it, applies each push
 at its robot time, reports once per second and returns a summary: frames,
-lost frames, the largest tilt after settling, and the recovery time after
-each push (from the simulator's true angle, |phi| < 1 deg for good). It is
-the body of ``groundstation sim --headless``.
+lost frames, and the run's tilt numbers. Those are the recording summary's
+(``groundstation.record.summary``, defined in ``record/overview.py``), read
+back from the run's recording (a temporary one without ``--record``), so
+that this summary and ``groundstation inspect`` of its file never disagree:
+the settling time, the steady tilt after the release, each push's recovery
+and max tilt, all on the robot's Kalman tilt. It is the body of
+``groundstation sim --headless``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import math
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -24,12 +30,15 @@ from typing import TYPE_CHECKING, Literal
 
 from groundstation.errors import SimError
 from groundstation.listener import SimTruth, StationEvent
+from groundstation.record.overview import SETTLE_BAND_DEG, STEADY_AFTER_S
 from protocol.messages import Telemetry
 from protocol.spec import MODE_NAMES, Fault, Mode
 
 if TYPE_CHECKING:
     from groundstation.design.lqr import LqrDesign
     from groundstation.link.stats import LinkStats
+    from groundstation.record import Recorder
+    from groundstation.record.summary import SessionSummary
     from groundstation.robot import Robot
     from groundstation.session import Session
     from groundstation.sim._robot import SimulatedRobot
@@ -50,9 +59,6 @@ MotorModel = Literal["dc", "ideal_force"]
 paper's exact force on a cart (for comparisons with the paper)."""
 
 _log = logging.getLogger(__name__)
-
-RECOVERED_DEG = 1.0
-"""A push is recovered once |phi| stays below this (deg)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,43 +92,66 @@ class Push:
 
 @dataclass(frozen=True, slots=True)
 class PushOutcome:
-    """What one push did: when (robot time, s), how hard, and how long until recovered."""
+    """What one push did: when (robot time, s), how hard, and how long until recovered.
+
+    ``recovery_s``, ``max_tilt_deg`` and ``ended`` are the recording summary's push
+    recovery (``record/overview.py``): from the push to |kf tilt| < 1 deg for good.
+    """
 
     t_s: float
     rate_rad_s: float
     recovery_s: float | None  # None: not recovered before the next push or the end
     max_tilt_deg: float
+    ended: str = "end"  # what closed its window: push, disarm, fault, end (not_armed)
 
 
 @dataclass(frozen=True, slots=True)
 class HeadlessSummary:
-    """The end of a headless run."""
+    """The end of a headless run; the tilt numbers are the recording summary's."""
 
     frames: int
     lost: int
     crc_errors: int
     released_t_s: float | None
     max_tilt_after_settling_deg: float | None
+    """The steady tilt: largest |kf tilt| from 3 s after arming to the first push (or end)."""
     pushes: tuple[PushOutcome, ...]
     final_mode: str
     final_fault: str
     x_drift_m: float
     recording: Path | None
     position_hold: bool = False
+    settling_time_s: float | None = None
+    """From arming to |kf tilt| < 1 deg for good (held >= 0.5 s) before the first push."""
+    release_ended: str = "end"  # what closed the release's window
 
     def lines(self) -> list[str]:
-        """The summary as short human-readable lines."""
+        """The summary as short human-readable lines, each saying what its number is."""
         out = [
             f"frames {self.frames}, lost {self.lost}, crc errors {self.crc_errors}",
             f"final mode {self.final_mode}, fault {self.final_fault}",
         ]
+        until = "the first push" if self.release_ended == "push" else f"the {self.release_ended}"
+        settled = (
+            f"settled {self.settling_time_s:.3f} s after arming"
+            if self.settling_time_s is not None
+            else "not settled"
+        )
+        out.append(f"release: {settled} (|kf tilt| < {SETTLE_BAND_DEG:g} deg for good)")
         if self.max_tilt_after_settling_deg is not None:
-            out.append(f"max tilt after settling: {self.max_tilt_after_settling_deg:.2f} deg")
-        for p in self.pushes:
-            rec = "not recovered" if p.recovery_s is None else f"recovered in {p.recovery_s:.3f} s"
             out.append(
-                f"push {p.rate_rad_s:g} rad/s at t={p.t_s:.3f} s: {rec}"
-                f" (max tilt {p.max_tilt_deg:.2f} deg)"
+                f"steady tilt: within {self.max_tilt_after_settling_deg:.2f} deg from "
+                f"{STEADY_AFTER_S:g} s after arming until {until} (largest |kf tilt|)"
+            )
+        for p in self.pushes:
+            rec = (
+                f"not recovered ({p.ended})"
+                if p.recovery_s is None
+                else f"recovered in {p.recovery_s:.3f} s"
+            )
+            out.append(
+                f"push {p.rate_rad_s:g} rad/s at t={p.t_s:.3f} s (robot clock): {rec}, "
+                f"max tilt {p.max_tilt_deg:.2f} deg until the next push or the end"
             )
         why = "position hold" if self.position_hold else "the 2-state law does not hold x"
         out.append(f"wheel drift: {self.x_drift_m:+.2f} m ({why})")
@@ -157,19 +186,6 @@ class _Collector:
 
     def on_truth(self, t_ns: int, truth: SimTruth) -> None:
         self.truth.append(truth)
-
-
-def _recovery(truth: list[SimTruth], start_s: float, end_s: float) -> tuple[float | None, float]:
-    window = [s for s in truth if start_s <= s.t_sim_s <= end_s]
-    if not window:
-        return None, math.nan
-    peak = max(abs(s.phi_deg) for s in window)
-    out = [s.t_sim_s for s in window if abs(s.phi_deg) >= RECOVERED_DEG]
-    if not out:
-        return 0.0, peak
-    if out[-1] >= window[-1].t_sim_s - 0.05:
-        return None, peak  # still out when the window ends
-    return out[-1] - start_s, peak
 
 
 def _progress_line(t: float, latest: Telemetry, collector: _Collector) -> str:
@@ -221,36 +237,48 @@ def _drive(
 def _summarise(
     collector: _Collector,
     stats: LinkStats,
+    recorded: SessionSummary,
     *,
     released: float,
-    settle_s: float,
     done: list[tuple[float, float]],
-    end_s: float,
     record: Path | None,
 ) -> HeadlessSummary:
+    """The run's summary: the link's counts, and the recording summary's tilt numbers."""
     truth = collector.truth
-    first_push = done[0][0] if done else math.inf
-    settled = [
-        abs(s.phi_deg) for s in truth if released + settle_s <= s.t_sim_s < min(first_push, end_s)
-    ]
-    outcomes = []
-    for i, (t_push, rate) in enumerate(done):
-        until = done[i + 1][0] if i + 1 < len(done) else end_s
-        rec, peak = _recovery(truth, t_push, until)
-        outcomes.append(PushOutcome(t_push, rate, rec, peak))
+    recoveries = recorded.push_recoveries
+    if len(recoveries) != len(done):  # each push is one sim.push line: cannot differ
+        _log.warning("%d pushes made, %d in the recording", len(done), len(recoveries))
+    outcomes = tuple(
+        PushOutcome(t, rate, r["recovery_time_s"], r["max_tilt_deg"], r["ended"])
+        for (t, rate), r in zip(done, recoveries, strict=False)
+    )
+    first = recorded.releases[0] if recorded.releases else None
     final = collector.latest
     return HeadlessSummary(
         frames=stats.frames,
         lost=stats.lost,
         crc_errors=stats.crc_errors,
         released_t_s=released,
-        max_tilt_after_settling_deg=max(settled) if settled else None,
-        pushes=tuple(outcomes),
+        max_tilt_after_settling_deg=recorded.steady_tilt_deg,
+        pushes=outcomes,
         final_mode=MODE_NAMES.get(Mode(final.mode), str(final.mode)) if final else "none",
         final_fault=Fault(final.fault).name.lower() if final else "none",
         x_drift_m=truth[-1].x_m if truth else 0.0,
         recording=record,
+        settling_time_s=recorded.settling_time_s,
+        release_ended=str(first["ended"]) if first is not None else "end",
     )
+
+
+def _read_back(recorder: Recorder) -> SessionSummary:
+    """The summary of the run's finished recording (its tilt numbers are the summary's)."""
+    from groundstation.record import open_recording
+    from groundstation.record.summary import summarize
+
+    if recorder.failure is not None:
+        raise SimError(f"the run's recording failed: {recorder.failure}")
+    with open_recording(recorder.path) as recording:
+        return summarize(recording)
 
 
 def design_for_sim(robot: Robot, motor_model: MotorModel) -> LqrDesign:
@@ -286,7 +314,6 @@ def run_headless(
     record: Path | None = None,
     elf: Path | None = None,
     fast: bool = False,
-    settle_s: float = 3.0,
     progress: Callable[[str], None] | None = None,
     robot_file: Robot | None = None,
     motor_model: MotorModel = "dc",
@@ -302,13 +329,12 @@ def run_headless(
     tilt_deg, seed
         Initial tilt (held until armed) and noise seed.
     record
-        Record the session to this ``.mcap`` file (with ``/sim/truth``).
+        Record the session to this ``.mcap`` file (with ``/sim/truth``); without it
+        the run is recorded to a temporary file, deleted after its summary is read.
     elf
         Firmware ELF (default ``firmware/build/robot.elf``).
     fast
         Free running instead of real time.
-    settle_s
-        "Max tilt after settling" starts this long after the release.
     progress
         Called with one line per robot second (and once with the gains applied).
     robot_file
@@ -323,6 +349,7 @@ def run_headless(
 
     """
     from groundstation.design.robot_design import robot_models
+    from groundstation.record import Recorder
     from groundstation.robot import load_robot
     from groundstation.robot.firmware_params import params_for_robot
     from groundstation.session import Session, SessionOptions
@@ -338,23 +365,21 @@ def run_headless(
     )
     plan = sorted(pushes, key=lambda p: p.t_s)
     collector = _Collector()
-    recorder = None
     dynamics = design.model.dynamics
     checks = SessionOptions(robot_models=robot_models(described, dynamics))
-    with SimulatedRobot(elf, config=config) as robot:
+    with contextlib.ExitStack() as scratch, SimulatedRobot(elf, config=config) as robot:
+        path = record
+        if path is None:  # the summary is the recording's: record to a scratch file
+            folder = scratch.enter_context(tempfile.TemporaryDirectory(prefix="gs-headless-"))
+            path = Path(folder) / "run.mcap"
         session = Session(robot.port, options=checks)
+        recorder = Recorder(
+            path,
+            {"sim": {"seed": seed, "tilt_deg": tilt_deg}},
+            metadata=recording_metadata(described, motor_model, seed=seed, tilt_deg=tilt_deg),
+        )
         try:
-            if record is not None:
-                from groundstation.record import Recorder
-
-                recorder = Recorder(
-                    record,
-                    {"sim": {"seed": seed, "tilt_deg": tilt_deg}},
-                    metadata=recording_metadata(
-                        described, motor_model, seed=seed, tilt_deg=tilt_deg
-                    ),
-                )
-                session.add_listener(recorder)
+            session.add_listener(recorder)
             session.add_listener(collector)
             session.start()
             robot.on_truth(lambda t: session.feed_truth(time.time_ns(), t), 100.0)
@@ -374,10 +399,9 @@ def run_headless(
             done = _drive(robot, session, collector, plan=plan, end_s=end_s, progress=progress)
         finally:
             session.close()
-            if recorder is not None:
-                recorder.close()
+            recorder.close()
         summary = _summarise(
-            collector, session.link_stats(), released=released, settle_s=settle_s,
-            done=done, end_s=end_s, record=record,
+            collector, session.link_stats(), _read_back(recorder), released=released, done=done,
+            record=record,
         )  # fmt: skip
         return dataclasses.replace(summary, position_hold="k_x" in design.gain_fields)

@@ -21,6 +21,13 @@ PARAM_ACK with the same request id -> *applied* (the values the robot echoed) or
 robot's status and field, or the station's design reason). Live mode sends
 the newest candidate at most every ``live_period_s`` and never while a set
 is still pending, so pushes wait for acks.
+
+Every operator action (a command, a nudge, a simulated push, tilt or reset,
+an apply, a live push, a revert), sent or refused, is one line in the
+session's event log (``ui.<action>``, and so in the recording's ``/log``)
+naming the operator who took it (``groundstation.ui.operators``). A refused
+action is ``ui.refused``: only an action that happened carries its own name
+(a ``ui.push`` line is a push the recording's summary counts).
 """
 
 from __future__ import annotations
@@ -39,8 +46,10 @@ from typing import TYPE_CHECKING, Literal, Protocol
 import msgspec
 
 from groundstation.errors import DesignError
+from groundstation.record.summary import OPERATOR_SOURCE
 from groundstation.ui import rules
 from groundstation.ui.control_mode import MODE_LABELS, PAPER, POSITION_HOLD, ControlMode, mode_of
+from groundstation.ui.operators import Operator, current_operator
 from groundstation.ui.preview_worker import PreviewWorker
 from groundstation.ui.rules import Refused
 from protocol.messages import CommandAck, Event, ParamAck, Params, Telemetry
@@ -197,7 +206,7 @@ class Controller:
         self._nudge_cm = 0.0  # the last NUDGE sent, for its outcome line
         self._live = False
         self._live_period_s = live_period_s
-        self._live_candidate: tuple[str, Params] | None = None
+        self._live_candidate: tuple[str, Params, Operator | None] | None = None
         self._live_generation = 0  # a live design started before the last switch is stale
         self._last_live_send_s = -1e9
         self.previews = PreviewWorker()
@@ -474,7 +483,7 @@ class Controller:
             try:
                 params = self._candidate_lqr(q11, q22, r)
             except Refused as exc:
-                return self._reject(f"station refused: {exc}")
+                return self._refuse_action("LQR design", f"station refused: {exc}")
             return self._send(params, "LQR design")
 
     def apply_lqr4(self, q_x: object, q_xdot: object, q11: object, q22: object, r: object) -> str:
@@ -484,7 +493,7 @@ class Controller:
             try:
                 params = self._candidate_lqr4(q_x, q_xdot, q11, q22, r)
             except Refused as exc:
-                return self._reject(f"station refused: {exc}")
+                return self._refuse_action("position-hold design", f"station refused: {exc}")
             return self._send(params, "position-hold design")
 
     def apply_k(self, k1: object, k2: object) -> str:
@@ -494,7 +503,7 @@ class Controller:
             try:
                 params = self._candidate(self.preview_k(k1, k2))
             except Refused as exc:
-                return self._reject(f"station refused: {exc}")
+                return self._refuse_action("K entry", f"station refused: {exc}")
             return self._send(params, "K entry")
 
     def apply_k4(
@@ -515,7 +524,7 @@ class Controller:
                 preview = self.preview_k4(k_x, k_xdot, k1, k2)
                 params = replace_params(self._candidate(preview), **weights)
             except Refused as exc:
-                return self._reject(f"station refused: {exc}")
+                return self._refuse_action("K entry (position hold)", f"station refused: {exc}")
             return self._send(params, "K entry (position hold)")
 
     def apply_kalman(self, q_angle: object, q_bias: object, r_measure: object) -> str:
@@ -527,7 +536,7 @@ class Controller:
                 b = rules.KF_Q_BIAS.check(q_bias)
                 c = rules.KF_R.check(r_measure)
             except Refused as exc:
-                return self._reject(f"station refused: {exc}")
+                return self._refuse_action("Kalman tuning", f"station refused: {exc}")
             params = replace_params(self._base(), kf_q_angle=a, kf_q_bias=b, kf_r=c)
             return self._send(params, "Kalman tuning")
 
@@ -536,7 +545,7 @@ class Controller:
         with self._lock:
             self._drain()
             if not self._history:
-                return self._reject("nothing to revert to: no earlier applied set")
+                return self._refuse_action("revert", "nothing to revert to: no earlier applied set")
             previous = self._history.pop()
             text = self._send(previous, "revert", remember=False)
             if self._pending is None:  # not sent: keep it for the next try
@@ -573,8 +582,10 @@ class Controller:
                 self._reject(f"station refused: {exc}")
                 return
             generation = self._live_generation
+        who = current_operator()  # the design runs on another thread
         self.previews.submit(
-            "live", lambda: self._live_design("live LQR", generation, self.preview_lqr, (a, b, c))
+            "live",
+            lambda: self._live_design("live LQR", generation, self.preview_lqr, (a, b, c), who),
         )
 
     def live_lqr4(self, q_x: object, q_xdot: object, q11: object, q22: object, r: object) -> None:
@@ -595,9 +606,12 @@ class Controller:
                 self._reject(f"station refused: {exc}")
                 return
             generation = self._live_generation
+        who = current_operator()
         self.previews.submit(
             "live",
-            lambda: self._live_design("live position hold", generation, self.preview_lqr4, values),
+            lambda: self._live_design(
+                "live position hold", generation, self.preview_lqr4, values, who
+            ),
         )
 
     def _live_design(
@@ -606,6 +620,7 @@ class Controller:
         generation: int,
         design: Callable[..., GainPreview],
         values: tuple[float, ...],
+        who: Operator | None,
     ) -> None:
         """On the preview thread: the design outside the lock, then the candidate under it."""
         preview = design(*values)
@@ -613,7 +628,7 @@ class Controller:
             if not self._live or generation != self._live_generation:
                 return  # live was switched off (or off and on) meanwhile
             try:
-                self._live_candidate = (what, self._candidate(preview))
+                self._live_candidate = (what, self._candidate(preview), who)
             except Refused as exc:
                 self._live_candidate = None
                 self._reject(f"station refused: {exc}")
@@ -633,24 +648,30 @@ class Controller:
                 self._live_candidate = None
                 if cand[1] != self._applied:
                     self._last_live_send_s = now
-                    self._send(cand[1], cand[0])
+                    self._send(cand[1], cand[0], who=cand[2])
 
-    def _send(self, params: Params, what: str, *, remember: bool = True) -> str:
+    def _send(
+        self, params: Params, what: str, *, remember: bool = True, who: Operator | None = None
+    ) -> str:
+        who = who if who is not None else current_operator()
         if self._pending is not None:
-            return self._reject(f"{what}: the previous set is still waiting for its ack")
+            reason = f"{what}: the previous set is still waiting for its ack"
+            return self._refuse_action(what, reason, who=who)
         try:
             future = self._link.submit_params(params)
         except DesignError as exc:  # the session's own station-side check
-            return self._reject(f"station refused: {exc}")
+            return self._refuse_action(what, f"station refused: {exc}", who=who)
         except Exception as exc:  # the link's error: a line, never a traceback
             logger.warning("sending parameters failed: %s", exc)
-            return self._reject(f"{what}: not sent: {exc}")
+            return self._refuse_action(what, f"{what}: not sent: {exc}", who=who)
         switch = self._mode_switch_text(params)
         pending = _Pending(params, what, future, remember, switch)
         self._pending = pending
         self._outcome = "pending"
         self._text = f"{what} pending: {_gains_text(params)}" + (f" ({switch})" if switch else "")
         self.revision += 1
+        code = "revert" if not remember else "apply"
+        self._log_action(code, what, f"sent {_gains_text(params)}" + _kalman_text(params), who=who)
         # Runs at once if already resolved, else on the session's thread: queue only.
         future.add_done_callback(lambda f: self._inbox.put(("param_result", (pending, f))))
         self._drain()
@@ -674,7 +695,7 @@ class Controller:
         logger.info("control mode %s", text)
         emit = getattr(self._link, "emit", None)
         if callable(emit):  # the session's event log (and the recording)
-            emit("info", "ui", "control_mode", text)
+            emit("info", OPERATOR_SOURCE, "control_mode", text)
         return text
 
     def _reject(self, reason: str) -> str:
@@ -682,6 +703,27 @@ class Controller:
         self._text = reason
         self.revision += 1
         return reason
+
+    def _refuse_action(self, what: str, reason: str, *, who: Operator | None = None) -> str:
+        """A refused parameter action: the Tune line, and its line in the event log."""
+        self._log_action("refused", what, reason, who=who, level="warning")
+        return self._reject(reason)
+
+    def _log_action(
+        self,
+        code: str,
+        what: str,
+        outcome: str,
+        *,
+        who: Operator | None = None,
+        level: Literal["info", "warning"] = "info",
+    ) -> None:
+        """One operator action in the session's event log: what, by whom, and its outcome."""
+        who = who if who is not None else current_operator()
+        by = f" by {who.label}" if who is not None else ""
+        emit = getattr(self._link, "emit", None)
+        if callable(emit):  # the session's event log (and the recording)
+            emit(level, OPERATOR_SOURCE, code, f"{what}{by}: {outcome}")
 
     # -- commands --------------------------------------------------------------------
 
@@ -693,6 +735,7 @@ class Controller:
             if not isinstance(command, Command):
                 self._command_text = f"station refused: {command!r} is not a command"
                 self.revision += 1
+                self._log_action("refused", "command", self._command_text, level="warning")
                 return self._command_text
             try:
                 rules.check_command(command, self._mode)
@@ -702,6 +745,7 @@ class Controller:
             except Refused as exc:
                 self._command_text = f"station refused: {exc}"
                 self.revision += 1
+                self._log_action("refused", command.name, self._command_text, level="warning")
                 return self._command_text
             try:
                 future = self._link.submit_command(command)
@@ -709,9 +753,11 @@ class Controller:
                 logger.warning("sending %s failed: %s", command.name, exc)
                 self._command_text = f"{command.name}: not sent: {exc}"
                 self.revision += 1
+                self._log_action("refused", command.name, self._command_text, level="warning")
                 return self._command_text
             self._command_text = f"{command.name} sent, waiting for the ack"
             self.revision += 1
+            self._log_action(command.name.lower(), command.name, "sent")
             future.add_done_callback(lambda f: self._inbox.put(("command_result", f)))
             self._drain()
             return self._command_text
@@ -735,6 +781,7 @@ class Controller:
             except Refused as exc:
                 self._command_text = f"station refused: {exc}"
                 self.revision += 1
+                self._log_action("refused", "NUDGE", self._command_text, level="warning")
                 return self._command_text
             try:
                 future = self._link.submit_command(Command.NUDGE, arg=arg_cm / 100.0)
@@ -742,10 +789,12 @@ class Controller:
                 logger.warning("sending NUDGE failed: %s", exc)
                 self._command_text = f"NUDGE: not sent: {exc}"
                 self.revision += 1
+                self._log_action("refused", "NUDGE", self._command_text, level="warning")
                 return self._command_text
             self._nudge_cm = arg_cm
             self._command_text = f"NUDGE {arg_cm:+.1f} cm sent, waiting for the ack"
             self.revision += 1
+            self._log_action("nudge", f"NUDGE {arg_cm:+.1f} cm", "sent")
             future.add_done_callback(lambda f: self._inbox.put(("command_result", f)))
             self._drain()
             return self._command_text
@@ -771,12 +820,14 @@ class Controller:
             if sim is None:
                 self._command_text = f"station refused: {what} exists only in simulation"
                 self.revision += 1
+                self._log_action("refused", what, self._command_text, level="warning")
                 return self._command_text
             try:
                 v = rng.check(value) if rng is not None else 0.0
             except Refused as exc:
                 self._command_text = f"station refused: {exc}"
                 self.revision += 1
+                self._log_action("refused", what, self._command_text, level="warning")
                 return self._command_text
         try:
             if what == "push":
@@ -788,8 +839,12 @@ class Controller:
         except Exception as exc:
             logger.warning("simulation %s failed: %s", what, exc)
             text = f"simulation {what} failed: {exc}"
+            self._log_action("refused", what, text, level="warning")
         else:
+            size = f" {v:g} {_SIM_UNITS.get(what, '')}".rstrip() if rng is not None else ""
             text = f"simulation: {what}" + (f" {v:g}" if rng is not None else "") + " done"
+            # After the robot took it: the push's line is when the push happened.
+            self._log_action(what.replace(" ", "_"), f"simulation {what}{size}", "done")
         with self._lock:
             self._command_text = text
             self.revision += 1
@@ -798,6 +853,13 @@ class Controller:
 
 def _refused_preview(reason: str, mode: ControlMode) -> GainPreview:
     return GainPreview(None, None, None, None, None, (), False, None, None, None, reason, mode=mode)
+
+
+_SIM_UNITS = {"push": "rad/s", "set tilt": "deg"}
+
+
+def _kalman_text(p: Params) -> str:
+    return f", Q_angle = {p.kf_q_angle:g}, Q_bias = {p.kf_q_bias:g}, R_measure = {p.kf_r:g}"
 
 
 def _gains_text(p: Params) -> str:

@@ -97,18 +97,23 @@ class SessionRecording:
             if snap.hello is not None:
                 h = snap.hello
                 info["firmware_version"] = f"{h.fw_major}.{h.fw_minor}.{h.fw_patch}"
+            # The set the robot runs now comes first: a file started mid-session has its gains.
             rec = Recorder(
                 path,
                 info,
                 on_failure=self._on_failure,
                 metadata=self._metadata,
                 geometry=self._geometry,
+                params=self._session.params_state().applied,
             )
             self._dir = folder
             self._rec = rec
             self._failure = None
             self._started_s = time.monotonic()
             self._session.add_listener(rec)
+            applied = self._session.params_state().applied
+            if applied is not None:  # acknowledged while the recorder was being set up
+                rec.params_in_effect(applied)
             self._session.set_recording_status(
                 RecordingStatus(True, str(rec.part_path), time.time_ns(), 0, "")
             )

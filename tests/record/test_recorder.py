@@ -252,7 +252,9 @@ def test_log_has_station_and_robot_events(recorded: tuple[Path, list[SessionItem
         assert matches[0]["message"] == item.payload.text
         assert matches[0]["level"] == 2
     assert names.count("robot.hello") == 1  # heartbeats that change nothing are not logged
-    assert "robot.mode_change" in names
+    # The robot's EVENT frames reach /log as the session's events (one line per fact,
+    # tests/station/test_event_lines.py), not a second time from the frame.
+    assert not [n for n in names if n in ("robot.mode_change", "robot.fault")]
     assert "robot.command_ack" in names
     rejected = [m for _, m in logs if m["name"] == "robot.param_ack"]
     assert len(rejected) == 1
