@@ -114,9 +114,10 @@ def run_mavlink(parts: list[bytes]) -> int:
 
 
 def timed(fn: Callable[[], int], expected: int) -> float:
-    t0 = time.perf_counter()
+    # CPU time, not wall time: on a shared machine a preempted round is not slower code.
+    t0 = time.process_time()
     n = fn()
-    dt = time.perf_counter() - t0
+    dt = time.process_time() - t0
     if n != expected:
         raise SystemExit(f"decoded {n} messages, expected {expected}")
     return n / dt

@@ -225,26 +225,27 @@ _DISPATCH: Final[dict[int, tuple[int, Builder]]] = {
 
 _TELEMETRY_UNPACK: Final = _STRUCTS[MsgId.TELEMETRY].unpack_from
 _TELEMETRY_BODY: Final = _BODY_LENGTHS[MsgId.TELEMETRY]
-_TELEMETRY_LENGTHS: Final = {_TELEMETRY_BODY}
-# On the wire: one COBS code byte (bodies are < 254 bytes), then crc3.
-_TELEMETRY_WIRE: Final = _TELEMETRY_BODY + 1 + CRC_SIZE
+# On the wire: one COBS code byte (bodies are < 254 bytes), then crc3, then 0x00.
+_TELEMETRY_ENCODED: Final = _TELEMETRY_BODY + 1
+_TELEMETRY_WIRE: Final = _TELEMETRY_ENCODED + CRC_SIZE
 _TELEMETRY_WIRE_LENGTHS: Final = {_TELEMETRY_WIRE}
-# The whole body at once: skip version and id, seq, the fields.
-_TELEMETRY_BODY_STRUCT: Final = struct.Struct("<xxH" + _STRUCTS[MsgId.TELEMETRY].format.lstrip("<"))
+_TELEMETRY_FRAME: Final = _TELEMETRY_WIRE + 1
+# A chunk's encodings joined decode (one C call) to the bodies joined by 0x00, so the
+# bodies sit _TELEMETRY_ENCODED bytes apart: the layouts skip the joining zero.
+_TELEMETRY_FORMAT: Final = _STRUCTS[MsgId.TELEMETRY].format.lstrip("<")
+_TELEMETRY_SEQ_FIELDS: Final = struct.Struct("<xxH" + _TELEMETRY_FORMAT + "x")
+_TELEMETRY_FIELDS: Final = struct.Struct("<4x" + _TELEMETRY_FORMAT + "x")
 # Segment -> its COBS part (C-level slicing in map()).
 _ENCODED: Final = itemgetter(slice(None, -CRC_SIZE))
 _CRC3: Final = CRC3_VALUES
 _CRC3_LOOKUPS: Final = tuple(t.__getitem__ for t in CRC3_BYTES)
-# Offsets of the crc3 bytes in a TELEMETRY segment, for strided slices of a chunk.
-_CRC3_AT: Final = tuple(range(_TELEMETRY_WIRE - CRC_SIZE, _TELEMETRY_WIRE))
+# Offsets of the crc3 bytes in a TELEMETRY frame, for strided slices of a chunk.
+_CRC3_AT: Final = tuple(range(_TELEMETRY_ENCODED, _TELEMETRY_WIRE))
 _BULK_MIN: Final = 4
 # Sequence numbers as two byte planes, so a chunk whose frames are all in order
 # is checked with two C comparisons and built without a Python loop.
 _SEQ_LO: Final = bytes(range(256)) * 256
 _SEQ_HI: Final = b"".join(bytes([hi]) * 256 for hi in range(256))
-_TELEMETRY_FIELDS_STRUCT: Final = struct.Struct(
-    "<4x" + _STRUCTS[MsgId.TELEMETRY].format.lstrip("<")
-)
 _VERSION_BYTE: Final = bytes([PROTOCOL_VERSION])
 _TELEMETRY_ID_BYTE: Final = bytes([MsgId.TELEMETRY])
 
@@ -410,6 +411,7 @@ class StreamDecoder:
         data = self._pending + chunk if self._pending else chunk
         parts = data.split(b"\x00")
         tail = parts.pop()
+        complete = len(data) - len(tail)
         if len(tail) > ENCODED_MAX:
             self._framing_errors += 1
             self._discarding = True
@@ -417,58 +419,67 @@ class StreamDecoder:
         self._pending = tail
         if not parts:
             return []
-        if b"" in parts:
-            # Back-to-back delimiters: empty frames, not errors.
-            parts = [p for p in parts if p]
         # The bulk checks pay off from a few frames on; a live link's small reads
-        # (one frame or less) go frame by frame.
-        out = self._all_telemetry(parts) if len(parts) >= _BULK_MIN else None
+        # (one frame or less) go frame by frame. They read the frames in place in
+        # ``data``, so they apply when ``data`` starts with the frames, back to back.
+        out = None
+        if len(parts) >= _BULK_MIN and complete == len(parts) * _TELEMETRY_FRAME:
+            out = self._all_telemetry(data, parts)
         if out is None:
+            if b"" in parts:
+                # Back-to-back delimiters: empty frames, not errors.
+                parts = [p for p in parts if p]
             out = self._each(parts)
         self._frames += len(out)
         return out
 
-    def _all_telemetry(self, parts: list[bytes]) -> list[Received] | None:  # noqa: PLR0911
+    def _all_telemetry(self, data: bytes, parts: list[bytes]) -> list[Received] | None:  # noqa: PLR0911
         """The bulk path: every segment an intact TELEMETRY frame (the usual chunk), else None.
 
-        The checks run as C loops over the whole chunk (``map``, strided
-        slices): CRC over the raw segments first, then COBS; only the
-        unpacking and the Struct construction are per frame.
+        ``parts`` are the segments of ``data`` between its delimiters. The
+        checks run as C loops over the whole chunk (``map``, strided slices):
+        the CRC of each encoding against the crc3 bytes read in place, then one
+        COBS decode of all encodings joined (valid encodings of bodies shorter
+        than 254 bytes end their last block at their end, so the join decodes
+        to the bodies joined by 0x00; a zero at each joint and the decoded
+        length prove each one valid); only the unpacking and the Struct
+        construction are per frame.
         """
         k = len(parts)
         if set(map(len, parts)) != _TELEMETRY_WIRE_LENGTHS:
             return None
         encoded = list(map(_ENCODED, parts))
         crcs = list(map(crc_hqx, encoded, repeat(CRC_INIT)))
-        wire = b"".join(parts)
+        end = k * _TELEMETRY_FRAME
         for at, lookup in zip(_CRC3_AT, _CRC3_LOOKUPS, strict=True):
-            if wire[at::_TELEMETRY_WIRE] != bytes(map(lookup, crcs)):
+            if data[at:end:_TELEMETRY_FRAME] != bytes(map(lookup, crcs)):
                 return None
         try:
-            bodies = list(map(_cobs.decode, encoded))
+            joined = _cobs.decode(b"".join(encoded))
         except _cobs.DecodeError:
             return None  # CRC-valid garbage: let the frame-by-frame path count it
-        if set(map(len, bodies)) != _TELEMETRY_LENGTHS:
+        step = _TELEMETRY_ENCODED
+        if len(joined) != k * step - 1 or joined[_TELEMETRY_BODY::step] != bytes(k - 1):
             return None
-        joined = b"".join(bodies)
-        if joined[0::_TELEMETRY_BODY] != _VERSION_BYTE * k:
+        if joined[0::step] != _VERSION_BYTE * k:
             return None
-        if joined[1::_TELEMETRY_BODY] != _TELEMETRY_ID_BYTE * k:
+        if joined[1::step] != _TELEMETRY_ID_BYTE * k:
             return None
+        joined += b"\x00"  # the last body's joint, for the layouts
         expected = self._expected
         if (
             expected is not None
             and expected + k <= 0x10000
-            and joined[2::_TELEMETRY_BODY] == _SEQ_LO[expected : expected + k]
-            and joined[3::_TELEMETRY_BODY] == _SEQ_HI[expected : expected + k]
+            and joined[2::step] == _SEQ_LO[expected : expected + k]
+            and joined[3::step] == _SEQ_HI[expected : expected + k]
         ):
             # No frame lost: the usual case of a healthy link.
             self._expected = (expected + k) & 0xFFFF
-            telemetry = starmap(Telemetry, _TELEMETRY_FIELDS_STRUCT.iter_unpack(joined))
+            telemetry = starmap(Telemetry, _TELEMETRY_FIELDS.iter_unpack(joined))
             return list(map(Received, range(expected, expected + k), telemetry))
         out: list[Received] = []
         append = out.append
-        for v in _TELEMETRY_BODY_STRUCT.iter_unpack(joined):
+        for v in _TELEMETRY_SEQ_FIELDS.iter_unpack(joined):
             seq = v[0]
             if seq != expected:
                 self._count_gap(seq, expected)
