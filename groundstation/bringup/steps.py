@@ -134,8 +134,8 @@ def imu_step(
     watch.collect(0.2)  # let the hand's placement settle out of the window
     upright = _imu(watch.collect(STILL_S))
     watch.start()
-    hand.tilt_forward(tilt_deg)
-    turn = watch.collect(TURN_S + 0.5)
+    hand.tilt_forward(tilt_deg)  # a user's turn happens before this returns, the sim's after
+    turn = watch.collect(TURN_S + 0.5, fresh=False)
     tilted = _imu(watch.collect(STILL_S))
     hand.stand_upright()
     try:
@@ -143,7 +143,8 @@ def imu_step(
     except BringupError as exc:
         return StepResult("imu", "fail", f"IMU: {exc}", "repeat the step as it says"), None
     applied = session.params_state().applied
-    current = int(applied.imu_mount) if applied is not None else 0
+    # a robot that does not report imu_mount assumes the standard mounting (code 0)
+    current = int(getattr(applied, "imu_mount", 0))
     values: dict[str, object] = {
         "imu_mount": found.mount.name,
         "imu_mount_code": found.mount.code,

@@ -81,8 +81,14 @@ class TelemetryWatch:
             samples, self._samples, self._open = self._samples, [], False
         return samples
 
-    def collect(self, seconds: float, *, timeout_s: float | None = None) -> list[Sample]:
-        """Keep ``seconds`` of robot time from now and return it.
+    def collect(
+        self, seconds: float, *, fresh: bool = True, timeout_s: float | None = None
+    ) -> list[Sample]:
+        """Keep ``seconds`` more of robot time and return the window.
+
+        With ``fresh`` (the default) a new window starts now; without it the open window
+        (from ``start``) goes on, so what happened meanwhile (a turn while the user was
+        asked to make it) is in it too.
 
         Raises
         ------
@@ -90,14 +96,17 @@ class TelemetryWatch:
             Telemetry stopped before that much robot time arrived.
 
         """
-        self.start()
+        if fresh or not self._open:
+            self.start()
         self.wait_latest(timeout_s=5.0)
         limit = timeout_s if timeout_s is not None else 10.0 * seconds + 10.0
         deadline = time.monotonic() + limit
         with self._lock:
+            latest = self._latest
+            until = (latest.t_s if latest is not None else 0.0) + seconds
             while True:
                 latest = self._latest
-                if latest is not None and latest.t_s >= seconds:
+                if latest is not None and latest.t_s >= until:
                     break
                 left = deadline - time.monotonic()
                 if left <= 0.0:

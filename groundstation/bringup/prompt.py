@@ -1,0 +1,39 @@
+"""The user's hands on a real robot: each step says what to do and waits for Enter."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+__all__ = ["PromptHand"]
+
+
+class PromptHand:
+    """Ask the user to move the robot (``ask`` shows the text and returns when they are done).
+
+    With ``yes`` the questions are answered at once (for a robot on a jig, scripted).
+    """
+
+    def __init__(
+        self,
+        ask: Callable[[str], object] = input,
+        *,
+        yes: bool = False,
+        say: Callable[[str], object] = print,
+    ) -> None:
+        self._ask = ask
+        self._yes = yes
+        self._say = say
+
+    def _do(self, text: str) -> None:
+        if self._yes:
+            self._say(f"{text} [--yes]")
+            return
+        self._ask(f"{text}, then press Enter ")
+
+    def stand_upright(self) -> None:
+        """Hold the robot upright and still."""
+        self._do("Hold the robot upright and still")
+
+    def tilt_forward(self, tilt_deg: float) -> None:
+        """Tilt it forward (the way it drives) by about ``tilt_deg`` and hold it there."""
+        self._do(f"Tilt the robot about {tilt_deg:.0f} deg forward (the way it drives) and hold it")

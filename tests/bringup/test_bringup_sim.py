@@ -1,0 +1,43 @@
+"""groundstation bringup on the simulated robot of a miswired robot file, the firmware not told."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from groundstation.bringup.prompt import PromptHand
+from groundstation.bringup.run import run_bringup
+from groundstation.robot import load_robot
+
+pytestmark = [pytest.mark.sim, pytest.mark.slow]
+
+TEST_ROBOTS = Path(__file__).resolve().parents[1] / "robots"
+
+
+def test_bringup_finds_the_backward_imu_and_writes_it(tmp_path: Path) -> None:
+    path = tmp_path / "miswired.toml"
+    shutil.copy(TEST_ROBOTS / "miswired.toml", path)
+    lines: list[str] = []
+    report = run_bringup(
+        load_robot(path),
+        serial_port=None,
+        hand=PromptHand(yes=True, say=lines.append),
+        write=True,
+        progress=lines.append,
+    )
+    by_name = {step.name: step for step in report.steps}
+    assert by_name["imu"].verdict == "fixed"
+    assert by_name["imu"].line.startswith("IMU mounted x_backward")
+    assert by_name["gyro"].verdict == "pass"
+    assert by_name["loop"].verdict == "pass"
+    assert report.ok
+    assert lines[-1] == f"wrote [wiring] to {path}"
+    written = load_robot(path)
+    assert written.wiring.imu_mount == "x_backward"
+    # the motors were not checked: the wiring is not confirmed
+    assert not written.wiring.confirmed
+    # the simulated mistakes stay what they were
+    assert written.sim.miswire.imu_mount == "x_backward"
+    assert written.sim.miswire.motor_left_reversed
