@@ -22,7 +22,7 @@ CPPFLAGS += -I../../protocol/c
 LDLIBS   += -lelf -lm -lpthread
 
 SRCS := src/main.c src/plant.c src/wip.c src/drive.c src/imu.c src/rng.c src/mpu6050.c \
-        src/motors.c src/pty_bridge.c src/control.c src/twi_monitor.c
+        src/motors.c src/pty_bridge.c src/control.c src/twi_monitor.c src/stand.c
 # The pure-C physics (no simavr), also as a shared library for the Python
 # tests (ctypes): the cart, the wheeled robot and its drive.
 PHYS_SRCS := src/plant.c src/wip.c src/drive.c

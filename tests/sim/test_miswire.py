@@ -150,12 +150,12 @@ def test_a_reversed_motor_turns_its_wheel_backward_and_a_reversed_encoder_counts
         # the driven motor's current (positive drives the wheel forward) has the motor's sign
         current = (s.i_left_a, s.i_right_a)[wheel]
         assert current * motor_sign[wheel] > 0.05
-        # the planar model has one wheel speed: both encoders count its turn
-        turn = motor_sign[wheel]
-        assert abs(d_left) > 100
-        assert abs(abs(d_left) - abs(d_right)) <= 2
-        assert np.sign(d_left) == turn * enc_sign[0]
-        assert np.sign(d_right) == turn * enc_sign[1]
+        # lifted, each wheel turns with its own motor: only the driven one's encoder counts,
+        # with the motor's sign times the encoder's
+        driven, other = (d_left, d_right) if wheel == 0 else (d_right, d_left)
+        assert abs(driven) > 100
+        assert other == 0
+        assert np.sign(driven) == motor_sign[wheel] * enc_sign[wheel]
 
 
 def test_with_one_motor_reversed_a_forward_drive_on_the_floor_goes_nowhere(
@@ -296,3 +296,34 @@ def test_guided_on_the_floor_a_wheel_rolls_the_robot_its_way_and_the_chip_feels_
     assert d_right == pytest.approx(counts, abs=3)
     # the motors drove and it is still guided: the hand does not let go
     assert end["guided"] == 1
+
+
+def test_lifted_each_wheel_turns_on_its_own_motor(probe_elf: Path) -> None:
+    """On a stand one motor turns one wheel; two opposite drives spin them opposite, alike."""
+    with SimulatedRobot(probe_elf, config=DC, fast=True) as robot:
+        port = serial.Serial(robot.port, 1_000_000, timeout=0.05)
+        robot.lift(0.0)
+        _send(port, "N 255 0")
+        _truth_at(robot, _now(robot) + 0.3)  # ~10 time constants of one wheel
+        a = robot.status()
+        one = _truth_at(robot, a["t"] + 0.5)
+        b = robot.status()
+        _send(port, "N 255 -255")
+        _truth_at(robot, _now(robot) + 0.3)
+        c = robot.status()
+        both = _truth_at(robot, c["t"] + 0.5)
+        d = robot.status()
+        robot.release()
+        down = _truth_at(robot, _now(robot) + 0.01)
+        port.close()
+    cpr = DC.enc_cpr
+
+    def rps(x: dict[str, float], y: dict[str, float], side: str) -> float:
+        return (y[f"enc_{side}"] - x[f"enc_{side}"]) / cpr * 2 * math.pi / (y["t"] - x["t"])
+
+    assert rps(a, b, "left") > 20.0  # near the no-load 23.3 rad/s
+    assert rps(a, b, "right") == 0.0
+    assert one.i_right_a == 0.0  # coasting: no current
+    assert rps(c, d, "left") == pytest.approx(-rps(c, d, "right"), rel=5e-3)
+    assert both.i_left_a == pytest.approx(-both.i_right_a, rel=1e-3)
+    assert not down.lifted

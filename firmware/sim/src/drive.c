@@ -52,17 +52,17 @@ static int in_region(double i, int c)
 }
 
 /* Solve for regions c[2]; returns 1 if the currents fall in them. */
-static int try_regions(const drive_params_t *p, const drive_in_t *in, double emf_v,
+static int try_regions(const drive_params_t *p, const drive_in_t *in, const double emf_v[2],
 		const int c[2], drive_out_t *out)
 {
 	double pv[2] = {0, 0}, q[2] = {0, 0}, supply[2] = {0, 0};
 	for (int k = 0; k < 2; k++) {
 		if (in->mode[k] == DRIVE_ON) {
-			if (!linear_current(p, in->duty[k], emf_v, c[k], &pv[k], &q[k]))
+			if (!linear_current(p, in->duty[k], emf_v[k], c[k], &pv[k], &q[k]))
 				return 0;
 			supply[k] = in->duty[k]; /* the bridge draws d i from the battery */
 		} else if (in->mode[k] == DRIVE_BRAKE) {
-			q[k] = -in->duty[k] * emf_v / p->r_a_ohm;
+			q[k] = -in->duty[k] * emf_v[k] / p->r_a_ohm;
 		}
 	}
 	/* V_t = V_batt - R_int sum d_k (pv_k V_t + q_k) */
@@ -82,8 +82,18 @@ static int try_regions(const drive_params_t *p, const drive_in_t *in, double emf
 void drive_solve(const drive_params_t *p, const drive_in_t *in, double w_rel_rps,
 		int region[2], drive_out_t *out)
 {
-	double w_motor = p->gear_ratio * w_rel_rps;
-	double emf_v = p->k_t_nm_per_a * w_motor;
+	const double w[2] = {w_rel_rps, w_rel_rps};
+	drive_solve_each(p, in, w, region, out);
+}
+
+void drive_solve_each(const drive_params_t *p, const drive_in_t *in, const double w_rel_rps[2],
+		int region[2], drive_out_t *out)
+{
+	double w_motor[2], emf_v[2];
+	for (int k = 0; k < 2; k++) {
+		w_motor[k] = p->gear_ratio * w_rel_rps[k];
+		emf_v[k] = p->k_t_nm_per_a * w_motor[k];
+	}
 	if (!try_regions(p, in, emf_v, region, out)) {
 		int found = 0;
 		for (int a = -1; a <= 1 && !found; a++)
@@ -107,13 +117,13 @@ void drive_solve(const drive_params_t *p, const drive_in_t *in, double w_rel_rps
 	for (int k = 0; k < 2; k++) {
 		double v = 0.0;
 		if (in->mode[k] == DRIVE_ON)
-			v = p->r_a_ohm * out->i_a[k] + emf_v;
+			v = p->r_a_ohm * out->i_a[k] + emf_v[k];
 		else if (in->mode[k] == DRIVE_BRAKE)
 			v = 0.0;
 		else
-			v = emf_v; /* open: the terminals show the back-EMF */
+			v = emf_v[k]; /* open: the terminals show the back-EMF */
 		out->v_motor_v[k] = v;
 		out->tau_wheel_nm[k] = p->gear_eff * p->gear_ratio
-			* (p->k_t_nm_per_a * out->i_a[k] - p->viscous_nms * w_motor);
+			* (p->k_t_nm_per_a * out->i_a[k] - p->viscous_nms * w_motor[k]);
 	}
 }

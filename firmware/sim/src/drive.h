@@ -63,6 +63,11 @@ drive_params_t drive_default_params(void);
 void drive_solve(const drive_params_t *p, const drive_in_t *in, double w_rel_rps,
 		int region[2], drive_out_t *out);
 
+/* The same with each wheel at its own speed (left, right): the wheels of a
+ * lifted robot, which turn independently. */
+void drive_solve_each(const drive_params_t *p, const drive_in_t *in, const double w_rel_rps[2],
+		int region[2], drive_out_t *out);
+
 /* Coulomb friction of one motor, at its wheel: eta G coulomb_nm. */
 double drive_coulomb_at_wheel_nm(const drive_params_t *p);
 

@@ -43,6 +43,7 @@
 #include "mpu6050.h"
 #include "plant.h"
 #include "pty_bridge.h"
+#include "stand.h"
 #include "twi_monitor.h"
 #include "wip.h"
 
@@ -80,6 +81,8 @@ typedef struct sim_t {
 	avr_t *avr;
 	plant_t plant;            /* ideal_force: the cart-pendulum */
 	wip_t wip;                /* dc: the wheeled robot */
+	stand_t stand;            /* dc, lifted: each wheel on its own motor */
+	double lift_base_rad;     /* the wheels' angle (relative to the body) when lifted */
 	avr_irq_t *adc1;
 	uint32_t adc1_mv;         /* fed to simavr's ADC1 input */
 	imu_t imu;
@@ -204,11 +207,61 @@ static int fallen_now(const sim_t *s)
 	return is_dc(s) ? s->wip.fallen && !s->guided : s->plant.fallen;
 }
 
+static int lifted_now(const sim_t *s)
+{
+	return is_dc(s) && s->wip.lifted;
+}
+
+/* The drive's currents and battery now: the stand's while lifted. */
+static const drive_out_t *drive_now(const sim_t *s)
+{
+	return lifted_now(s) ? &s->stand.out : &s->wip.out;
+}
+
+/* Wheel k's angle relative to the body: what its encoder counts. On the
+ * floor both wheels turn alike (x / r + phi); lifted each on its own. */
+static double wheel_rad_of(const sim_t *s, int k)
+{
+	if (lifted_now(s))
+		return s->lift_base_rad + s->stand.th_rad[k];
+	if (is_dc(s))
+		return wip_wheel_rel_rad(&s->wip);
+	return s->plant.s.x_m / s->o.wheel_radius_m + s->plant.s.phi_rad;
+}
+
+static void update_encoders(sim_t *s)
+{
+	const double rad[2] = {wheel_rad_of(s, 0), wheel_rad_of(s, 1)};
+	motors_encoders_update(&s->motors, rad, s->step_cycles);
+}
+
+static void put_down(sim_t *s);
+
+/* Lift the body where it is (dc): the wheels free, still, each counted from here. */
+static void lift_up(sim_t *s)
+{
+	put_down(s);
+	s->lift_base_rad = wheel_rad_of(s, 0);
+	wip_set_lifted(&s->wip, 1);
+	stand_reset(&s->stand);
+	stand_update(&s->stand, &s->wip.p, &s->wip.in);
+}
+
+/* Put a lifted body down: the wheels stop relative to the body at once and
+ * turn together again; the encoders' pins stay where they are. */
+static void put_down(sim_t *s)
+{
+	if (!lifted_now(s))
+		return;
+	wip_set_lifted(&s->wip, 0);
+	motors_encoders_jump(&s->motors, wheel_rad_of(s, 0));
+}
+
 /* Guide the body (dc): held at phi_rad by a hand, at rest, rolling freely on
  * its wheels: a x'' = tau / r - b x', the hand taking the reaction. */
 static void guide_at(sim_t *s, double phi_rad)
 {
-	wip_set_lifted(&s->wip, 0);
+	put_down(s);
 	plant_state_t st = {phi_rad, 0.0, s->wip.s.x_m, 0.0};
 	wip_set_state(&s->wip, &st);
 	s->wip.fallen = 1;
@@ -239,13 +292,6 @@ static void set_state(sim_t *s, const plant_state_t *st)
 		plant_set_state(&s->plant, st);
 }
 
-/* The wheels' angle relative to the body: what the encoders count. */
-static double wheel_rad_now(const sim_t *s)
-{
-	if (is_dc(s))
-		return wip_wheel_rel_rad(&s->wip);
-	return s->plant.s.x_m / s->o.wheel_radius_m + s->plant.s.phi_rad;
-}
 
 /* Accelerations now: zero while a hand holds the body still (or lifted),
  * the turn's while the hand turns it. */
@@ -273,7 +319,7 @@ static plant_state_t sensed_state(const sim_t *s)
  * chip's count. */
 static void update_adc(sim_t *s)
 {
-	double v_batt = is_dc(s) ? s->wip.out.v_term_v : s->o.wip.drive.batt_v;
+	double v_batt = is_dc(s) ? drive_now(s)->v_term_v : s->o.wip.drive.batt_v;
 	double pin_mv = s->o.batt_divider > 0.0 ? v_batt / s->o.batt_divider * 1000.0 : 0.0;
 	if (pin_mv < 0.0)
 		pin_mv = 0.0;
@@ -306,7 +352,7 @@ static void emit_truth(sim_t *s)
 	const plant_state_t *st = &sensed;
 	double xdd, pdd;
 	accel_now(s, &xdd, &pdd);
-	const drive_out_t *d = &s->wip.out;
+	const drive_out_t *d = drive_now(s);
 	int dc = is_dc(s);
 	snprintf(line, sizeof(line),
 		"{\"type\":\"truth\",\"t\":%.6f,\"phi\":%.7g,\"phi_dot\":%.7g,\"x\":%.7g,"
@@ -337,8 +383,7 @@ static void event(sim_t *s, const char *what)
 static void hold_at(sim_t *s, double tilt_deg)
 {
 	unguide(s);
-	if (is_dc(s))
-		wip_set_lifted(&s->wip, 0);
+	put_down(s);
 	plant_state_t st = {tilt_deg * DEG, 0.0, state_now(s)->x_m, 0.0};
 	set_state(s, &st);
 	s->hold_x_m = st.x_m;
@@ -374,13 +419,11 @@ static double turn_phi(sim_t *s)
 
 /* Place the lifted body at phi_rad: its wheels go with it (the gearboxes'
  * friction holds them to the body in the air), so their angle relative to
- * the body, what the encoders count, does not change. */
+ * the body, what the encoders count, does not change (wheel_rad_of). */
 static void lifted_pitch(sim_t *s, double phi_rad)
 {
-	double before = wip_wheel_rel_rad(&s->wip);
 	plant_state_t st = {phi_rad, 0.0, s->wip.s.x_m, 0.0};
 	wip_set_state(&s->wip, &st);
-	s->wip.lift_rad += before - wip_wheel_rel_rad(&s->wip);
 }
 
 static void handle(void *ctx, int id, char *line);
@@ -441,7 +484,7 @@ static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *pa
 		s->held = 0; /* the firmware drives the motors: it armed */
 		event(s, "released");
 	}
-	int lifted = is_dc(s) && s->wip.lifted;
+	int lifted = lifted_now(s);
 	if (!s->held && !lifted)
 		s->turn.on = 0; /* let go mid-turn: the body swings on by itself */
 	int was_fallen = fallen_now(s);
@@ -449,24 +492,28 @@ static avr_cycle_count_t plant_tick(avr_t *avr, avr_cycle_count_t when, void *pa
 		double phi = s->turn.on ? turn_phi(s) : state_now(s)->phi_rad;
 		plant_state_t st = {phi, s->turn.rate, s->hold_x_m, 0.0};
 		set_state(s, &st);
+	} else if (lifted) {
+		stand_step(&s->stand, &s->wip.p, &s->wip.in, dt);
+		if (s->turn.on)
+			lifted_pitch(s, turn_phi(s));
 	} else if (is_dc(s)) {
 		wip_step(&s->wip, dt);
-		if (lifted && s->turn.on)
-			lifted_pitch(s, turn_phi(s));
 	} else {
 		plant_step(&s->plant, s->force_n, dt);
 	}
 	if (is_dc(s)) {
 		const drive_params_t *dp = &s->wip.p.drive;
-		double i_sum = s->wip.out.i_a[0] + s->wip.out.i_a[1];
+		const drive_out_t *d = drive_now(s);
+		double i_sum = d->i_a[0] + d->i_a[1];
+		double tau = lifted ? s->stand.tau_nm[0] + s->stand.tau_nm[1] : s->wip.tau_nm;
 		s->force_n = dp->gear_eff * dp->gear_ratio * dp->k_t_nm_per_a * i_sum / s->wip.p.r_m;
-		s->delivered_n = s->held ? 0.0 : s->wip.tau_nm / s->wip.p.r_m;
+		s->delivered_n = s->held ? 0.0 : tau / s->wip.p.r_m;
 	} else {
 		s->delivered_n = s->force_n;
 	}
 	if (fallen_now(s) && !was_fallen)
 		event(s, "fallen");
-	motors_encoders_update(&s->motors, wheel_rad_now(s), s->step_cycles);
+	update_encoders(s);
 	update_adc(s);
 	sample_sensors(s);
 	s->steps++;
@@ -561,11 +608,10 @@ static void handle(void *ctx, int id, char *line)
 		 * from where they were (no edges for the jump). */
 		plant_state_t st = {s->o.tilt_deg * DEG, 0.0, 0.0, 0.0};
 		unguide(s);
-		if (is_dc(s))
-			wip_set_lifted(&s->wip, 0);
+		put_down(s);
 		s->turn.on = 0;
 		set_state(s, &st);
-		motors_encoders_jump(&s->motors, wheel_rad_now(s));
+		motors_encoders_jump(&s->motors, wheel_rad_of(s, 0));
 		s->hold_x_m = 0.0;
 		s->held = s->o.hold;
 		reply(s, id, "reset", "");
@@ -595,8 +641,7 @@ static void handle(void *ctx, int id, char *line)
 		s->held = 0;
 		s->turn.on = 0;
 		unguide(s);
-		if (is_dc(s) && s->wip.lifted)
-			wip_set_lifted(&s->wip, 0); /* put down: the wheels stop at once */
+		put_down(s); /* the wheels stop at once */
 		reply(s, id, "release", "");
 	} else if (!strcmp(cmd, "lift")) {
 		/* Held in the air at DEG (default: where it is), the wheels free. */
@@ -611,7 +656,7 @@ static void handle(void *ctx, int id, char *line)
 		s->held = 0;
 		s->turn.on = 0;
 		unguide(s);
-		wip_set_lifted(&s->wip, 1);
+		lift_up(s);
 		if (n >= 3)
 			turn_to(s, a * DEG, b); /* lifted where it is, then turned by hand */
 		else if (n >= 2)
@@ -661,7 +706,7 @@ static void handle(void *ctx, int id, char *line)
 		}
 		for (int w = 0; w < 2; w++)
 			if (w == 0 ? wl : wr)
-				motors_encoder_enable(&s->motors, w, on, wheel_rad_now(s));
+				motors_encoder_enable(&s->motors, w, on, wheel_rad_of(s, w));
 		snprintf(extra, sizeof(extra), "\"left\":%d,\"right\":%d", s->motors.enc[0].enabled,
 			s->motors.enc[1].enabled);
 		reply(s, id, "encoders", extra);
@@ -969,7 +1014,7 @@ int main(int argc, char **argv)
 		s->motors.motor_sign[w] = s->o.motor_reversed[w] ? -1 : 1;
 		motors_encoder_reverse(&s->motors, w, s->o.encoder_reversed[w]);
 	}
-	motors_encoders_jump(&s->motors, wheel_rad_now(s));
+	motors_encoders_jump(&s->motors, wheel_rad_of(s, 0));
 	/* The ADC's references: AVcc (and Vcc) at 5 V; AREF is not wired. */
 	s->avr->avcc = s->avr->vcc = AVCC_MV;
 	s->adc1 = avr_io_getirq(s->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1);

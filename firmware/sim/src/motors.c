@@ -196,13 +196,13 @@ void motors_encoder_reverse(motors_t *m, int wheel, int reversed)
 	m->enc[wheel].sign = reversed ? -1 : 1;
 }
 
-void motors_encoders_update(motors_t *m, double wheel_rad, avr_cycle_count_t step_cycles)
+void motors_encoders_update(motors_t *m, const double wheel_rad[2], avr_cycle_count_t step_cycles)
 {
 	for (int w = 0; w < 2; w++) {
 		encoder_t *e = &m->enc[w];
 		if (!e->enabled)
 			continue;
-		int64_t target = (int64_t)floor(counts_of(m, e, wheel_rad));
+		int64_t target = (int64_t)floor(counts_of(m, e, wheel_rad[w]));
 		int64_t n = target - e->emitted;
 		e->target = target;
 		if (n == 0)

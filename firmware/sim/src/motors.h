@@ -86,9 +86,9 @@ void motors_inputs(motors_t *m, drive_in_t *in);
  * (F = 0), IN1 = IN2 = 1 brakes (F = -u_max v_rel / vnl). */
 double motors_force_n(motors_t *m, double v_rel_mps);
 
-/* Move both encoders to the wheel angle wheel_rad (relative to the body)
- * within step_cycles. */
-void motors_encoders_update(motors_t *m, double wheel_rad, avr_cycle_count_t step_cycles);
+/* Move each encoder to its wheel's angle wheel_rad[] (left, right; relative
+ * to the body) within step_cycles. */
+void motors_encoders_update(motors_t *m, const double wheel_rad[2], avr_cycle_count_t step_cycles);
 
 /* Let the encoders' pins stay where they are for wheel angle wheel_rad
  * (reset: the robot was lifted, not rolled). */
