@@ -2,13 +2,19 @@
  * fastmath.h - cheap float math for the control loop.
  *
  * avr-libc's atan2f costs a few thousand cycles; the loop needs one per
- * iteration. fm_atan2_deg works on the raw integer accelerometer counts: the
- * octant reduction is integer work (free on an 8-bit CPU, where a float
- * compare costs ~60 cycles), then one division t = min/max and a degree-7
- * odd minimax polynomial for atan(t) on [0, 1] (|error| <= 8.2e-5 rad =
- * 0.0047 deg), far below the MPU6050 accelerometer angle noise (~0.15 deg
- * rms at DLPF 3). The host test measures the actual worst case in float32
- * over the sensor's whole int16 range.
+ * iteration. fm_atan2_deg works on the raw integer accelerometer counts and
+ * in integers up to its result (an 8-bit CPU spends ~120 cycles on a float
+ * add or multiply, ~500 on a division): the octant reduction, t = min/max
+ * as a rounded 16-bit fraction by a 16-step division, then atan(t) on
+ * [0, 1] from a 257-entry table in 2^-10 degree, interpolated linearly, and
+ * one int32 -> float conversion at the end. Its error is at most
+ *   2^-17 rad (t's rounding, atan' <= 1)            0.00044 deg
+ * + half a table unit (2^-11 deg)                   0.00049 deg
+ * + (1/256)^2 / 8 * max|atan''| (0.65), the line    0.00007 deg
+ * + the float conversion beyond 2^24 units          0.00001 deg
+ * = 0.0010 deg, far below the MPU6050 accelerometer angle noise (~0.15 deg
+ * rms at DLPF 3); the host test measures the worst case against libm over
+ * the sensor's whole int16 range and every table entry.
  */
 #ifndef FASTMATH_H
 #define FASTMATH_H
@@ -29,6 +35,13 @@ uint8_t fm_abs_gt(float v, float limit);
 
 /* The IEEE-754 bits of v (a well-defined type pun). */
 uint32_t fm_bits(float v);
+
+/* The atan table: FM_ATAN_TAB_N + 1 entries over t in [0, 1], in 2^-10 degree; the result
+ * is assembled in 2^-FM_ATAN_FRAC_BITS degree (the entries times the 8-bit weight). */
+#define FM_ATAN_TAB_N 256u
+#define FM_ATAN_FRAC_BITS 18
+/* Entry i of the table (0 .. FM_ATAN_TAB_N; beyond: the last), for the host test. */
+uint16_t fm_atan_tab_entry(uint16_t i);
 
 /* atan2(y, x) in degrees, in [-180, 180], for raw sensor counts; 0 for (0, 0). */
 float fm_atan2_deg(int16_t y, int16_t x);

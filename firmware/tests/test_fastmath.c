@@ -3,8 +3,10 @@
  *
  * Sweeps raw accelerometer pairs over the whole int16 range of the sensor
  * (+-2 g at 16384 LSB/g), in every quadrant, plus the axes and the octant
- * boundaries, and requires the error to stay below 0.006 deg (the
- * accelerometer angle noise is ~0.15 deg rms).
+ * boundaries, every fraction t = min/max the 16-bit quotient can take, and
+ * requires the error to stay within the bound fastmath.h derives (0.0010
+ * deg; the accelerometer angle noise is ~0.15 deg rms). Every entry of the
+ * atan table is checked against libm.
  */
 #include <math.h>
 #include <stdio.h>
@@ -15,17 +17,41 @@
 static double err_deg(int y, int x)
 {
     const double ref = atan2((double)y, (double)x) * 180.0 / M_PI;
-    double e = fabs((double)fm_atan2_deg((float)y, (float)x) - ref);
+    double e = fabs((double)fm_atan2_deg((int16_t)y, (int16_t)x) - ref);
     if (e > 180.0) {
         e = 360.0 - e; /* +-180 are the same angle */
     }
     return e;
 }
 
+/* The bound of fastmath.h: t's rounding + half a table unit + the line + the conversion. */
+#define ATAN2_MAX_ERR_DEG 0.00101
+
 int main(void)
 {
+    /* The table: every entry as its comment says, neighbours within 8 bits of each other. */
+    for (uint16_t i = 0; i <= FM_ATAN_TAB_N; i++) {
+        const double deg = atan((double)i / FM_ATAN_TAB_N) * 180.0 / M_PI;
+        CHECK_EQ_INT(fm_atan_tab_entry(i), lround(deg * 1024.0));
+        if (i > 0u) {
+            CHECK(fm_atan_tab_entry(i) - fm_atan_tab_entry(i - 1u) <= 255);
+        }
+    }
     double max_err = 0.0;
     long n = 0;
+    /* Every quotient: the largest denominator with each numerator below it, in the first
+     * octant and the steep one (and a small denominator, where t is coarse). */
+    const int den[] = {32768, 32767, 16384, 1000, 7};
+    for (unsigned k = 0; k < sizeof den / sizeof den[0]; k++) {
+        const int big = den[k] == 32768 ? -32768 : den[k]; /* int16: 32768 only as -32768 */
+        for (int num = 0; num <= den[k] && num <= 32767; num++) {
+            const double e = fmax(err_deg(num, big), err_deg(big, num));
+            if (e > max_err) {
+                max_err = e;
+            }
+            n += 2;
+        }
+    }
     for (int x = -32768; x <= 32767; x += 61) {
         for (int y = -32768; y <= 32767; y += 67) {
             const double e = err_deg(y, x);
@@ -50,15 +76,16 @@ int main(void)
         }
     }
     printf("fm_atan2_deg: max error %.6f deg over %ld raw pairs\n", max_err, n);
-    CHECK(max_err < 0.006);
+    CHECK(max_err <= ATAN2_MAX_ERR_DEG);
     CHECK_NEAR(fm_atan2_deg(0, 0), 0.0, 0.0);
-    CHECK_NEAR(fm_atan2_deg(100, 100), 45.0, 6e-3);
-    CHECK_NEAR(fm_atan2_deg(1, 0), 90.0, 1e-4);
-    CHECK_NEAR(fm_atan2_deg(-1, 0), -90.0, 1e-4);
-    CHECK_NEAR(fm_atan2_deg(0, -1), 180.0, 1e-4);
-    CHECK_NEAR(fm_atan2_deg(-32768, -32768), -135.0, 6e-3);
+    CHECK_NEAR(fm_atan2_deg(0, 5), 0.0, 0.0);
+    CHECK_NEAR(fm_atan2_deg(100, 100), 45.0, 0.0);
+    CHECK_NEAR(fm_atan2_deg(1, 0), 90.0, 0.0);
+    CHECK_NEAR(fm_atan2_deg(-1, 0), -90.0, 0.0);
+    CHECK_NEAR(fm_atan2_deg(0, -1), 180.0, 0.0);
+    CHECK_NEAR(fm_atan2_deg(-32768, -32768), -135.0, 0.0);
     /* Leaning backward by 10 deg: ax = +g sin(10), az = g cos(10) -> +10 deg. */
-    CHECK_NEAR(fm_atan2_deg(2845, 16135), 10.0, 6e-3);
+    CHECK_NEAR(fm_atan2_deg(2845, 16135), 10.0, 2e-3);
     /* fm_abs_gt against the float comparison over signs, magnitudes and limits. */
     const float vals[] = {0.0f, -0.0f, 1e-30f, 44.999f, 45.0f, 45.001f, -45.001f, -44.0f, 1e30f,
                           -1e30f, INFINITY, -INFINITY};
