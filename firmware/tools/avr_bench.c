@@ -9,6 +9,7 @@
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/pgmspace.h>
 #include <avr/sleep.h>
 #include <stdlib.h>
 #include <string.h>
@@ -37,10 +38,14 @@ static void puts_(const char *s)
     }
 }
 
-static void report(const char *name, uint16_t cycles)
+/* The names stay in flash (PSTR): in RAM they would take the stack that bench_robot's
+ * frames need (2 KiB in all). */
+static void report(const char *name_P, uint16_t cycles)
 {
     char buf[8];
-    puts_(name);
+    for (char c; (c = (char)pgm_read_byte(name_P)) != '\0'; name_P++) {
+        putc_(c);
+    }
     putc_(' ');
     utoa(cycles, buf, 10);
     puts_(buf);
@@ -52,7 +57,7 @@ static void report(const char *name, uint16_t cycles)
         TCNT1 = 0;                                                                           \
         stmt;                                                                                \
         const uint16_t t_ = TCNT1;                                                           \
-        report(name, t_ - overhead);                                                         \
+        report(PSTR(name), t_ - overhead);                                                   \
     } while (0)
 
 static volatile float sink;
@@ -76,6 +81,23 @@ uint16_t probe_t[8];
 
 static uint16_t overhead;
 static void bench_robot(void);
+
+/* The filter once P has reached its fixed point (3,499 steps at the paper's tuning and
+ * 500 Hz), in a frame of its own like the pieces below. */
+static __attribute__((noinline)) void bench_kf_steady(void)
+{
+    kf_t kf;
+    kf_tune(&kf, 0.001f, 0.003f, 1.0f);
+    kf_reset(&kf, 0.0f, 0.0f);
+    for (uint16_t i = 0; i < 5000u && !kf.steady; i++) {
+        kf_step(&kf, 0.5f, 0.0f, 0.002f);
+    }
+    if (!kf.steady) {
+        puts_("no fixed point: ");
+    }
+    TIME("kf_step (P at its fixed point)",
+         sink = kf_step(&kf, 4.9f, (float)raw_gy * (-1.0f / 131.0f), 0.002f));
+}
 
 /* The pieces, in a frame of their own: with the robot's frames on top of it the stack would
  * run into .bss (2 KiB of RAM in all). */
@@ -104,6 +126,7 @@ static __attribute__((noinline)) void bench_parts(void)
     float a = 0.0f;
     TIME("fm_atan2_deg", a = fm_atan2_deg(raw_ax, raw_az));
     sink = a;
+    sink = kf_step(&kf, a, 0.0f, 0.002f); /* the first step after a tuning caches Q dt / r */
     TIME("kf_step", sink = kf_step(&kf, a, (float)raw_gy * (-1.0f / 131.0f), 0.002f));
     const lqr_gains_t k = {0.0f, 0.0f, 29.6942f, 4.1158f};
     const lqr_weights_t w = {0.0f, 0.0f, 1650.0f, 25.0f, 3.0f};
@@ -170,6 +193,17 @@ static __attribute__((noinline)) void bench_parts(void)
     TIME("link_send(telemetry payload)", link_send(&l, PROTO_MSG_TELEMETRY, payload, sizeof payload));
 }
 
+/* Where the last robot_step's cycles went, between its ROBOT_PROBE points. */
+static void report_parts(void)
+{
+    report(PSTR("  apply+timing"), probe_t[1] - probe_t[0]);
+    report(PSTR("  sample+kalman+interlocks"), probe_t[2] - probe_t[1]);
+    report(PSTR("  rx"), probe_t[3] - probe_t[2]);
+    report(PSTR("  lqr+J+duty"), probe_t[4] - probe_t[3]);
+    report(PSTR("  telemetry fill"), probe_t[5] - probe_t[4]);
+    report(PSTR("  telemetry send"), probe_t[6] - probe_t[5]);
+}
+
 static __attribute__((noinline)) void bench_robot(void)
 {
     const robot_io_t io = {no_rx, sink_tx, NULL};
@@ -192,21 +226,14 @@ static __attribute__((noinline)) void bench_robot(void)
     }
     robot.ctrl.mode = PROTO_MODE_ARMED;
     TIME("robot_step(armed)", robot_step(&robot, &in, &out));
-    uint16_t parts[6];
-    for (uint8_t i = 0; i < 6; i++) {
-        parts[i] = probe_t[i + 1] - probe_t[i];
-    }
+    report_parts();
     robot.use_x = 1; /* a 4-state design: x and xdot terms too */
     TIME("robot_step(armed, 4 states)", robot_step(&robot, &in, &out));
     robot.params.drive_mode = 1; /* the DC-motor drive */
     drive_derive(&robot.drive, &robot.params, robot.dt_s);
     robot_step(&robot, &in, &out); /* its battery refresh */
     TIME("robot_step(armed, 4 states, dc drive)", robot_step(&robot, &in, &out));
-    static const char *const part[] = {"  apply+timing", "  sample+kalman+interlocks", "  rx",
-                                       "  lqr+J+duty", "  telemetry fill", "  telemetry send"};
-    for (uint8_t i = 0; i < 6; i++) {
-        report(part[i], parts[i]);
-    }
+    report_parts();
 }
 
 int main(void)
@@ -221,6 +248,7 @@ int main(void)
     TCNT1 = 0;
     overhead = TCNT1;
     bench_parts();
+    bench_kf_steady();
     bench_robot();
     puts_("done\n");
     sleep_enable();

@@ -27,8 +27,10 @@ int main(int argc, char **argv)
             continue; /* header or blank line */
         }
         kf_step(&kf, z, rate, dt);
-        printf("%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", kf.angle_deg, kf.bias_dps, kf.p00, kf.p01,
-               kf.p10, kf.p11);
+        float p[3];
+        kf_covariance(&kf, p);
+        printf("%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", kf.angle_deg, kf.bias_dps, p[0], p[1], p[1],
+               p[2]);
     }
     return 0;
 }
