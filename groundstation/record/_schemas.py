@@ -10,11 +10,16 @@ vendored verbatim from ``@foxglove/schemas`` 2.1.0 (MIT, see
 Topic field names follow ``ARCHITECTURE.md``; ``/params`` uses the paper's
 names for the LQR entries: ``k1 = k_phi`` (N/rad), ``k2 = k_phidot``
 (N s/rad), ``q11 = q_phi``, ``q22 = q_phidot``.
+
+``f32_shortest`` gives a float at the precision the robot has: its numbers
+are float32, and the shortest decimal that reads back as the same float32 has
+at most 9 significant digits, not the 17 of the float64 Python holds.
 """
 
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -36,10 +41,61 @@ __all__ = [
     "TopicSpec",
     "TruthRecord",
     "Vector3",
+    "f32_shortest",
     "schema_bytes",
 ]
 
 _FOXGLOVE_DIR: Final = Path(__file__).with_name("foxglove")
+
+_F32: Final = struct.Struct("<f")
+_pack_f32: Final = _F32.pack
+_unpack_f32: Final = _F32.unpack
+_F32_MAX: Final = 3.4028234663852886e38
+_SHORT_REPR: Final = 8
+
+
+def f32_shortest(value: float) -> float:
+    """``value`` rounded to float32, as the double that prints as its shortest decimal.
+
+    Parameters
+    ----------
+    value : float
+        Any float (a TELEMETRY field is float32 already).
+
+    Returns
+    -------
+    float
+        The double nearest to the shortest decimal (at most 9 significant
+        digits) that reads back as ``value``'s float32; its ``repr`` (and
+        msgspec's JSON) is that decimal. Non-finite values and
+        values beyond the float32 range are returned unchanged.
+
+    Examples
+    --------
+    >>> f32_shortest(0.10000000149011612)
+    0.1
+    >>> f32_shortest(3.6201882362365723)
+    3.6201882
+
+    """
+    if not -_F32_MAX <= value <= _F32_MAX:
+        return value  # inf, nan, beyond float32: nothing to shorten
+    bits = _pack_f32(value)
+    target: float = _unpack_f32(bits)[0]
+    if len(repr(target)) <= _SHORT_REPR:
+        return target  # a round value (0.25, -1.5, 140.0): its repr is short already
+    # Most float32 values need 7 or 8 digits: try 7 first, then fewer or more. A
+    # candidate is right when it packs to the same four bytes.
+    short = float("%.7g" % target)  # noqa: UP031 (printf is the cheapest formatter here)
+    if _pack_f32(short) != bits:
+        short = float("%.8g" % target)  # noqa: UP031
+        return short if _pack_f32(short) == bits else float("%.9g" % target)  # noqa: UP031
+    for digits in range(6, 0, -1):
+        shorter = float("%.*g" % (digits, target))  # noqa: UP031
+        if _pack_f32(shorter) != bits:
+            break
+        short = shorter
+    return short
 
 
 class TelemetryRecord(msgspec.Struct, gc=False):
