@@ -1,7 +1,7 @@
 """Decode throughput of the protocol codec against pymavlink, interleaved in one run.
 
-Records a byte stream of TELEMETRY frames (65 wire bytes each, values varying like a
-real log) and a MAVLink 2 stream of HIGHRES_IMU messages of similar size (63-byte
+Records a byte stream of TELEMETRY frames (bytes per frame on the first output line, values
+varying like a real log) and a MAVLink 2 stream of HIGHRES_IMU messages of similar size (63-byte
 payload, 75 wire bytes), then times, round after round:
 
 - ``StreamDecoder.feed`` over 4 KiB chunks (the typed streaming path: one frozen msgspec
@@ -11,7 +11,8 @@ payload, 75 wire bytes), then times, round after round:
 - pymavlink ``MAVLink.parse_buffer`` over 4 KiB chunks.
 
 Rates are medians over the rounds. The machine is shared: only ratios within one run mean
-anything. The last line is ``decode_ratio_vs_pymavlink=<float>`` (streaming path, 4 KiB).
+anything. The last lines are ``decode_ratio_vs_pymavlink=<float>`` (streaming path, 4 KiB)
+and ``batch_ratio_vs_pymavlink=<float>`` (numpy batch path).
 
 Usage: ``python bench/protocol_decode.py [--frames N] [--rounds R]``
 """
@@ -62,6 +63,10 @@ def telemetry_stream(n: int, rng: random.Random) -> bytes:
                     loop_us=rng.randint(700, 900),
                     overruns=0,
                     tx_dropped=0,
+                    drive_sat=i // 500,
+                    batt_mv=11_900 + rng.randint(-40, 40),
+                    duty_left=rng.randint(-255, 255),
+                    duty_right=rng.randint(-255, 255),
                 ),
                 i & 0xFFFF,
             )
@@ -155,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<18}{median[name]:>14,.0f}{min(r):>12,.0f}{max(r):>12,.0f}"
               f"{median[name] / base:>13.2f}")  # fmt: skip
     print(f"decode_ratio_vs_pymavlink={median['stream 4 KiB'] / base:.2f}")
+    print(f"batch_ratio_vs_pymavlink={median['batch numpy'] / base:.2f}")
     return 0
 
 

@@ -11,10 +11,13 @@ session) into a zstd-chunked file of the same chunk size:
   with msgspec from already-converted dicts, then ``finish()``.
 
 CPU time of the process (``time.process_time``, so the recorder's flush
-thread counts), best of ``--repeat`` alternating runs. The last line is
-``record_ratio_vs_bare_writer=<float>`` (target <= 1.3).
+thread counts), best of ``--repeat`` alternating runs. The size of a recording
+is measured on a ``--size-seconds`` session of its own (a short one would
+count the summary and the overview attachment as if they grew with time).
+The last lines are ``record_ratio_vs_bare_writer=<float>`` (target <= 1.3)
+and ``record_mb_per_hour=<float>`` (500 Hz, every topic; target <= 120).
 
-usage: python bench/record_overhead.py [--seconds 10] [--repeat 9]
+usage: python bench/record_overhead.py [--seconds 10] [--repeat 9] [--size-seconds 30]
 """
 
 from __future__ import annotations
@@ -82,6 +85,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="session length (s)")
     parser.add_argument("--repeat", type=int, default=9, help="alternating runs; best counts")
+    parser.add_argument(
+        "--size-seconds", type=float, default=30.0, help="session length for the size (s)"
+    )
     args = parser.parse_args()
 
     items = list(SyntheticSession(duration_s=args.seconds, push_s=(args.seconds / 2,)).items())
@@ -101,6 +107,10 @@ def main() -> None:
             bare_s.append(run_bare(messages, folder / "bare.mcap"))
         size_rec = (folder / "rec.mcap").stat().st_size
         size_bare = (folder / "bare.mcap").stat().st_size
+        long = SyntheticSession(duration_s=args.size_seconds, push_s=(args.size_seconds / 2,))
+        with Recorder(folder / "size.mcap") as recorder:
+            play(recorder, long.items())
+        mb_per_hour = (folder / "size.mcap").stat().st_size / args.size_seconds * 3600 / 1e6
     best_rec, best_bare = min(recorder_s), min(bare_s)
     n = len(messages)
     print(f"session: {args.seconds:g} s, {len(items)} listener calls, {n} messages written")
@@ -108,6 +118,7 @@ def main() -> None:
         print(f"{name:9s} best {best:.3f} s CPU ({best / n * 1e6:.1f} us/message), {size} B")
     print(f"recorder CPU per second of session: {best_rec / args.seconds * 100:.1f} % of a core")
     print(f"record_ratio_vs_bare_writer={best_rec / best_bare:.3f}")
+    print(f"record_mb_per_hour={mb_per_hour:.1f}")
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ class Bench:
 
 BENCHES = (
     Bench("protocol_decode.py", ("--frames", "100000", "--rounds", "3"), ("--frames", "40000", "--rounds", "3"), 300),
-    Bench("record_overhead.py", ("--seconds", "6", "--repeat", "5"), ("--seconds", "3", "--repeat", "3"), 300),
+    Bench("record_overhead.py", ("--seconds", "6", "--repeat", "5", "--size-seconds", "60"), ("--seconds", "3", "--repeat", "3", "--size-seconds", "20"), 300),
     Bench("firmware_cycles.py", ("--seconds", "3",), ("--seconds", "2",), 400),
     Bench("sim_speed.py", ("--seconds", "5",), ("--seconds", "3",), 300),
     Bench("link_latency.py", ("--target", "sim", "--seconds", "4", "--sets", "150"), ("--target", "sim", "--seconds", "3", "--sets", "80"), 300),
@@ -53,7 +53,7 @@ class Row:
     label: str
     script: str
     key: str
-    unit: str  # "x", "%", "ms"
+    unit: str  # "x", "%", "ms", "MB/h"
     target: float
     better: str  # "higher" or "lower"
     scale: float = 1.0
@@ -61,8 +61,10 @@ class Row:
 
 
 ROWS = (
-    Row("decode, StreamDecoder vs pymavlink (4 KiB)", "protocol_decode.py", "decode_ratio_vs_pymavlink", "x", 8.0, "higher"),
+    Row("decode, StreamDecoder vs pymavlink (4 KiB)", "protocol_decode.py", "decode_ratio_vs_pymavlink", "x", 12.0, "higher"),
+    Row("decode, numpy batch vs pymavlink", "protocol_decode.py", "batch_ratio_vs_pymavlink", "x", 40.0, "higher"),
     Row("recorder vs bare mcap Writer (CPU)", "record_overhead.py", "record_ratio_vs_bare_writer", "x", 1.3, "lower"),
+    Row("recording size, 500 Hz, every topic", "record_overhead.py", "record_mb_per_hour", "MB/h", 120.0, "lower"),
     Row("firmware loop, share of the 2 ms period", "firmware_cycles.py", "loop_share_of_period", "%", 50.0, "lower", 100.0),
     Row("firmware loop, 4-state worst case (q_xdot > 0)", "firmware_cycles.py", "loop_share_of_period_4state", "%", 50.0, "lower", 100.0),
     Row("sim in real time, CPU s per simulated s", "sim_speed.py", "sim_realtime_cpu_share", "%", 50.0, "lower", 100.0),
@@ -119,6 +121,8 @@ def fmt(value: float, unit: str) -> str:
         return f"{value:.2f}x"
     if unit == "%":
         return f"{value:.1f} %"
+    if unit == "MB/h":
+        return f"{value:.0f} MB/h"
     return f"{value:.2f} ms"
 
 
