@@ -24,6 +24,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import numpy as np
@@ -149,7 +150,31 @@ def run_sim(seconds: float, sets: int) -> None:
         with Session(sim.port, options=SessionOptions()) as session:
             session.add_listener(probe)
             session.start()
-            measure(session, probe, exact=False, seconds=seconds, sets=sets, tag="sim")
+            before = sim.status()
+            try:
+                measure(session, probe, exact=False, seconds=seconds, sets=sets, tag="sim")
+            finally:
+                print_sim_pacing(before, sim.status())
+
+
+def print_sim_pacing(before: dict[str, Any], after: dict[str, Any]) -> None:
+    """The simulator's own timing over the measurement: what its t_us stamps carry.
+
+    The harness paces simulated time to the wall clock and, when it falls behind
+    (a busy host), runs free to catch up: frames stamped during the lag reach the
+    station late by the lag, though no part of the link delayed them.
+    """
+    wall_s = after["wall_s"] - before["wall_s"]
+    sim_s = after["t"] - before["t"]
+    stalls = after["stalls"] - before["stalls"]
+    stall_s = after["stall_s"] - before["stall_s"]
+    print(
+        f"simulator over the measurement: {sim_s / wall_s:.3f}x real time, "
+        f"largest lag behind the wall clock since start {after['max_lag_s'] * 1e3:.1f} ms, "
+        f"pty write stalls {stalls} ({stall_s * 1e3:.1f} ms), "
+        f"bytes dropped {after['bytes_dropped'] - before['bytes_dropped']}"
+    )
+    print(f"sim_max_lag_ms={after['max_lag_s'] * 1e3:.3f}")
 
 
 def run_pty(seconds: float, sets: int) -> None:
