@@ -66,9 +66,9 @@ def test_f32_shortest_is_numpys_shortest_float32_repr() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "387 MB/h measured (synthetic 500 Hz session with /sim/truth, 20 s): JSON floats at "
-        "17 digits (f32_shortest: 284 MB/h) and a 16-byte MessageIndex entry per message "
-        "(~90 MB/h) keep it above 120 MB/h"
+        "387 MB/h measured (synthetic 500 Hz session with /sim/truth, 20 s; 284 MB/h with "
+        "f32_shortest floats): the MessageIndex, which @mcap/core's indexed reader requires, "
+        "alone costs 16 B per message, 92 MB/h at 1600 messages/s"
     ),
 )
 def test_an_hour_at_500_hz_with_every_topic_fits_the_target(tmp_path: Path) -> None:
