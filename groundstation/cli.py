@@ -416,6 +416,42 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
 
 
 @app.command()
+def bringup(  # noqa: PLR0917 (typer maps each option to a parameter)
+    serial: Annotated[str | None, typer.Option(help="The robot's serial port (or --sim).")] = None,
+    sim: Annotated[
+        bool, typer.Option("--sim", help="The simulated robot of the file, its [sim.miswire].")
+    ] = False,
+    robot: RobotFileOption = None,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Answer the questions (the simulator and a jig).")
+    ] = False,
+    write: Annotated[
+        bool, typer.Option("--write", help="Write what was found into the file's [wiring].")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Noise seed of the simulated robot.")] = 1,
+) -> None:
+    """Find the robot's wiring and mounting mistakes before its first ARM (guided steps)."""
+    from groundstation.bringup.prompt import PromptHand
+    from groundstation.bringup.run import run_bringup
+    from groundstation.robot import load_robot
+
+    if sim == (serial is not None):
+        _fail("bringup needs exactly one of --serial PORT and --sim", 2)
+    report = run_bringup(
+        load_robot(robot),
+        serial_port=serial,
+        hand=PromptHand(yes=yes, say=typer.echo),
+        write=write,
+        seed=seed,
+        progress=typer.echo,
+    )
+    for line in report.summary():
+        typer.echo(line)
+    if not report.ok:
+        raise typer.Exit(1)
+
+
+@app.command()
 def flash(
     serial: Annotated[str, typer.Option(help="The robot's serial port, e.g. /dev/ttyACM0.")],
     hex_file: Annotated[

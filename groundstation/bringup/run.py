@@ -45,19 +45,27 @@ class BringupReport:
         return all(step.verdict != "fail" for step in self.steps)
 
     def lines(self) -> list[str]:
-        """The report: one line per step (and its fix), then the verdict."""
-        out: list[str] = []
-        for step in self.steps:
-            out.append(f"{step.name:6s} {step.verdict.upper():5s} {step.line}")
-            if step.fix:
-                out.append(f"{'':12s} fix: {step.fix}")
+        """The whole report: one line per step, then ``summary()``."""
+        return [_step_line(step) for step in self.steps] + self.summary()
+
+    def summary(self) -> list[str]:
+        """What to do (each fix), what was found, and what was not checked."""
+        out = [f"fix ({step.name}): {step.fix}" for step in self.steps if step.fix]
+        if not self.ok:
+            out.append("bring-up did not finish: fix what failed and run it again")
+            return out
         found = ", ".join(f"{k} = {v!r}" for k, v in self.wiring.items())
-        out.append(
-            ("wiring found: " + found)
-            if self.ok
-            else "bring-up did not finish: fix what failed and run it again"
-        )
+        out.append(f"wiring found: {found}" if found else "wiring found: nothing to change")
+        if not self.wiring.get("confirmed"):
+            out.append(
+                "not confirmed: the motors and encoders were not checked (no motor test on "
+                "this firmware)"
+            )
         return out
+
+
+def _step_line(step: StepResult) -> str:
+    return f"{step.name:6s} {step.verdict.upper():5s} {step.line}"
 
 
 def run_steps(
@@ -69,13 +77,13 @@ def run_steps(
     try:
         steps: list[StepResult] = []
         imu, found = imu_step(session, watch, hand)
-        progress(f"imu    {imu.verdict.upper():5s} {imu.line}")
+        progress(_step_line(imu))
         steps.append(imu)
         gyro = calibrate_step(session, watch, hand)
-        progress(f"gyro   {gyro.verdict.upper():5s} {gyro.line}")
+        progress(_step_line(gyro))
         steps.append(gyro)
         loop = loop_timing_step(session, watch)
-        progress(f"loop   {loop.verdict.upper():5s} {loop.line}")
+        progress(_step_line(loop))
         steps.append(loop)
     finally:
         session.remove_listener(watch)
