@@ -14,6 +14,8 @@ names for the LQR entries: ``k1 = k_phi`` (N/rad), ``k2 = k_phidot``
 ``f32_shortest`` gives a float at the precision the robot has: its numbers
 are float32, and the shortest decimal that reads back as the same float32 has
 at most 9 significant digits, not the 17 of the float64 Python holds.
+``f32_shortest_array`` does the same for many values at once (a chunk's
+worth of frames) at a tenth of the CPU per value.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from pathlib import Path
 from typing import Any, Final
 
 import msgspec
+import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "FOXGLOVE_SCHEMAS",
@@ -42,6 +46,7 @@ __all__ = [
     "TruthRecord",
     "Vector3",
     "f32_shortest",
+    "f32_shortest_array",
     "schema_bytes",
 ]
 
@@ -52,6 +57,8 @@ _pack_f32: Final = _F32.pack
 _unpack_f32: Final = _F32.unpack
 _F32_MAX: Final = 3.4028234663852886e38
 _SHORT_REPR: Final = 8
+_POW10: Final = np.array([float(f"1e{i}") for i in range(23)])
+"""The powers of ten a float64 holds exactly: a decimal N / 10**k from them is exact."""
 
 
 def f32_shortest(value: float) -> float:
@@ -96,6 +103,69 @@ def f32_shortest(value: float) -> float:
             break
         short = shorter
     return short
+
+
+def _rounded(value: npt.NDArray[np.float64], exp: npt.NDArray[np.int64], digits: int) -> Any:
+    """``value`` at ``digits`` significant digits: the double nearest that decimal.
+
+    The decimal is N / 10**k with N an integer and 10**k exact, so the one
+    rounding of the division gives the nearest double; NaN where 10**k is not
+    exact (``f32_shortest`` takes those).
+    """
+    places = digits - 1 - exp
+    if len(places) and places.min() >= 0 and places.max() < len(_POW10):
+        scale = _POW10[places]
+        return np.round(value * scale) / scale
+    scale = _POW10[np.minimum(np.abs(places), len(_POW10) - 1)]
+    out = np.where(places >= 0, np.round(value * scale) / scale, np.round(value / scale) * scale)
+    out[np.abs(places) >= len(_POW10)] = np.nan
+    return out
+
+
+def f32_shortest_array(values: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """``f32_shortest`` of every value, vectorised.
+
+    Parameters
+    ----------
+    values : array_like of float
+        Any floats.
+
+    Returns
+    -------
+    numpy.ndarray of float64
+        ``f32_shortest(v)`` for each ``v``, in order.
+
+    """
+    given = np.asarray(values, dtype=np.float64)
+    out = given.copy()
+    fits = np.flatnonzero(np.abs(given) <= _F32_MAX)  # not inf, nan, beyond float32
+    target = given[fits].astype(np.float32)
+    out[fits] = target
+    nonzero = target != 0
+    where, target = fits[nonzero], target[nonzero]
+    value = target.astype(np.float64)
+    exp = np.floor(np.log10(np.abs(value))).astype(np.int64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        # As the scalar: 7 digits first, then fewer for the values they fit, else more.
+        best = _rounded(value, exp, 7)
+        fit7 = best.astype(np.float32) == target
+        best[~fit7] = np.nan
+        sel = np.flatnonzero(fit7)
+        for digits in range(6, 0, -1):
+            shorter = _rounded(value[sel], exp[sel], digits)
+            fit = shorter.astype(np.float32) == target[sel]
+            best[sel[fit]] = shorter[fit]
+            sel = sel[fit]
+        rest = np.flatnonzero(~fit7)
+        for digits in (8, 9):
+            more = _rounded(value[rest], exp[rest], digits)
+            fit = more.astype(np.float32) == target[rest]
+            best[rest[fit]] = more[fit]
+            rest = rest[~fit]
+    for i in np.flatnonzero(np.isnan(best)):
+        best[i] = f32_shortest(float(value[i]))
+    out[where] = best
+    return out
 
 
 class TelemetryRecord(msgspec.Struct, gc=False):

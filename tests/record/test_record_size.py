@@ -11,7 +11,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from groundstation.record._schemas import f32_shortest
+from groundstation.record._schemas import f32_shortest, f32_shortest_array
 from groundstation.record.synthetic import SyntheticSession
 
 from .helpers import record_synthetic
@@ -61,6 +61,24 @@ def test_f32_shortest_is_numpys_shortest_float32_repr() -> None:
         reference = str(np.float32(value))
         assert significant_digits(repr(short)) == significant_digits(reference), (value, reference)
         assert significant_digits(msgspec.json.encode(short).decode()) <= 9
+
+
+def test_f32_shortest_array_is_f32_shortest_of_each_value() -> None:
+    rng = random.Random(4)
+    edges = [0.0, -0.0, math.inf, -math.inf, math.nan, 1e39, -1e300, 3.4028234663852886e38,
+             1e-45, -1.4e-45, 1e-30, 9.999999e21, 1.0000001e23, 0.1, 140.0]  # fmt: skip
+    values = edges + [
+        rng.choice([rng.gauss(0.0, 20.0), rng.uniform(-1e12, 1e12), rng.expovariate(1.0) * 1e-20])
+        for _ in range(30_000)
+    ]
+    got = f32_shortest_array(values).tolist()
+    for value, vector in zip(values, got, strict=True):
+        scalar = f32_shortest(value)
+        if math.isnan(scalar):
+            assert math.isnan(vector)
+        else:
+            assert (vector, math.copysign(1.0, vector)) == (scalar, math.copysign(1.0, scalar))
+    assert f32_shortest_array([]).shape == (0,)
 
 
 @pytest.mark.xfail(
