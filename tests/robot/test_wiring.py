@@ -135,3 +135,14 @@ def test_a_bad_value_is_one_line_naming_the_key(table: str, line: str, expected:
 def test_sim_miswire_must_be_a_table() -> None:
     text = NO_WIRING + "\n[sim]\nmiswire = true\n"
     assert _error(text) == "sim.miswire must be a table [sim.miswire], not a boolean"
+
+
+def test_the_commented_example_in_paper_toml_is_a_valid_miswire_table() -> None:
+    example = PAPER_TEXT[PAPER_TEXT.index("# [sim.miswire]") :]
+    uncommented = "\n".join(
+        line.removeprefix("# ")
+        for line in example.splitlines()
+        if line.startswith(("# [sim.miswire]", "# motor_", "# imu_mount"))
+    )
+    robot = parse_robot(PAPER_TEXT + "\n" + uncommented + "\n", path=Path("/robots/example.toml"))
+    assert robot.sim.miswire == Miswire(motor_left_reversed=True, imu_mount="x_backward")
