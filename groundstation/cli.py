@@ -244,6 +244,18 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
     The simulated robot is the robot file's, armed with the gains its weights design; a
     real robot's parameters are compared with the file (and never changed without Apply).
     """
+    from groundstation.ui.ui_options import ui_option_problem
+
+    # Before the robot file, the simulator or the server: a wrong option answers at once.
+    problem = ui_option_problem(
+        serial=serial,
+        http_port=http_port,
+        allow_remote=allow_remote,
+        token_file=token_file,
+        remote_names=tuple(remote_name or ()),
+    )
+    if problem is not None:
+        _fail(problem.reason, problem.exit_code)
     from groundstation.robot import load_robot
     from groundstation.ui.run import run_ui_command
 

@@ -8,10 +8,13 @@ attachment, ``overview.json`` (media type ``application/json``), of the
 ``Overview`` format below; salvage and the reader rebuild it from the
 messages when it is missing.
 
-Definitions (the numbers ``inspect`` prints):
+Definitions (the numbers ``inspect`` prints). The tilt is the simulator's
+true tilt (``/sim/truth`` ``phi_deg``) when the recording has it, else the
+robot's Kalman estimate (``kf_angle_deg``); ``summary.tilt_source`` says which.
+The estimate lags the truth after a push (a recovery on it reads longer).
 
 - release: the first telemetry frame of each stretch in mode ``armed``.
-- in band: ``|kf_angle_deg| < SETTLE_BAND_DEG`` (1 deg).
+- in band: ``|tilt| < SETTLE_BAND_DEG`` (1 deg).
 - settling time of a release: from the release to the start of the last
   in-band stretch of its window; the window runs from the release to the first
   push, disarm, fault or the end of the recording. Settled only if that
@@ -21,8 +24,8 @@ Definitions (the numbers ``inspect`` prints):
 - push recovery: the same, from a push event (a ``/log`` entry whose name
   ends in ``.push``) to the start of the last in-band stretch before the
   next push, disarm, fault or the end.
-- max tilt: the largest ``|kf_angle_deg|`` while armed (of a window: within it).
-- steady max tilt of a release: the largest ``|kf_angle_deg|`` from
+- max tilt: the largest ``|tilt|`` while armed (of a window: within it).
+- steady max tilt of a release: the largest ``|tilt|`` from
   ``STEADY_AFTER_S`` (3 s) after the release to the end of its window: how
   still it stands once the release is over.
 - J at the end: the last ``J`` of a frame while armed (J restarts at each arm).
@@ -44,6 +47,8 @@ __all__ = [
     "SETTLE_BAND_DEG",
     "SETTLE_HOLD_S",
     "STEADY_AFTER_S",
+    "TILT_FROM_ESTIMATE",
+    "TILT_FROM_TRUTH",
     "EventEntry",
     "LinkSeries",
     "Overview",
@@ -65,6 +70,11 @@ SETTLE_HOLD_S: Final = 0.5
 STEADY_AFTER_S: Final = 3.0
 MAX_EVENTS: Final = 20_000
 """Events kept in the overview; a flood beyond this is counted, not stored."""
+
+TILT_FROM_ESTIMATE: Final = "kf_angle_deg"
+"""The robot's Kalman tilt in ``/telemetry`` (a real robot's only one)."""
+TILT_FROM_TRUTH: Final = "sim_truth"
+"""The simulator's true tilt, ``phi_deg`` in ``/sim/truth`` (used whenever a recording has it)."""
 
 _NS: Final = 1_000_000_000
 _NEVER: Final = 2**63
@@ -180,6 +190,8 @@ class OverviewSummary(msgspec.Struct, kw_only=True):
     link_crc_errors: int | None = None
     link_framing_errors: int | None = None
     firmware: str | None = None
+    tilt_source: str = TILT_FROM_ESTIMATE
+    """Which tilt the numbers use: ``TILT_FROM_TRUTH`` or ``TILT_FROM_ESTIMATE``."""
 
 
 class Overview(msgspec.Struct, kw_only=True):
@@ -284,6 +296,7 @@ class OverviewBuilder:
         self._steady_max_deg: float | None = None
         self._stretch_ns: int | None = None
         """Start of the current in-band stretch while armed (None: out of band)."""
+        self._tilt_from_truth = False
         self._x_start: float | None = None
         self._x_last = 0.0
         self._x_away = 0.0
@@ -348,7 +361,16 @@ class OverviewBuilder:
         if not self._armed:
             return
         self._j_end = j
-        tilt = abs(angle_deg)
+        if not self._tilt_from_truth:
+            self._tilt(t_ns, abs(angle_deg))
+        if not math.isnan(x_m):
+            if self._x_start is None:
+                self._x_start = x_m
+            self._x_away = max(self._x_away, abs(x_m - self._x_start))
+            self._x_last = x_m
+
+    def _tilt(self, t_ns: int, tilt: float) -> None:
+        """One |tilt| sample while armed: the open window's max, steady max and stretch."""
         self._window_max_deg = max(self._window_max_deg, tilt)
         if t_ns >= self._steady_from_ns:
             self._steady_max_deg = max(self._steady_max_deg or 0.0, tilt)
@@ -356,11 +378,15 @@ class OverviewBuilder:
             self._stretch_ns = None
         elif self._stretch_ns is None:
             self._stretch_ns = t_ns
-        if not math.isnan(x_m):
-            if self._x_start is None:
-                self._x_start = x_m
-            self._x_away = max(self._x_away, abs(x_m - self._x_start))
-            self._x_last = x_m
+
+    def truth(self, t_ns: int, phi_deg: float) -> None:
+        """The simulator's true tilt: from the first sample on, the tilt the numbers use."""
+        self._t(t_ns)
+        if not self._tilt_from_truth:
+            self._tilt_from_truth = True
+            self._summary.tilt_source = TILT_FROM_TRUTH
+        if self._armed:
+            self._tilt(t_ns, abs(phi_deg))
 
     def _mode_change(self, t_ns: int, mode: str) -> None:
         self._mode = mode
@@ -566,6 +592,8 @@ class OverviewBuilder:
             )
         elif topic == "/params":
             self.params(t_ns, data)
+        elif topic == "/sim/truth":
+            self.truth(t_ns, _number(data["phi_deg"]))
         elif topic == "/log":
             self.event(t_ns, int(data["level"]), str(data["name"]), str(data["message"]))
 

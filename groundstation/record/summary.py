@@ -15,7 +15,13 @@ from typing import Any, Final
 
 import msgspec
 
-from groundstation.record.overview import SETTLE_BAND_DEG, SETTLE_HOLD_S, STEADY_AFTER_S
+from groundstation.record.overview import (
+    SETTLE_BAND_DEG,
+    SETTLE_HOLD_S,
+    STEADY_AFTER_S,
+    TILT_FROM_ESTIMATE,
+    TILT_FROM_TRUTH,
+)
 from groundstation.record.reader import Recording
 
 __all__ = ["OPERATOR_PREFIX", "OPERATOR_SOURCE", "SessionSummary", "summarize"]
@@ -61,6 +67,7 @@ class SessionSummary:
     releases: list[dict[str, Any]]
     drifts: list[dict[str, Any]]
     overview_rebuilt: bool
+    tilt_source: str | None
     operator_actions: list[dict[str, Any]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
@@ -69,17 +76,21 @@ class SessionSummary:
         data = asdict(self)
         data["path"] = str(self.path)
         data["definitions"] = {
+            "tilt": (
+                f"{TILT_FROM_TRUTH}: the simulator's true tilt (/sim/truth phi_deg), used when "
+                f"the recording has it; {TILT_FROM_ESTIMATE}: the robot's Kalman tilt"
+            ),
             "settling_time_s": (
                 f"from the first release (arming) to the start of the last stretch with "
-                f"|kf_angle_deg| < {SETTLE_BAND_DEG:g} before the first push, disarm or end, "
+                f"|tilt| < {SETTLE_BAND_DEG:g} before the first push, disarm or end, "
                 f"held >= {SETTLE_HOLD_S:g} s"
             ),
             "steady_tilt_deg": (
-                f"largest |kf_angle_deg| from {STEADY_AFTER_S:g} s after the first release to "
+                f"largest |tilt| from {STEADY_AFTER_S:g} s after the first release to "
                 "the first push, disarm, fault or end"
             ),
             "push_recoveries": "the same, from each push event to the next push, disarm or end",
-            "max_tilt_deg": "largest |kf_angle_deg| while armed",
+            "max_tilt_deg": "largest |tilt| while armed",
             "J_end": "last J of a frame while armed",
             "operator_actions": (
                 f"the /log entries whose name starts with {OPERATOR_PREFIX!r}: each action "
@@ -120,13 +131,14 @@ class SessionSummary:
             )
         out += [
             f"J at the end  {fmt(self.J_end, '', 2)}",
-            f"settling time {fmt(self.settling_time_s, ' s')}  (arming -> |kf tilt| < "
+            f"tilt          {_TILT_WORDS.get(self.tilt_source or '', 'n/a')}",
+            f"settling time {fmt(self.settling_time_s, ' s')}  (arming -> |tilt| < "
             f"{SETTLE_BAND_DEG:g} deg for good, held >= {SETTLE_HOLD_S:g} s)",
-            f"steady tilt   {fmt(self.steady_tilt_deg, ' deg', 2)}  (largest |kf tilt| from "
+            f"steady tilt   {fmt(self.steady_tilt_deg, ' deg', 2)}  (largest |tilt| from "
             f"{STEADY_AFTER_S:g} s after arming to the first push, disarm, fault or end)",
-            f"max tilt      {fmt(self.max_tilt_deg, ' deg', 2)}  (largest |kf tilt| while armed)",
+            f"max tilt      {fmt(self.max_tilt_deg, ' deg', 2)}  (largest |tilt| while armed)",
             f"pushes        {self.push_count}, recovered {self.pushes_recovered}  (push -> "
-            f"|kf tilt| < {SETTLE_BAND_DEG:g} deg for good)",
+            f"|tilt| < {SETTLE_BAND_DEG:g} deg for good)",
         ]
         for push in self.push_recoveries:
             state = (
@@ -148,6 +160,12 @@ class SessionSummary:
             out.append(f"  t={action['t_s']:9.3f} s  {code:<11} {action['message']}")
         out += [f"note: {note}" for note in self.notes]
         return out
+
+
+_TILT_WORDS: Final = {
+    TILT_FROM_TRUTH: "the simulator's true tilt (/sim/truth) in the numbers below",
+    TILT_FROM_ESTIMATE: "the robot's Kalman tilt (kf_angle_deg) in the numbers below",
+}
 
 
 def summarize(recording: Recording) -> SessionSummary:
@@ -230,5 +248,6 @@ def summarize(recording: Recording) -> SessionSummary:
         drifts=drifts,
         overview_rebuilt=overview.rebuilt if overview is not None else False,
         operator_actions=actions,
+        tilt_source=overview.summary.tilt_source if overview is not None else None,
         notes=list(recording.notes),
     )

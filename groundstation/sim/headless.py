@@ -10,7 +10,7 @@ lost frames, and the run's tilt numbers. Those are the recording summary's
 back from the run's recording (a temporary one without ``--record``), so
 that this summary and ``groundstation inspect`` of its file never disagree:
 the settling time, the steady tilt after the release, each push's recovery
-and max tilt, all on the robot's Kalman tilt. It is the body of
+and max tilt, all on the simulator's true tilt (which the recording holds). It is the body of
 ``groundstation sim --headless``.
 """
 
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Literal
 
 from groundstation.errors import SimError
 from groundstation.listener import SimTruth, StationEvent
-from groundstation.record.overview import SETTLE_BAND_DEG, STEADY_AFTER_S
+from groundstation.record.overview import SETTLE_BAND_DEG, STEADY_AFTER_S, TILT_FROM_TRUTH
 from protocol.messages import Telemetry
 from protocol.spec import MODE_NAMES, Fault, Mode
 
@@ -95,7 +95,7 @@ class PushOutcome:
     """What one push did: when (robot time, s), how hard, and how long until recovered.
 
     ``recovery_s``, ``max_tilt_deg`` and ``ended`` are the recording summary's push
-    recovery (``record/overview.py``): from the push to |kf tilt| < 1 deg for good.
+    recovery (``record/overview.py``): from the push to |tilt| < 1 deg for good.
     """
 
     t_s: float
@@ -114,7 +114,7 @@ class HeadlessSummary:
     crc_errors: int
     released_t_s: float | None
     max_tilt_after_settling_deg: float | None
-    """The steady tilt: largest |kf tilt| from 3 s after arming to the first push (or end)."""
+    """The steady tilt: largest |tilt| from 3 s after arming to the first push (or end)."""
     pushes: tuple[PushOutcome, ...]
     final_mode: str
     final_fault: str
@@ -122,8 +122,9 @@ class HeadlessSummary:
     recording: Path | None
     position_hold: bool = False
     settling_time_s: float | None = None
-    """From arming to |kf tilt| < 1 deg for good (held >= 0.5 s) before the first push."""
+    """From arming to |tilt| < 1 deg for good (held >= 0.5 s) before the first push."""
     release_ended: str = "end"  # what closed the release's window
+    tilt_source: str | None = None  # which tilt the numbers use (the recording summary's)
 
     def lines(self) -> list[str]:
         """The summary as short human-readable lines, each saying what its number is."""
@@ -131,17 +132,19 @@ class HeadlessSummary:
             f"frames {self.frames}, lost {self.lost}, crc errors {self.crc_errors}",
             f"final mode {self.final_mode}, fault {self.final_fault}",
         ]
+        if self.tilt_source == TILT_FROM_TRUTH:
+            out.append("tilt below: the simulator's true tilt, as `groundstation inspect` reads it")
         until = "the first push" if self.release_ended == "push" else f"the {self.release_ended}"
         settled = (
             f"settled {self.settling_time_s:.3f} s after arming"
             if self.settling_time_s is not None
             else "not settled"
         )
-        out.append(f"release: {settled} (|kf tilt| < {SETTLE_BAND_DEG:g} deg for good)")
+        out.append(f"release: {settled} (|tilt| < {SETTLE_BAND_DEG:g} deg for good)")
         if self.max_tilt_after_settling_deg is not None:
             out.append(
                 f"steady tilt: within {self.max_tilt_after_settling_deg:.2f} deg from "
-                f"{STEADY_AFTER_S:g} s after arming until {until} (largest |kf tilt|)"
+                f"{STEADY_AFTER_S:g} s after arming until {until} (largest |tilt|)"
             )
         for p in self.pushes:
             rec = (
@@ -267,6 +270,7 @@ def _summarise(
         recording=record,
         settling_time_s=recorded.settling_time_s,
         release_ended=str(first["ended"]) if first is not None else "end",
+        tilt_source=recorded.tilt_source,
     )
 
 

@@ -260,13 +260,20 @@ def run_ui_command(
 
     from groundstation.ui.guard import TokenError, load_token
     from groundstation.ui.server import UiError
+    from groundstation.ui.ui_options import ui_option_problem
 
     if serial is not None and sim:
         msg = "choose one of --serial PORT and --sim"
         raise UiError(msg)
-    if (token_file is not None or remote_names) and not allow_remote:
-        msg = "--token-file and --remote-name are for --allow-remote"
-        raise UiError(msg)
+    problem = ui_option_problem(
+        serial=serial,
+        http_port=http_port,
+        allow_remote=allow_remote,
+        token_file=token_file,
+        remote_names=remote_names,
+    )
+    if problem is not None:
+        raise UiError(problem.reason)
     token: str | None = None
     if allow_remote:
         try:

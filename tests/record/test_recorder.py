@@ -302,16 +302,39 @@ def settle_time(times_s: list[float], tilt: list[float], start: float, end: floa
     return entry - start
 
 
+@pytest.fixture(scope="module")
+def recorded_without_truth(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[Path, list[SessionItem]]:
+    """A real robot's recording: no /sim/truth, the Kalman tilt is the only one."""
+    path = tmp_path_factory.mktemp("rec") / "robot.mcap"
+    items = record_synthetic(path, SyntheticSession(duration_s=8.0, push_s=(5.0,), truth=False))
+    return path, items
+
+
+@pytest.mark.parametrize("source", ["kf_angle_deg", "sim_truth"])
 def test_settling_and_push_recovery_match_an_independent_oracle(
+    source: str,
     recorded: tuple[Path, list[SessionItem]],
+    recorded_without_truth: tuple[Path, list[SessionItem]],
 ) -> None:
-    path, items = recorded
+    # The simulator's truth is the tilt when the recording has it, else the estimate.
+    path, items = recorded if source == "sim_truth" else recorded_without_truth
     frames = received(items, Telemetry)
     t0 = items[0].t_ns
-    times = [(t - t0) / 1e9 for t, _ in frames]
-    tilt = [r.message.kf_angle_deg for _, r in frames]
-    armed = [t for (t, r) in zip(times, (r for _, r in frames), strict=True) if r.message.mode == 3]
+    frame_times = [(t - t0) / 1e9 for t, _ in frames]
+    armed = [
+        t for (t, r) in zip(frame_times, (r for _, r in frames), strict=True) if r.message.mode == 3
+    ]
     release = armed[0]
+    if source == "sim_truth":
+        truth = [(i.t_ns, i.payload) for i in items if i.kind == "truth"]
+        assert truth
+        times = [(t - t0) / 1e9 for t, _ in truth]
+        tilt = [p.phi_deg for _, p in truth]  # type: ignore[union-attr]
+    else:
+        times = frame_times
+        tilt = [r.message.kf_angle_deg for _, r in frames]
     push = next(i.t_ns for i in items if i.kind == "event" and "push" in i.payload.code)  # type: ignore[union-attr]
     push_s = (push - t0) / 1e9
     expected_settle = settle_time(times, tilt, release, push_s)
@@ -323,6 +346,7 @@ def test_settling_and_push_recovery_match_an_independent_oracle(
         assert overview is not None
         assert not overview.rebuilt
         s = overview.summary
+    assert s.tilt_source == source
     assert s.settling_time_s == pytest.approx(expected_settle, abs=1e-6)
     assert len(s.pushes) == 1
     assert s.pushes[0].recovered

@@ -58,8 +58,12 @@ def test_headless_and_inspect_agree_on_every_number(
     )
     assert f"steady tilt   {steady}" in inspect_text
     # Each number says what it is.
-    assert "(|kf tilt| < 1 deg for good)" in "\n".join(lines)
-    assert "(largest |kf tilt|)" in "\n".join(lines)
+    assert "(|tilt| < 1 deg for good)" in "\n".join(lines)
+    assert "(largest |tilt|)" in "\n".join(lines)
+    # On the one tilt both read: the simulator's truth, which the recording holds.
+    assert inspected.tilt_source == headless.tilt_source == "sim_truth"
+    assert "the simulator's true tilt" in "\n".join(lines)
+    assert "tilt          the simulator's true tilt (/sim/truth)" in inspect_text
     assert "(robot clock)" in "\n".join(lines)
 
 
