@@ -9,6 +9,7 @@ is written, and written by rename, so a failure leaves the old file whole.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import tempfile
@@ -16,19 +17,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Final
 
-from groundstation.robot import Robot, parse_robot
+from groundstation.robot import Robot, Wiring, parse_robot
 
 __all__ = ["WIRING_KEYS", "with_wiring", "write_wiring"]
 
-WIRING_KEYS: Final = (
-    "imu_mount",
-    "motor_left_reversed",
-    "motor_right_reversed",
-    "encoder_left_reversed",
-    "encoder_right_reversed",
-    "confirmed",
-)
-"""The ``[wiring]`` keys bring-up writes, in the order it adds missing ones."""
+WIRING_KEYS: Final = tuple(f.name for f in dataclasses.fields(Wiring))
+"""The ``[wiring]`` keys (the robot file's ``Wiring``), in the order missing ones are added."""
 
 _HEADER = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-\s]+?)\s*\]\s*(#.*)?$")
 _KEY = re.compile(r"^(\s*)([A-Za-z0-9_\-]+)(\s*=\s*)([^#]*?)(\s*#.*)?$")
