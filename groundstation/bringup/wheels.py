@@ -210,21 +210,32 @@ class WheelFix:
 
 
 def wheel_fix(
-    run: MotorRun, roll: RollFinding, *, motor_flag: bool, encoder_flag: bool
+    run: MotorRun,
+    *,
+    roll: RollFinding | None = None,
+    moved_forward: bool | None = None,
+    motor_flag: bool,
+    encoder_flag: bool,
 ) -> WheelFix:
-    """The wheel's reversal flags from its motor test and the roll forward by hand.
+    """The wheel's reversal flags from its motor test and one direction it does not give.
 
     The robot reports counts and duties after its current flags (``motor_flag``,
-    ``encoder_flag``): a roll forward whose count falls means the encoder flag is wrong;
-    a forward duty whose count falls, with the encoder flag corrected, means the motor
-    flag is wrong.
+    ``encoder_flag``); the motor test says whether the count rose with a forward duty,
+    i.e. whether motor and encoder are reversed alike. The other fact is either a
+    ``roll`` forward by hand (a falling count: the encoder is reversed) or whether the
+    robot ``moved_forward`` when that motor drove it forward on the floor (as the
+    accelerometer felt it: if not, the motor is reversed).
 
     Raises
     ------
     BringupError
         The motor turned the other wheel's encoder (swapped connectors) or no encoder.
+    ValueError
+        Not exactly one of ``roll`` and ``moved_forward``.
 
     """
+    if (roll is None) == (moved_forward is None):
+        raise ValueError("wheel_fix needs exactly one of roll and moved_forward")
     if run.turned is None:
         raise BringupError(
             f"the {run.side} wheel did not turn at duty {run.top_duty:.2f}: check that motor's "
@@ -235,9 +246,13 @@ def wheel_fix(
             f"the {run.side} motor turns the {run.turned} wheel's encoder: the motors' (or the "
             "encoders') connectors are swapped between the sides"
         )
-    rolled = roll.counts_left if run.side == "left" else roll.counts_right
-    encoder_wrong = rolled < 0
-    motor_wrong = encoder_wrong == run.forward
+    # the count rises with a forward duty exactly when motor and encoder are reversed alike
+    if roll is not None:
+        encoder_wrong = (roll.counts_left if run.side == "left" else roll.counts_right) < 0
+        motor_wrong = encoder_wrong == run.forward
+    else:
+        motor_wrong = not moved_forward
+        encoder_wrong = motor_wrong == run.forward
     return WheelFix(
         run.side,
         motor_flag != motor_wrong,

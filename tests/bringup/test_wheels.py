@@ -69,22 +69,27 @@ def test_each_wiring_of_a_wheel_is_told_apart_from_the_flags_in_force(
     run = analyse_motor_run("right", _run("right", count_sign=count_sign), enc_cpr=CPR)
     rolled = -800 if encoder_seen else 800
     roll = analyse_roll(WheelSample(0, 0, 0, 0, 0), WheelSample(1, 0, 0, 750, rolled))
-    fix = wheel_fix(run, roll, motor_flag=motor_flag, encoder_flag=encoder_flag)
-    assert (fix.motor_reversed, fix.encoder_reversed) == (motor_reversed, encoder_reversed)
-    assert (fix.motor_was_wrong, fix.encoder_was_wrong) == (motor_seen, encoder_seen)
-    if not motor_seen and not encoder_seen:
-        assert fix.line() == "the right motor and encoder are wired right"
+    by_roll = wheel_fix(run, roll=roll, motor_flag=motor_flag, encoder_flag=encoder_flag)
+    # the same wheel driven on the floor: the robot goes backward when the motor is reversed
+    by_motion = wheel_fix(
+        run, moved_forward=not motor_seen, motor_flag=motor_flag, encoder_flag=encoder_flag
+    )
+    for fix in (by_roll, by_motion):
+        assert (fix.motor_reversed, fix.encoder_reversed) == (motor_reversed, encoder_reversed)
+        assert (fix.motor_was_wrong, fix.encoder_was_wrong) == (motor_seen, encoder_seen)
+        if not motor_seen and not encoder_seen:
+            assert fix.line() == "the right motor and encoder are wired right"
 
 
 def test_swapped_sides_and_a_dead_motor_are_said() -> None:
     roll = analyse_roll(WheelSample(0, 0, 0, 0, 0), WheelSample(1, 0, 0, 700, 700))
     swapped = analyse_motor_run("left", _run("left", count_sign=1, turns="right"), enc_cpr=CPR)
     with pytest.raises(BringupError, match="left motor turns the right wheel's encoder"):
-        wheel_fix(swapped, roll, motor_flag=False, encoder_flag=False)
+        wheel_fix(swapped, roll=roll, motor_flag=False, encoder_flag=False)
     dead = analyse_motor_run("left", _run("left", count_sign=0), enc_cpr=CPR)
     assert dead.turned is None
     with pytest.raises(BringupError, match=r"left wheel did not turn at duty 0\.30"):
-        wheel_fix(dead, roll, motor_flag=False, encoder_flag=False)
+        wheel_fix(dead, roll=roll, motor_flag=False, encoder_flag=False)
 
 
 def test_a_motor_the_firmware_never_drove_and_a_short_roll_are_refused() -> None:
@@ -109,3 +114,9 @@ def test_the_roll_gives_counts_per_revolution_when_its_distance_is_known() -> No
         )
         is None
     )
+
+
+def test_one_direction_reference_exactly() -> None:
+    run = analyse_motor_run("left", _run("left", count_sign=1), enc_cpr=CPR)
+    with pytest.raises(ValueError, match="exactly one of roll and moved_forward"):
+        wheel_fix(run, motor_flag=False, encoder_flag=False)
