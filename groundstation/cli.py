@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import Annotated, Literal, NoReturn
 
 import typer
 from typer.exceptions import TyperException
@@ -476,6 +476,75 @@ def flash(
 
     result = flash_robot(serial, hex_path=hex_file)
     typer.echo(f"flashed {result.image_bytes} bytes from {result.hex_path} to {result.port}")
+
+
+params_app = typer.Typer(
+    help="Save a robot's whole parameter set to TOML, load one, compare one.",
+    no_args_is_help=True,
+)
+app.add_typer(params_app, name="params")
+
+ParamsFileArg = Annotated[Path, typer.Argument(help="The parameter file (TOML).")]
+ParamsSerialOption = Annotated[str | None, typer.Option(help="The robot's serial port (or --sim).")]
+ParamsSimOption = Annotated[
+    bool, typer.Option("--sim", help="The simulated robot, running its robot file's set.")
+]
+
+
+def _params(
+    action: Literal["save", "load", "diff"],
+    file: Path,
+    serial: str | None,
+    sim: bool,
+    robot: Path | None,
+    **options: bool,
+) -> None:
+    from groundstation.params_command import run_params_command
+    from groundstation.robot import load_robot
+
+    if (serial is None) == (not sim):
+        _fail(f"params {action} needs one of --serial PORT and --sim", 2)
+    if serial is not None and robot is not None:
+        _fail("--robot is the simulated robot's file: use it with --sim", 2)
+    described = load_robot(robot) if sim else None
+    run_params_command(action, file, serial=serial, robot_file=described, **options)
+
+
+@params_app.command("save")
+def params_save(
+    file: ParamsFileArg,
+    serial: ParamsSerialOption = None,
+    sim: ParamsSimOption = False,
+    robot: RobotFileOption = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing file.")] = False,
+) -> None:
+    """Write the set the robot runs (RAM) to FILE, every field with its unit and bounds."""
+    _params("save", file, serial, sim, robot, overwrite=overwrite)
+
+
+@params_app.command("load")
+def params_load(
+    file: ParamsFileArg,
+    serial: ParamsSerialOption = None,
+    sim: ParamsSimOption = False,
+    robot: RobotFileOption = None,
+    eeprom: Annotated[
+        bool, typer.Option("--eeprom", help="Also save the set to EEPROM (kept at boot).")
+    ] = False,
+) -> None:
+    """Apply FILE's fields over the robot's RAM set (checked like every set; RAM only)."""
+    _params("load", file, serial, sim, robot, eeprom=eeprom)
+
+
+@params_app.command("diff")
+def params_diff(
+    file: ParamsFileArg,
+    serial: ParamsSerialOption = None,
+    sim: ParamsSimOption = False,
+    robot: RobotFileOption = None,
+) -> None:
+    """The fields on which FILE, the robot's RAM set, its EEPROM set and the defaults differ."""
+    _params("diff", file, serial, sim, robot)
 
 
 def main(argv: list[str] | None = None) -> None:
