@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, Literal, Protocol
 import msgspec
 
 from groundstation.errors import DesignError
+from groundstation.params_file import ParamsFileError, params_from_toml
 from groundstation.record.summary import OPERATOR_SOURCE
 from groundstation.ui import rules
 from groundstation.ui.control_mode import MODE_LABELS, PAPER, POSITION_HOLD, ControlMode, mode_of
@@ -540,6 +541,23 @@ class Controller:
             params = replace_params(self._base(), kf_q_angle=a, kf_q_bias=b, kf_r=c)
             return self._send(params, "Kalman tuning")
 
+    def load_params(self, text: object, name: object = "parameter file") -> str:
+        """Apply a parameter file's text (``groundstation params save`` format) over the set.
+
+        The file's fields replace the applied set's; it is checked like every set
+        (bounds here, then the session's design check) and logged as ``ui.load``.
+        """
+        with self._lock:
+            self._drain()
+            what = f"parameter file {name}" if isinstance(name, str) else "parameter file"
+            if not isinstance(text, str):
+                return self._refuse_action(what, "station refused: a parameter file is text")
+            try:
+                params = params_from_toml(text, base=self._base(), where=what)
+            except ParamsFileError as exc:
+                return self._refuse_action(what, f"station refused: {exc}")
+            return self._send(params, what, code="load")
+
     def revert(self) -> str:
         """Send the set that was applied before the last change."""
         with self._lock:
@@ -560,11 +578,13 @@ class Controller:
             except Refused as exc:
                 self._live = False
                 self._live_candidate = None
-                return self._reject(f"station refused: {exc}")
+                return self._refuse_action("live tuning", f"station refused: {exc}")
             self._live_candidate = None
             self._live_generation += 1
             self.revision += 1
-            return "live on" if self._live else "live off"
+            text = "live on" if self._live else "live off"
+            self._log_action("live", "live tuning", "on" if self._live else "off")
+            return text
 
     def live_lqr(self, q11: object, q22: object, r: object) -> None:
         """A slider moved in live mode: design the candidate for the next push.
@@ -651,7 +671,13 @@ class Controller:
                     self._send(cand[1], cand[0], who=cand[2])
 
     def _send(
-        self, params: Params, what: str, *, remember: bool = True, who: Operator | None = None
+        self,
+        params: Params,
+        what: str,
+        *,
+        remember: bool = True,
+        who: Operator | None = None,
+        code: str | None = None,
     ) -> str:
         who = who if who is not None else current_operator()
         if self._pending is not None:
@@ -670,7 +696,7 @@ class Controller:
         self._outcome = "pending"
         self._text = f"{what} pending: {_gains_text(params)}" + (f" ({switch})" if switch else "")
         self.revision += 1
-        code = "revert" if not remember else "apply"
+        code = code or ("revert" if not remember else "apply")
         self._log_action(code, what, f"sent {_gains_text(params)}" + _kalman_text(params), who=who)
         # Runs at once if already resolved, else on the session's thread: queue only.
         future.add_done_callback(lambda f: self._inbox.put(("param_result", (pending, f))))

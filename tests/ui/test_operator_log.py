@@ -177,10 +177,23 @@ def test_an_action_names_the_client_that_took_it(recording_station: Any) -> None
             station.controller.sim_push(0.5)
         station.controller.sim_push(0.25)  # not from a page: no client to name
         logged(station, "push", 2)
+        with acting_as(operator):  # a parameter file, as `groundstation params save` writes
+            station.controller.load_params("[params]\nkf_r = 2.0\n", "bench.toml")
+            logged(station, "load")
+            wait_for(lambda: station.controller.param_state().outcome == "applied", 15, "loaded")
+            station.controller.load_params("[params]\nkf_r = -1.0\n", "bad.toml")
     finally:
         raw.close()
+    assert station.session.params_state().applied.kf_r == 2.0
     path = finish(station)
     entries = {m["message"]: m["name"] for m in log_of(path)}
+    label = f"client {client.client_id}"
+    loads = [m for m in entries if m.startswith(f"parameter file bench.toml by {label}: sent")]
+    assert len(loads) == 1 and entries[loads[0]] == "ui.load"
+    assert "R_measure = 2" in loads[0]
+    refused = [m for m in entries if m.startswith(f"parameter file bad.toml by {label}:")]
+    assert len(refused) == 1 and entries[refused[0]] == "ui.refused"
+    assert "kf_r = -1 is outside" in refused[0]
     assert entries[f"ARM by client {client.client_id}: sent"] == "ui.arm"
     assert entries["simulation push 0.5 rad/s by client 7 from 192.168.4.20: done"] == "ui.push"
     assert entries["simulation push 0.25 rad/s: done"] == "ui.push"
