@@ -18,10 +18,11 @@ from binascii import crc_hqx
 from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import repeat, starmap
-from operator import itemgetter
+from operator import xor
 from typing import Any, Final
 
 import msgspec
+import numpy as np
 from cobs import cobs as _cobs
 
 from protocol.errors import (
@@ -31,7 +32,7 @@ from protocol.errors import (
     VersionError,
 )
 from protocol.frame import (
-    CRC3_BYTES,
+    CRC3_SEGMENT_CHECK,
     CRC3_VALUES,
     CRC_INIT,
     MIN_BODY,
@@ -228,17 +229,14 @@ _TELEMETRY_BODY: Final = _BODY_LENGTHS[MsgId.TELEMETRY]
 # On the wire: one COBS code byte (bodies are < 254 bytes), then crc3, then 0x00.
 _TELEMETRY_ENCODED: Final = _TELEMETRY_BODY + 1
 _TELEMETRY_WIRE: Final = _TELEMETRY_ENCODED + CRC_SIZE
-_TELEMETRY_WIRE_LENGTHS: Final = {_TELEMETRY_WIRE}
 _TELEMETRY_FRAME: Final = _TELEMETRY_WIRE + 1
 # A chunk's encodings joined decode (one C call) to the bodies joined by 0x00, so the
 # bodies sit _TELEMETRY_ENCODED bytes apart: the layouts skip the joining zero.
 _TELEMETRY_FORMAT: Final = _STRUCTS[MsgId.TELEMETRY].format.lstrip("<")
 _TELEMETRY_SEQ_FIELDS: Final = struct.Struct("<xxH" + _TELEMETRY_FORMAT + "x")
 _TELEMETRY_FIELDS: Final = struct.Struct("<4x" + _TELEMETRY_FORMAT + "x")
-# Segment -> its COBS part (C-level slicing in map()).
-_ENCODED: Final = itemgetter(slice(None, -CRC_SIZE))
 _CRC3: Final = CRC3_VALUES
-_CRC3_LOOKUPS: Final = tuple(t.__getitem__ for t in CRC3_BYTES)
+_CHECK0, _CHECK1, _CHECK2 = (t.__getitem__ for t in CRC3_SEGMENT_CHECK)
 # Offsets of the crc3 bytes in a TELEMETRY frame, for strided slices of a chunk.
 _CRC3_AT: Final = tuple(range(_TELEMETRY_ENCODED, _TELEMETRY_WIRE))
 _BULK_MIN: Final = 4
@@ -438,24 +436,26 @@ class StreamDecoder:
 
         ``parts`` are the segments of ``data`` between its delimiters. The
         checks run as C loops over the whole chunk (``map``, strided slices):
-        the CRC of each encoding against the crc3 bytes read in place, then one
-        COBS decode of all encodings joined (valid encodings of bodies shorter
-        than 254 bytes end their last block at their end, so the join decodes
-        to the bodies joined by 0x00; a zero at each joint and the decoded
-        length prove each one valid); only the unpacking and the Struct
-        construction are per frame.
+        the CRC of each whole segment against its crc3 bytes read in place
+        (``frame.CRC3_SEGMENT_CHECK``), then one COBS decode of all encodings
+        joined (valid encodings of bodies shorter than 254 bytes end their
+        last block at their end, so the join decodes to the bodies joined by
+        0x00; a zero at each joint and the decoded length prove each one
+        valid); only the unpacking and the Struct construction are per frame.
         """
         k = len(parts)
-        if set(map(len, parts)) != _TELEMETRY_WIRE_LENGTHS:
-            return None
-        encoded = list(map(_ENCODED, parts))
-        crcs = list(map(crc_hqx, encoded, repeat(CRC_INIT)))
         end = k * _TELEMETRY_FRAME
-        for at, lookup in zip(_CRC3_AT, _CRC3_LOOKUPS, strict=True):
-            if data[at:end:_TELEMETRY_FRAME] != bytes(map(lookup, crcs)):
-                return None
+        # A delimiter where each TELEMETRY frame ends: every segment has that length.
+        if data[_TELEMETRY_WIRE:end:_TELEMETRY_FRAME] != bytes(k):
+            return None
+        # The CRC of each whole segment against its crc3 bytes read in place.
+        t0, t1, t2 = (data[at:end:_TELEMETRY_FRAME] for at in _CRC3_AT)
+        check = map(xor, map(xor, map(_CHECK0, t0), map(_CHECK1, t1)), map(_CHECK2, t2))
+        if list(map(crc_hqx, parts, repeat(CRC_INIT))) != list(check):
+            return None
+        frames = np.frombuffer(data, dtype=np.uint8, count=end).reshape(k, _TELEMETRY_FRAME)
         try:
-            joined = _cobs.decode(b"".join(encoded))
+            joined = _cobs.decode(frames[:, :_TELEMETRY_ENCODED].tobytes())
         except _cobs.DecodeError:
             return None  # CRC-valid garbage: let the frame-by-frame path count it
         step = _TELEMETRY_ENCODED

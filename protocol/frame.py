@@ -26,6 +26,7 @@ from protocol.spec import BODY_MAX, CRC_SIZE, ENCODED_MAX, HEADER_SIZE, PROTOCOL
 
 __all__ = [
     "CRC3_BYTES",
+    "CRC3_SEGMENT_CHECK",
     "CRC3_VALUES",
     "CRC_INIT",
     "DELIMITER",
@@ -119,6 +120,28 @@ CRC3_BYTES: Final = (
 )
 """``CRC3_BYTES[i][crc] == crc3(crc)[i]``: bulk checks map ``bytes.__getitem__``
 over a chunk's CRCs and compare with strided slices of the joined frames."""
+
+
+def _segment_check_table(position: int) -> tuple[int, ...]:
+    # The register after E | t is crc_hqx(t, v) with v = crc16(E): linear over GF(2) in
+    # (t, v) together, as is the value w(t) that a well-formed t encodes. So
+    # G(t) = crc_hqx(t, w(t)) is the XOR of one term per trailer byte, and t == crc3(v)
+    # exactly when the segment's CRC equals G(t) (crc_hqx(t, .) is one-to-one). A byte
+    # that no crc3 has there sets a bit above the 16 of a CRC: that compare never holds.
+    table = []
+    for b in range(256):
+        t = bytearray(CRC_SIZE)
+        t[position] = b
+        w = (t[0] & 0x7F) | (t[1] & 0x7F) << 7 | (t[2] & 0x03) << 14
+        well_formed = b >= 0x80 and (position < CRC_SIZE - 1 or b <= 0x83)
+        table.append(binascii.crc_hqx(bytes(t), w) | (0 if well_formed else 0x10000 << position))
+    return tuple(table)
+
+
+CRC3_SEGMENT_CHECK: Final = tuple(_segment_check_table(i) for i in range(CRC_SIZE))
+"""``crc16(encoded + t) == CRC3_SEGMENT_CHECK[0][t[0]] ^ [1][t[1]] ^ [2][t[2]]`` exactly
+when ``t == crc3(crc16(encoded))``: a segment's crc3 is checked by the CRC of the
+whole segment, which needs no slice of it."""
 
 
 def cobs_encode(data: bytes) -> bytes:

@@ -10,7 +10,7 @@ import pytest
 
 from protocol.batch import crc16_rows, decode_telemetry
 from protocol.codec import Received, StreamDecoder, encode
-from protocol.frame import crc3, crc16
+from protocol.frame import CRC3_SEGMENT_CHECK, crc3, crc16
 from protocol.messages import Hello, Telemetry
 from tests.protocol.test_batch import rows_as_messages
 
@@ -54,6 +54,38 @@ def test_crc16_rows_is_crc16_of_each_row(length: int) -> None:
     rng = np.random.default_rng(length)
     rows = rng.integers(0, 256, size=(300, length), dtype=np.uint8)
     assert crc16_rows(rows).tolist() == [crc16(bytes(r)) for r in rows]
+
+
+def segment_check(segment: bytes) -> bool:
+    t = segment[-3:]
+    return crc16(segment) == (
+        CRC3_SEGMENT_CHECK[0][t[0]] ^ CRC3_SEGMENT_CHECK[1][t[1]] ^ CRC3_SEGMENT_CHECK[2][t[2]]
+    )
+
+
+def test_the_segment_check_is_the_crc3_check() -> None:
+    encoded = encode(telemetry(3), 3)[:ENCODED]
+    crc = crc16(encoded)
+    for other in range(0x10000):  # every well-formed trailer
+        assert segment_check(encoded + crc3(other)) == (other == crc)
+    rng = random.Random(2)
+    right = crc3(crc)
+    for _ in range(50_000):  # malformed ones too: no top bit, a third byte above 0x83
+        t = bytes(rng.choice([rng.randrange(1, 256), right[i]]) for i in range(3))
+        assert segment_check(encoded + t) == (t == right)
+
+
+@pytest.mark.parametrize("byte", [0, 1, 2])
+def test_a_crc3_without_its_top_bit_in_a_chunk(byte: int) -> None:
+    frames = good(10)
+    damaged = bytearray(frames[4])
+    damaged[ENCODED + byte] &= 0x7F
+    frames[4] = bytes(damaged)
+    data = b"".join(frames)
+    expected, oracle = one_by_one(data)
+    dec = StreamDecoder()
+    assert dec.feed(data) == expected
+    assert dec.stats == oracle.stats and dec.stats.crc_errors == 1
 
 
 @pytest.mark.parametrize("name", sorted(BAD))
