@@ -8,7 +8,9 @@ through it), so its loop is written for speed: one ``bytes.split`` per chunk,
 then per frame one ``crc_hqx`` call over the wire bytes (the CRC covers the
 COBS encoding, so it is checked before decoding), the COBS C extension, one
 ``unpack_from`` and one msgspec Struct construction; errors are rare and cost
-a branch.
+a branch. A chunk of several TELEMETRY frames back to back (the usual read)
+takes a bulk path: its checks are C loops over the whole chunk and one COBS
+decode, so what remains per frame is the CRC, the unpacking and the Structs.
 """
 
 from __future__ import annotations
