@@ -8,9 +8,11 @@
  *   F = [[1, -dt], [0, 1]],  B = [dt, 0]',  H = [1, 0],
  *   Q = diag(q_angle, q_bias) * dt,  R = r.
  *
- * The covariance is carried in units of R (P / r): the gain K = P H' / S is
- * the same, the a posteriori P / r = [K0, K1; K1, .] needs no product, and Q
- * is divided by r once per tuning. P's recursion does not depend on the data
+ * The covariance is carried as D P D / r with D = diag(1, dt), the covariance
+ * of [angle, dt bias] in units of R: F becomes [[1, -1], [0, 1]], so the
+ * predict step is additions only; the a posteriori D P D / r = [K0, dt K1;
+ * dt K1, .] needs no product; Q is scaled once per tuning and dt. The gain
+ * is the same K = P H' / S. P's recursion does not depend on the data
  * (only on dt, Q and R), so once a step leaves it unchanged to the bit it
  * stays there and so does K: from then on the step skips it (~2/3 of the
  * filter's work) and is bit for bit the step it would have computed.
@@ -26,12 +28,13 @@
 typedef struct {
     float angle_deg; /* a posteriori tilt estimate */
     float bias_dps;  /* a posteriori gyro bias estimate */
-    /* a posteriori error covariance / r (P00, P01 = P10, P11), consecutive: kf_covariance */
+    /* a posteriori D P D / r: P00 / r, dt P01 / r (= dt P10 / r), dt^2 P11 / r, consecutive
+     * (kf_covariance gives P) */
     float p00_r, p01_r, p11_r;
     float q_angle;   /* process noise of the angle, deg^2/s */
     float q_bias;    /* process noise of the bias, (deg/s)^2/s */
     float r;         /* measurement noise of the accelerometer angle, deg^2 */
-    float dt_s, q_angle_dt_r, q_bias_dt_r; /* cached Q dt / r for the last dt */
+    float dt_s, inv_dt, q_angle_dt_r, q_bias_dt3_r; /* cached for the last dt: 1 / dt and D Q dt D / r */
     float k0, k1;    /* the gain at P's fixed point (valid while steady) */
     uint8_t steady;  /* P reached its fixed point for this dt and tuning */
 } kf_t;

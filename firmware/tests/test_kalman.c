@@ -57,8 +57,8 @@ static void test_tracks_rotation(void)
     CHECK_NEAR(kf.angle_deg, 20.0, 0.05);
 }
 
-/* The same recursion written out plainly, P over r, every step computed: what kf_step must
- * equal to the bit once it skips P at its fixed point. */
+/* The same recursion written out plainly (D P D / r, see kalman.h), every step computed: what
+ * kf_step must equal to the bit once it skips P at its fixed point. */
 typedef struct {
     float angle, bias, p00, p01, p11;
 } plain_kf_t;
@@ -66,21 +66,20 @@ typedef struct {
 static void plain_step(plain_kf_t *f, float q_angle, float q_bias, float r, float z, float rate,
                        float dt)
 {
-    const float inv_r = 1.0f / r;
-    const float qa = q_angle * dt * inv_r, qb = q_bias * dt * inv_r;
+    const float inv_dt = 1.0f / dt, dt_r = dt / r;
+    const float qa = q_angle * dt_r, qb = q_bias * dt_r * dt * dt;
     f->angle += dt * (rate - f->bias);
-    const float dt_p11 = dt * f->p11;
-    const float p00 = f->p00 + (dt * (dt_p11 - f->p01 - f->p01) + qa);
-    const float p01 = f->p01 - dt_p11;
+    const float p00 = f->p00 + (f->p11 - f->p01 - f->p01 + qa);
+    const float p01 = f->p01 - f->p11;
     const float p11 = f->p11 + qb;
     const float s_inv = 1.0f / (p00 + 1.0f);
-    const float k0 = p00 * s_inv, k1 = p01 * s_inv;
+    const float k0 = p00 * s_inv, k1_dt = p01 * s_inv;
     f->p00 = k0;
-    f->p01 = k1;
-    f->p11 = p11 - k1 * p01;
+    f->p01 = k1_dt;
+    f->p11 = p11 - k1_dt * p01;
     const float y = z - f->angle;
     f->angle += k0 * y;
-    f->bias += k1 * y;
+    f->bias += k1_dt * inv_dt * y;
 }
 
 static int same_bits(float a, float b)
