@@ -111,15 +111,18 @@ static void battery(drive_t *d)
     d->u64_per_n = d->u_to_v * k;
     /* s_u = 64 u / u_fric from common64 = u u64_per_n, as an integer product (Q16); see
      * drive_derive, no second division */
+    /* held at 65535: s_u is then full from |common64| = 64 on (one duty step), as it would
+     * be within a fraction of a step with the exact gain */
     const float su = d->s_u_per_vm * vm;
-    d->s_u_q16 = su > 1048576.0f ? 1048576L : (int32_t)su;
+    d->s_u_q16 = su > 65535.0f ? 65535u : (uint16_t)su;
     /* per 1/16 count per tick, Q8: the integer product in wheel() stays inside int32 for
      * |speed| <= 2047 counts a tick; a gain beyond 65535 (one count per tick worth a quarter
      * of the duty: an encoder far too coarse for a back-EMF term) is held there */
     const float g = d->bemf_v_per_q8 * k;
-    d->bemf64_q8 = g > 65535.0f ? 65535L : (int32_t)g;
+    d->bemf64_q8 = g > 65535.0f ? 65535u : (uint16_t)g;
     const float f = d->fric_v * k;
-    d->fric64 = f > (float)DRIVE_FULL64 ? DRIVE_FULL64 : (int16_t)f;
+    /* unsigned: 16320 * 4 is beyond the AVR's 16-bit int */
+    d->fric64_x4 = (uint16_t)((uint16_t)(f > (float)DRIVE_FULL64 ? DRIVE_FULL64 : (int16_t)f) * 4u);
 }
 
 void drive_sense(drive_t *d, int32_t enc_left, int32_t enc_right, uint8_t dead, uint16_t adc1)
@@ -181,25 +184,28 @@ void drive_sense(drive_t *d, int32_t enc_left, int32_t enc_right, uint8_t dead, 
  * 2 fric64 whenever u crosses zero, and the balance loop crosses zero all the time, so
  * it would chatter. Between the two, blended by the speed, so nothing jumps.
  */
-DRIVE_INLINE int16_t fric_dir(int32_t speed_q8, int16_t s_u)
+DRIVE_INLINE int8_t fric_dir(int32_t speed_q8, int8_t s_u)
 {
-    /* full from 2/3 count per tick (1.4 rad/s at 1496 counts per revolution and 500 Hz) */
-    const int32_t s3 = speed_q8 * 3;
-    const int16_t s_w = clamp16(ASR(s3, 3), 64);
-    const int16_t a = s_w < 0 ? (int16_t)-s_w : s_w;
-    const int16_t blend = (int16_t)((64 - a) * s_u); /* |.| <= 64 * 64 */
-    return (int16_t)(s_w + (int16_t)ASR(blend, 6));
+    /* full from 2/3 count per tick (1.4 rad/s at 1496 counts per revolution and 500 Hz);
+     * beyond 4 counts a tick it is full anyway: the clamp keeps the rest in 16 bits */
+    const int16_t s3 = (int16_t)(clamp16(speed_q8, 1024) * 3);
+    const int8_t s_w = (int8_t)clamp16(ASR(s3, 3), 64);
+    const uint8_t a = (uint8_t)(s_w < 0 ? -s_w : s_w);
+    const int16_t blend = (int16_t)((uint8_t)(64u - a) * s_u); /* |.| <= 64 * 64: one MULSU */
+    return (int8_t)(s_w + (int8_t)ASR(blend, 6));
 }
 
 /* One wheel: its duty in 1/64 steps, clipped to full (returns 1 when clipped). */
-DRIVE_INLINE uint8_t wheel(const drive_t *d, int32_t common64, int32_t speed_q8, int16_t s_u,
-                     int16_t *res64, int16_t *duty)
+DRIVE_INLINE uint8_t wheel(const drive_t *d, int32_t common64, int32_t speed_q8, int8_t s_u,
+                           int16_t *res64, int16_t *duty)
 {
-    const int32_t s8 = speed_q8 + 8; /* rounded */
-    const int16_t speed_q4 = clamp16(ASR(s8, 4), 32767);
+    const int32_t s8 = speed_q8 + 8; /* rounded; |speed_q8| <= 2047 * 256 keeps it in int16 */
+    const int16_t speed_q4 = (int16_t)ASR(s8, 4);
+    /* 16 x 16-bit products, >> 8 by dropping a byte: the friction's gain is held x 4 so that
+     * its >> 6 is one too */
     const int32_t bemf = (int32_t)speed_q4 * d->bemf64_q8;
-    const int32_t fric = (int32_t)d->fric64 * fric_dir(speed_q8, s_u);
-    const int32_t want = common64 + ASR(bemf, 8) + ASR(fric, 6);
+    const int32_t fric = (int32_t)fric_dir(speed_q8, s_u) * d->fric64_x4;
+    const int32_t want = common64 + ASR(bemf, 8) + ASR(fric, 8);
     const uint8_t clipped = want > DRIVE_FULL64 || want < -DRIVE_FULL64;
     uint8_t fwd;
     const uint8_t q = lqr_quantise64(clamp16(want, DRIVE_FULL64), res64, &fwd);
@@ -219,9 +225,10 @@ void drive_duty(drive_t *d, float u_sat)
     } else {
         const int32_t common64 = to_i32(u_sat * d->u64_per_n);
         /* |common64| beyond a full duty is beyond u_fric too on any robot whose friction is
-         * worth less than a full duty (else s_u is full anyway): the clamp keeps it in int32 */
+         * worth less than a full duty (else s_u is full anyway): the clamp keeps the 16 x
+         * 16-bit product inside int32 (32640 * 65535 < 2^31) */
         const int32_t su = (int32_t)clamp16(common64, 2 * DRIVE_FULL64) * d->s_u_q16;
-        const int16_t s_u = clamp16(ASR(su, 16), 64);
+        const int8_t s_u = (int8_t)clamp16(ASR(su, 16), 64);
         clipped = wheel(d, common64, d->speed_q8_left, s_u, &d->res64_left, &d->duty_left);
         clipped |= wheel(d, common64, d->speed_q8_right, s_u, &d->res64_right, &d->duty_right);
     }

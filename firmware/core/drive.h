@@ -67,9 +67,9 @@ typedef struct {
     float batt_v_param, drop_v;
     /* From the battery, refreshed every DRIVE_BATT_EVERY iterations. */
     float u64_per_n;       /* 1/64 duty steps per N of u */
-    int32_t bemf64_q8;     /* 1/64 duty steps per 1/16 count per tick of wheel speed, Q8 */
-    int16_t fric64;        /* 1/64 duty steps of the full friction compensation */
-    int32_t s_u_q16;       /* the stuck wheel's compensation ramp: 64 / (u_fric u64_per_n), Q16 */
+    uint16_t bemf64_q8;    /* 1/64 duty steps per 1/16 count per tick of wheel speed, Q8 */
+    uint16_t fric64_x4;    /* 1/64 duty steps of the full friction compensation, times 4 */
+    uint16_t s_u_q16;      /* the stuck wheel's compensation ramp: 64 / (u_fric u64_per_n), Q16 */
     uint16_t batt_mv;      /* the battery voltage in use, mV (telemetry) */
     uint8_t batt_n;        /* iterations until the next refresh */
     /* Filters. */
