@@ -167,18 +167,17 @@ uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len
     const uint8_t *p = wire;
 #if defined(__AVR__)
     {
-        /* The same loop in AVR assembler: the index goes straight into ZL and the table's
-         * page into ZH (18 cycles a byte; avr-gcc's address arithmetic made it ~24). The
-         * frame is never empty (version and msg_id at least), so n > 0. */
+        /* The same loop in AVR assembler: the byte is loaded straight into ZL and xored
+         * there, the table's page goes into ZH, and the high half's entry is loaded into hi
+         * (its old value is spent by then): 15 cycles a byte (avr-gcc's address arithmetic
+         * made it ~24). The frame is never empty (version and msg_id at least), so n > 0. */
         uint8_t n = (uint8_t)(w - wire);
         const uint8_t page = (uint8_t)((uint16_t)(uintptr_t)link_crc_tab >> 8);
-        __asm__ volatile("1:  ld   __tmp_reg__, X+\n\t"
-                         "    eor  __tmp_reg__, %[hi]\n\t"
-                         "    mov  r30, __tmp_reg__\n\t"
+        __asm__ volatile("1:  ld   r30, X+\n\t"
+                         "    eor  r30, %[hi]\n\t"
                          "    mov  r31, %[pg]\n\t"
-                         "    lpm  __tmp_reg__, Z\n\t"
-                         "    eor  __tmp_reg__, %[lo]\n\t"
-                         "    mov  %[hi], __tmp_reg__\n\t"
+                         "    lpm  %[hi], Z\n\t"
+                         "    eor  %[hi], %[lo]\n\t"
                          "    inc  r31\n\t"
                          "    lpm  %[lo], Z\n\t"
                          "    dec  %[n]\n\t"
