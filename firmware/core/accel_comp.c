@@ -3,7 +3,6 @@
  */
 #include "accel_comp.h"
 
-#include <string.h>
 
 void accomp_reset(accomp_t *c)
 {
@@ -43,7 +42,7 @@ static int32_t wrap_sub(int32_t a, int32_t b)
     return (int32_t)((uint32_t)a - (uint32_t)b);
 }
 
-float accomp_step(accomp_t *c, int32_t enc_sum, int16_t gy)
+int32_t accomp_step_fixed(accomp_t *c, int32_t enc_sum, int16_t gy)
 {
     const int32_t dsum = wrap_sub(enc_sum, c->sum_prev);
     c->sum_prev = enc_sum;
@@ -54,7 +53,7 @@ float accomp_step(accomp_t *c, int32_t enc_sum, int16_t gy)
         /* No velocity yet (first step) or no acceleration yet (second). */
         c->dsum_prev = dsum;
         c->primed++;
-        return 0.0f;
+        return 0;
     }
     const int32_t d2 = wrap_sub(dsum, c->dsum_prev);
     c->dsum_prev = dsum;
@@ -73,14 +72,10 @@ float accomp_step(accomp_t *c, int32_t enc_sum, int16_t gy)
     v = c->y[1] += (v - c->y[1] + 1) >> ACCOMP_SHIFT;
     v = c->y[2] += (v - c->y[2] + 2) >> ACCOMP_SHIFT;
     v = c->y[3] += (v - c->y[3] + 1) >> ACCOMP_SHIFT;
-    /* v * 2^-ACCOMP_FRAC_BITS: the exponent field less ACCOMP_FRAC_BITS (an integer
-     * subtraction, not a ~150-cycle float multiply); |v| >= 1 stays a normal float. */
-    float out = (float)v;
-    if (v != 0) {
-        uint32_t bits;
-        memcpy(&bits, &out, sizeof bits);
-        bits -= (uint32_t)ACCOMP_FRAC_BITS << 23;
-        memcpy(&out, &bits, sizeof out);
-    }
-    return out;
+    return v;
+}
+
+float accomp_step(accomp_t *c, int32_t enc_sum, int16_t gy)
+{
+    return fm_fixed_to_float(accomp_step_fixed(c, enc_sum, gy), ACCOMP_FRAC_BITS);
 }

@@ -68,9 +68,11 @@
 
 #include <stdint.h>
 
+#include "fastmath.h"
+
 #define ACCOMP_STAGES 4       /* first-order stages in cascade */
 #define ACCOMP_SHIFT 2        /* each stage's alpha = 2^-ACCOMP_SHIFT per step */
-#define ACCOMP_FRAC_BITS 12   /* the filter's unit: 2^-12 deg */
+#define ACCOMP_FRAC_BITS FM_ANGLE_FRAC_BITS /* the filter's unit: 2^-12 deg, fm_atan2_fixed's */
 #define ACCOMP_L_IMU_M 0.08f  /* the MPU6050's height above the axle (m): compile-time, see above */
 #define ACCOMP_D2_MAX 64      /* |second difference| clamp, counts/step^2 (far beyond physics) */
 /* Scale clamps: an input is at most 64 counts x 2^21 + 2^15 LSB (the gyro's wrapped
@@ -102,10 +104,14 @@ void accomp_set_scale(accomp_t *c, float m_per_count, float inv_dt, float wheel_
 
 /*
  * One step: the encoder sum (left + right) and the raw gyro Y (chip axes:
- * gy = -phi_dot) now; returns the low-passed chip acceleration as an angle,
- * degrees, to take off atan2(ax, az); 0 while priming. Call once per control
- * period.
+ * gy = -phi_dot) now; returns the low-passed chip acceleration as an angle
+ * in 2^-ACCOMP_FRAC_BITS degree (|.| < 2^30), to take off
+ * fm_atan2_fixed(ax, az) before the one conversion to float; 0 while
+ * priming. Call once per control period.
  */
+int32_t accomp_step_fixed(accomp_t *c, int32_t enc_sum, int16_t gy);
+
+/* The same step, the angle in degrees (a float). */
 float accomp_step(accomp_t *c, int32_t enc_sum, int16_t gy);
 
 #endif

@@ -90,47 +90,44 @@ static uint16_t frac_q16(uint16_t num, uint16_t den)
     return (uint16_t)(q + (rem >= den - rem));
 }
 
-float fm_atan2_deg(int16_t y, int16_t x)
+int32_t fm_atan2_fixed(int16_t y, int16_t x)
 {
     /* uint16 magnitudes, so that -32768 has one */
     const uint16_t ay = y < 0 ? (uint16_t)-(uint16_t)y : (uint16_t)y;
     const uint16_t ax = x < 0 ? (uint16_t)-(uint16_t)x : (uint16_t)x;
     if ((ax | ay) == 0u) {
-        return 0.0f;
+        return 0;
     }
     /* atan(t) with t = min / max in [0, 1], 2^-18 degree: 45 deg is 45 * 2^18 exactly at
      * t = 1, else the table's two neighbours of t, linearly (t in 1/65536: the index is its
      * high byte, the weight its low byte). */
     const uint8_t steep = ay > ax;
-    int32_t a;
+    uint32_t a;
     if (ax == ay) {
-        a = 45L << FM_ATAN_FRAC_BITS;
+        a = 45UL << FM_ATAN_FRAC_BITS;
     } else {
         const uint16_t t = steep ? frac_q16(ax, ay) : frac_q16(ay, ax);
         const uint8_t i = (uint8_t)(t >> 8), w = (uint8_t)t;
         const uint16_t lo = fm_rom16(fm_atan_tab + i);
-        /* neighbours differ by at most 229 units (at t = 0): an 8 x 8-bit product */
+        /* neighbours differ by at most 229 units (at t = 0): an 8 x 8-bit product, unsigned
+         * (uint8 * uint8 is an int product, 16 bits on the AVR: up to 58,395 overflows it) */
         const uint8_t d = (uint8_t)(fm_rom16(fm_atan_tab + i + 1) - lo);
-        a = ((int32_t)lo << 8) + (uint16_t)(d * w);
+        a = ((uint32_t)lo << 8) + (uint16_t)((uint16_t)d * w);
     }
-    /* the octants: integer work; 180 deg = 47,185,920 units, within int32 */
+    /* the octants: integer work on the magnitude; 180 deg = 47,185,920 units */
     if (steep) {
-        a = (90L << FM_ATAN_FRAC_BITS) - a; /* atan(1/t) = 90 - atan(t) for t > 0 */
+        a = (90UL << FM_ATAN_FRAC_BITS) - a; /* atan(1/t) = 90 - atan(t) for t > 0 */
     }
     if (x < 0) {
-        a = (180L << FM_ATAN_FRAC_BITS) - a;
+        a = (180UL << FM_ATAN_FRAC_BITS) - a;
     }
-    if (y < 0) {
-        a = -a;
-    }
-    /* a * 2^-18: the exponent field less 18 (an integer subtraction, not a float multiply);
-     * |a| >= 1 stays a normal float, and 0 (y = 0, x > 0) stays 0. */
-    float out = (float)a;
-    if (a != 0) {
-        uint32_t bits;
-        memcpy(&bits, &out, sizeof bits);
-        bits -= (uint32_t)FM_ATAN_FRAC_BITS << 23;
-        memcpy(&out, &bits, sizeof out);
-    }
-    return out;
+    /* rounded to the angle unit on the magnitude, so that the sign is symmetric */
+    const uint32_t half = 1UL << (FM_ATAN_FRAC_BITS - FM_ANGLE_FRAC_BITS - 1);
+    const int32_t m = (int32_t)((a + half) >> (FM_ATAN_FRAC_BITS - FM_ANGLE_FRAC_BITS));
+    return y < 0 ? -m : m;
+}
+
+float fm_atan2_deg(int16_t y, int16_t x)
+{
+    return fm_fixed_to_float(fm_atan2_fixed(y, x), FM_ANGLE_FRAC_BITS);
 }

@@ -92,11 +92,29 @@ static void test_extremes_do_not_overflow(void)
     }
 }
 
+/* The integer step and the float one are the same filter: the float is the integer in
+ * 2^-ACCOMP_FRAC_BITS degree, and that unit is fm_atan2_fixed's (robot.c subtracts them). */
+static void test_fixed_step_is_the_float_step(void)
+{
+    accomp_t a, b;
+    paper_scale(&a);
+    paper_scale(&b);
+    CHECK_EQ_INT(ACCOMP_FRAC_BITS, FM_ANGLE_FRAC_BITS);
+    const int32_t pattern[12] = {0, 3, 7, 12, 12, 10, 5, 2, 2, 4, 9, 15};
+    for (int k = 0; k < 400; k++) {
+        const int32_t sum = pattern[k % 12] + 15 * (k / 12);
+        const int16_t gy = (int16_t)((k % 7) * 40 - 120);
+        const int32_t fixed = accomp_step_fixed(&a, sum, gy);
+        CHECK_NEAR(accomp_step(&b, sum, gy), fixed * UNIT_DEG, 0.0);
+    }
+}
+
 int main(void)
 {
     test_scale();
     test_step_response_settles_to_the_input();
     test_dither_at_rest_has_no_mean();
     test_extremes_do_not_overflow();
+    test_fixed_step_is_the_float_step();
     return check_exit("test_accel_comp");
 }

@@ -4,9 +4,9 @@
  * Sweeps raw accelerometer pairs over the whole int16 range of the sensor
  * (+-2 g at 16384 LSB/g), in every quadrant, plus the axes and the octant
  * boundaries, every fraction t = min/max the 16-bit quotient can take, and
- * requires the error to stay within the bound fastmath.h derives (0.0010
+ * requires the error to stay within the bound fastmath.h derives (0.0011
  * deg; the accelerometer angle noise is ~0.15 deg rms). Every entry of the
- * atan table is checked against libm.
+ * atan table is checked against libm, and the fixed-point angle's conversion.
  */
 #include <math.h>
 #include <stdio.h>
@@ -24,8 +24,8 @@ static double err_deg(int y, int x)
     return e;
 }
 
-/* The bound of fastmath.h: t's rounding + half a table unit + the line + the conversion. */
-#define ATAN2_MAX_ERR_DEG 0.00101
+/* The bound of fastmath.h: t's rounding + half a table unit + the line + the angle unit. */
+#define ATAN2_MAX_ERR_DEG 0.00113
 
 int main(void)
 {
@@ -86,6 +86,14 @@ int main(void)
     CHECK_NEAR(fm_atan2_deg(-32768, -32768), -135.0, 0.0);
     /* Leaning backward by 10 deg: ax = +g sin(10), az = g cos(10) -> +10 deg. */
     CHECK_NEAR(fm_atan2_deg(2845, 16135), 10.0, 2e-3);
+    /* The fixed-point angle: 2^-12 degree, and its conversion exact (below 2^24 units). */
+    CHECK_EQ_INT(fm_atan2_fixed(-1, 0), -(90L << FM_ANGLE_FRAC_BITS));
+    CHECK_EQ_INT(fm_atan2_fixed(0, -7), 180L << FM_ANGLE_FRAC_BITS);
+    const int32_t fixed[] = {0, 1, -1, 4095, -4096, 737280, -737280, 16777215, -123457};
+    for (unsigned i = 0; i < sizeof fixed / sizeof fixed[0]; i++) {
+        CHECK_NEAR(fm_fixed_to_float(fixed[i], FM_ANGLE_FRAC_BITS),
+                   ldexp((double)fixed[i], -FM_ANGLE_FRAC_BITS), 0.0);
+    }
     /* fm_abs_gt against the float comparison over signs, magnitudes and limits. */
     const float vals[] = {0.0f, -0.0f, 1e-30f, 44.999f, 45.0f, 45.001f, -45.001f, -44.0f, 1e30f,
                           -1e30f, INFINITY, -INFINITY};
