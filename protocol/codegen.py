@@ -59,6 +59,7 @@ _ENUM_PREFIXES: Final[tuple[tuple[type[IntEnum], str, str], ...]] = (
     (spec.ResetCause, "proto_reset_cause", "PROTO_RESET_"),
     (spec.EventCode, "proto_event_code", "PROTO_EVENT_"),
     (spec.EventLevel, "proto_event_level", "PROTO_LEVEL_"),
+    (spec.WiringFlag, "proto_wiring_flag", "PROTO_WIRING_"),
 )
 
 
@@ -106,7 +107,11 @@ def _header() -> str:
     out.append("#define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */")
     out.append(
         f"#define PROTO_NUDGE_MAX_M {_c_float(spec.NUDGE_MAX_M)}"
-        "  /* m: largest |COMMAND.arg| of NUDGE */\n"
+        "  /* m: largest |COMMAND.arg| of NUDGE */"
+    )
+    out.append(
+        f"#define PROTO_ARM_ARG_UNCONFIRMED_WIRING {_c_float(spec.ARM_ARG_UNCONFIRMED_WIRING)}"
+        "  /* ARM's arg that overrides wiring_confirmed = 0 */\n"
     )
 
     for enum, tag, prefix in _ENUM_PREFIXES:
@@ -382,10 +387,14 @@ def _source() -> str:
             out.append(f"        *field_index = {i}u;")
             out.append("        return PROTO_PARAM_STATUS_NOT_FINITE;\n    }")
             cond = f"{v} < PROTO_PARAM_{up}_MIN || {v} > PROTO_PARAM_{up}_MAX"
-        elif p.min <= 0:
-            cond = f"{v} > PROTO_PARAM_{up}_MAX"
         else:
-            cond = f"{v} < PROTO_PARAM_{up}_MIN || {v} > PROTO_PARAM_{up}_MAX"
+            # A u16 bound at the type's own limit would be a comparison -Wtype-limits rejects.
+            checks = []
+            if p.min > 0:
+                checks.append(f"{v} < PROTO_PARAM_{up}_MIN")
+            if p.max < 0xFFFF:
+                checks.append(f"{v} > PROTO_PARAM_{up}_MAX")
+            cond = " || ".join(checks) or "0"
         out.append(f"    if ({cond}) {{")
         out.append(f"        *field_index = {i}u;")
         out.append("        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;\n    }")

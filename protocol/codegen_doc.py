@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from protocol import spec
+from protocol import imu_mount, spec
 from protocol.spec import MESSAGES, PARAM_FIELDS, Field, MessageSpec
 
 __all__ = ["spec_markdown"]
@@ -23,6 +23,7 @@ _ENUMS: tuple[tuple[type[IntEnum], str, str], ...] = (
     (spec.ResetCause, "PROTO_RESET_", "HELLO.reset_cause"),
     (spec.EventCode, "PROTO_EVENT_", "EVENT.code"),
     (spec.EventLevel, "PROTO_LEVEL_", "EVENT.level (foxglove.Log levels)"),
+    (spec.WiringFlag, "PROTO_WIRING_", "bits of PARAMS.wiring_reversed"),
 )
 
 _ENUM_NOTES: dict[str, str] = {
@@ -42,6 +43,18 @@ _ENUM_NOTES: dict[str, str] = {
     "PENDING": "station-side only",
     "UNSTABLE": "station-side only (design rejected)",
     "EEPROM_CORRUPT_DEFAULTS": "bad EEPROM CRC/version: defaults used",
+    "RUNAWAY": "a wheel beyond wheel_speed_max_mps for runaway_ms while ARMED",
+    "REFUSED_WIRING": (
+        f"ARM while wiring_confirmed = 0 and arg != {spec.ARM_ARG_UNCONFIRMED_WIRING:g}"
+    ),
+    "ARM": (
+        f"arg = {spec.ARM_ARG_UNCONFIRMED_WIRING:g}: arm although wiring_confirmed = 0 "
+        "(the expert override); else 0"
+    ),
+    "MOTOR_LEFT": "left motor's leads swapped: its duty is negated at the pins",
+    "MOTOR_RIGHT": "right motor's leads swapped",
+    "ENCODER_LEFT": "left encoder counts down going forward: its count is negated",
+    "ENCODER_RIGHT": "right encoder counts down going forward",
 }
 
 _PROSE_FRAMING = f"""\
@@ -153,13 +166,14 @@ _PROSE_HASHES = f"""\
 - `SPEC_HASH` = 0x{spec.SPEC_HASH:08X}: the first 4 bytes (as a little-endian u32) of the
   SHA-256 of `protocol.spec.canonical_json()`: compact JSON with sorted keys holding the
   protocol version, framing sizes, every enum, the command bounds (`NUDGE_MAX_M` =
-  {spec.NUDGE_MAX_M} m), every message's id, name, field names and wire types, and the
-  PARAMS names, types and bounds (docs, units and defaults are left out,
+  {spec.NUDGE_MAX_M} m, ARM's override argument), the IMU mounting table, every message's
+  id, name, field names and wire types, and the PARAMS names, types and bounds (docs,
+  units and defaults are left out,
   so editing them keeps the hash). The firmware sends the value it was built with in
   HELLO (`PROTO_SPEC_HASH` in the generated header); the station compares.
 - Parameter hash: 32-bit FNV-1a (offset basis 2166136261, prime 16777619) over the packed
-  68-byte PARAMS block, byte by byte in wire order. Python `protocol.messages.params_hash`,
-  C `proto_params_hash`. Sent in HELLO and PARAM_ACK.
+  {spec.PARAMS_SIZE}-byte PARAMS block, byte by byte in wire order. Python
+  `protocol.messages.params_hash`, C `proto_params_hash`. Sent in HELLO and PARAM_ACK.
 """
 
 _PROSE_TOOLS = """\
@@ -247,7 +261,49 @@ def _params() -> list[str]:
         "`(q_x x^2 + q_xdot xdot^2 + q_phi phi^2 + q_phidot phidot^2 + r u^2) dt` while ARMED",
         "(phi in rad, x in m); RESET_J zeroes it, and so does every ARM.",
         "",
+        *_wiring(),
     ]
+    return out
+
+
+def _wiring() -> list[str]:
+    out = [
+        "### Wiring, runaway guard, excitation",
+        "",
+        "The robot's axes: +x forward (where `u > 0` drives), +y left, +z up along the body;",
+        "phi > 0 is the top leaning backward. `imu_mount` says how the MPU6050 sits: which",
+        "signed chip axis points forward and which up (left = up x forward), one of the 24",
+        "axis-aligned orientations (`protocol/imu_mount.py`, `PROTO_IMU_MOUNT_TABLE` in C).",
+        "The firmware reads robot `ax` from the forward axis, `az` from the up axis and the",
+        "pitch rate from the left axis, before the Kalman filter; TELEMETRY `ax`..`gz` stay",
+        "the chip's raw axes. `wiring_reversed` (WiringFlag bits) negates a reversed encoder's",
+        "count where it enters and a reversed motor's duty as it leaves; TELEMETRY's",
+        "`enc_*` and `duty_*` are the robot's (+ forward).",
+        "",
+        "ARM is refused (`REFUSED_WIRING`) while `wiring_confirmed` is 0, unless its `arg` is",
+        f"{spec.ARM_ARG_UNCONFIRMED_WIRING:g} (the expert override). A robot that boots without",
+        "a saved image of this layout (blank, corrupt or older EEPROM) boots with 0; the",
+        "station sets 1 with the wiring it applies (PARAM_SET), SAVE_PARAMS keeps it.",
+        "",
+        "Runaway guard: while ARMED, an up/down count of iterations in which either wheel",
+        "turned faster than `wheel_speed_max_mps` (+1 beyond, -1 within, floor 0) reaching",
+        "`runaway_ms` of iterations latches FAULT RUNAWAY (motors off in that iteration).",
+        "",
+        "Identification excitation: with `excite_amp_n` > 0, while ARMED u gets",
+        "+-`excite_amp_n` from a 16-bit Galois LFSR (taps 0xB400, started from `excite_seed`",
+        "at every ARM), one step per `excite_bit_ms` (rounded to whole loop periods): after",
+        "the step, low bit 1 gives +, 0 gives -. TELEMETRY.u is the law's u plus it.",
+        "",
+        "| code | name | forward | left | up |",
+        "|---|---|---|---|---|",
+    ]
+
+    def axis(a: int) -> str:
+        return ("+" if a > 0 else "-") + "XYZ"[abs(a) - 1]
+
+    for m in imu_mount.MOUNTS:
+        out.append(f"| {m.code} | `{m.name}` | {axis(m.forward)} | {axis(m.left)} | {axis(m.up)} |")
+    out.append("")
     return out
 
 

@@ -47,7 +47,7 @@ FIELD_NOT_APPLICABLE: Final = 0xFF
 
 
 class Params(msgspec.Struct, frozen=True, array_like=True, gc=False):
-    """The PARAMS block (102 bytes on the wire); see ``spec.PARAM_FIELDS`` for units and bounds."""
+    """The PARAMS block (122 bytes on the wire); see ``spec.PARAM_FIELDS`` for units and bounds."""
 
     k_x: float
     k_xdot: float
@@ -76,6 +76,14 @@ class Params(msgspec.Struct, frozen=True, array_like=True, gc=False):
     batt_divider: float
     drive_drop_v: float
     drive_mode: int
+    imu_mount: int
+    wiring_reversed: int
+    wiring_confirmed: int
+    wheel_speed_max_mps: float
+    excite_amp_n: float
+    runaway_ms: int
+    excite_bit_ms: int
+    excite_seed: int
 
     @classmethod
     def defaults(cls) -> Self:
@@ -190,7 +198,7 @@ class ParamGet(msgspec.Struct, frozen=True, array_like=True, gc=False):
 
 
 class CommandMsg(msgspec.Struct, frozen=True, array_like=True, gc=False):
-    """COMMAND 0x12: ``command`` is a ``spec.Command``; ``arg``: NUDGE's metres, else 0."""
+    """COMMAND 0x12: ``command`` is a ``spec.Command``; ``arg``: NUDGE's metres, ARM's override."""
 
     request_id: int
     command: int
@@ -215,7 +223,7 @@ def _f32(value: float) -> float:
 
 
 def pack_params(params: Params) -> bytes:
-    """The packed little-endian PARAMS block (102 bytes), as on the wire.
+    """The packed little-endian PARAMS block (122 bytes), as on the wire.
 
     Parameters
     ----------

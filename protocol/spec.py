@@ -21,7 +21,10 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Final, Literal
 
+from protocol.imu_mount import MOUNTS
+
 __all__ = [
+    "ARM_ARG_UNCONFIRMED_WIRING",
     "BODY_MAX",
     "CRC_SIZE",
     "ENCODED_MAX",
@@ -52,11 +55,12 @@ __all__ = [
     "ParamStatus",
     "ResetCause",
     "WireType",
+    "WiringFlag",
     "canonical_json",
     "payload_size",
 ]
 
-PROTOCOL_VERSION: Final = 3
+PROTOCOL_VERSION: Final = 4
 """Header byte 0. A receiver rejects frames of any other version."""
 
 HEADER_SIZE: Final = 4
@@ -65,10 +69,11 @@ HEADER_SIZE: Final = 4
 CRC_SIZE: Final = 3
 """crc3: the CRC-16 of the encoded body as three 7-bit bytes with the top bit set."""
 
-BODY_MAX: Final = 120
-"""Longest body (header + payload) a receiver accepts: PARAM_ACK (114 bytes) with room to spare.
+BODY_MAX: Final = 140
+"""Longest body (header + payload) a receiver accepts: PARAM_ACK (134 bytes) with room to spare.
 
-Version 3 grew it from 94 when the drive's motor constants joined the PARAMS block.
+Version 3 grew it from 94 when the drive's motor constants joined the PARAMS block, version 4
+from 120 for the wiring, the runaway guard and the identification excitation.
 """
 
 ENCODED_MAX: Final = BODY_MAX + 1 + CRC_SIZE
@@ -112,6 +117,8 @@ class Fault(IntEnum):
     OVERRUN = 4
     ENCODER = 5
     WATCHDOG = 6
+    RUNAWAY = 7
+    """A wheel beyond ``wheel_speed_max_mps`` for ``runaway_ms`` while ARMED."""
 
 
 class Command(IntEnum):
@@ -137,6 +144,8 @@ class CommandStatus(IntEnum):
     UNKNOWN_COMMAND = 4
     EEPROM_ERROR = 5
     INVALID_ARG = 6
+    REFUSED_WIRING = 7
+    """ARM while ``wiring_confirmed`` is 0 (see ``ARM_ARG_UNCONFIRMED_WIRING``)."""
 
 
 NUDGE_MAX_M: Final = 0.10
@@ -146,6 +155,27 @@ A nudge is a step of the position setpoint, which the position-hold law answers
 at once with ``k_x * arg`` of force: the bound keeps one step small. Farther moves
 are several nudges (each adds to the setpoint).
 """
+
+
+ARM_ARG_UNCONFIRMED_WIRING: Final = 1.0
+"""ARM's ``arg`` that arms although ``wiring_confirmed`` is 0: the expert override.
+
+Any other ``arg`` (the station sends 0) leaves such an ARM refused with REFUSED_WIRING.
+"""
+
+
+class WiringFlag(IntEnum):
+    """Bits of the ``wiring_reversed`` parameter: what the firmware turns round.
+
+    A reversed motor has its leads swapped (IN1=1 IN2=0 drives it backward): the
+    firmware negates that wheel's duty. A reversed encoder counts down when its
+    wheel rolls forward: the firmware negates that count where it enters.
+    """
+
+    MOTOR_LEFT = 1
+    MOTOR_RIGHT = 2
+    ENCODER_LEFT = 4
+    ENCODER_RIGHT = 8
 
 
 class ParamStatus(IntEnum):
@@ -365,14 +395,67 @@ PARAM_FIELDS: Final[tuple[ParamField, ...]] = (
     ParamField(
         "drive_mode", "u16", "-", 1, 0, 1, "1: DC-motor drive; 0: duty = u / u_max (force source)"
     ),
+    ParamField(
+        "imu_mount",
+        "u16",
+        "-",
+        0,
+        0,
+        len(MOUNTS) - 1,
+        "how the MPU6050 sits on the robot: a protocol/imu_mount.py code (0: standard)",
+    ),
+    ParamField(
+        "wiring_reversed",
+        "u16",
+        "WiringFlag",
+        0,
+        0,
+        sum(WiringFlag),
+        "reversed motor leads and encoders (WiringFlag bits)",
+    ),
+    ParamField(
+        "wiring_confirmed",
+        "u16",
+        "-",
+        1,
+        0,
+        1,
+        "1: the wiring above is this robot's; 0: ARM refused (a robot boots 0 without an image)",
+    ),
+    ParamField(
+        "wheel_speed_max_mps",
+        "f32",
+        "m/s",
+        2.5,
+        0.1,
+        20.0,
+        "runaway guard: a wheel faster than this for runaway_ms while ARMED -> FAULT RUNAWAY",
+    ),
+    ParamField(
+        "excite_amp_n",
+        "f32",
+        "N",
+        0.0,
+        0.0,
+        3.0,
+        "identification: a PRBS of +-this added to u while ARMED (0: off)",
+    ),
+    ParamField("runaway_ms", "u16", "ms", 500, 10, 10000, "how long the runaway guard waits"),
+    ParamField("excite_bit_ms", "u16", "ms", 20, 2, 1000, "identification: PRBS bit period"),
+    ParamField(
+        "excite_seed", "u16", "-", 1, 1, 65535, "identification: PRBS start state (restarts at ARM)"
+    ),
 )
 """The PARAMS block in wire order (used by PARAM_SET, PARAM_ACK and the parameter hash).
+
+Ordered so that every f32 sits at a multiple of 4 (the generated C struct then has no
+padding before its last field, and a packed block is laid out as the struct on the host).
 
 The field index in PARAM_ACK is the 0-based position in this tuple.
 """
 
 PARAMS_SIZE: Final = sum(WIRE_SIZES[p.wire_type] for p in PARAM_FIELDS)
-"""Bytes of the packed PARAMS block (102)."""
+"""Bytes of the packed PARAMS block (122)."""
 
 _PARAMS = Field("params", "params", "PARAMS", "the PARAMS block (see PARAM_FIELDS)")
 
@@ -405,19 +488,21 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
         "robot",
         (
             Field("t_us", "u32", "us", "MCU clock (wraps after 71.6 min)"),
-            Field("ax", "i16", "counts", "raw MPU6050 accelerometer x"),
-            Field("ay", "i16", "counts", "raw MPU6050 accelerometer y"),
-            Field("az", "i16", "counts", "raw MPU6050 accelerometer z"),
-            Field("gx", "i16", "counts", "raw MPU6050 gyro x"),
-            Field("gy", "i16", "counts", "raw MPU6050 gyro y"),
-            Field("gz", "i16", "counts", "raw MPU6050 gyro z"),
+            Field("ax", "i16", "counts", "raw MPU6050 accelerometer X (chip axes)"),
+            Field("ay", "i16", "counts", "raw MPU6050 accelerometer Y (chip axes)"),
+            Field("az", "i16", "counts", "raw MPU6050 accelerometer Z (chip axes)"),
+            Field("gx", "i16", "counts", "raw MPU6050 gyro X (chip axes)"),
+            Field("gy", "i16", "counts", "raw MPU6050 gyro Y (chip axes)"),
+            Field("gz", "i16", "counts", "raw MPU6050 gyro Z (chip axes)"),
             Field("acc_angle_deg", "f32", "deg", "tilt from the accelerometer"),
             Field("gyro_rate_dps", "f32", "deg/s", "tilt rate from the gyro"),
             Field("kf_angle_deg", "f32", "deg", "Kalman tilt estimate"),
             Field("kf_bias_dps", "f32", "deg/s", "Kalman gyro bias estimate"),
-            Field("enc_left", "i32", "counts", "left wheel encoder (quadrature x4)"),
-            Field("enc_right", "i32", "counts", "right wheel encoder (quadrature x4)"),
-            Field("u", "f32", "N", "control input: force on the cart (see u_max)"),
+            Field(
+                "enc_left", "i32", "counts", "left wheel encoder (x4), + forward (wiring applied)"
+            ),
+            Field("enc_right", "i32", "counts", "right wheel encoder (x4), + forward"),
+            Field("u", "f32", "N", "force asked for: the law's u + the excitation, unsaturated"),
             Field("J", "f32", "-", "accumulated LQR cost since ARM/RESET_J"),
             Field("mode", "u8", "Mode", "controller mode"),
             Field("fault", "u8", "Fault", "latched fault"),
@@ -430,7 +515,9 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
             Field(
                 "batt_mv", "u16", "mV", "battery voltage the drive uses (filtered ADC1 or batt_v)"
             ),
-            Field("duty_left", "i16", "1/255", "signed duty applied to the left motor (+ forward)"),
+            Field(
+                "duty_left", "i16", "1/255", "left wheel's signed duty (+ forward; wiring applied)"
+            ),
             Field("duty_right", "i16", "1/255", "signed duty applied to the right motor"),
         ),
         "Once per control loop.",
@@ -504,7 +591,12 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
         (
             Field("request_id", "u16", "-", "echoed in COMMAND_ACK"),
             Field("command", "u8", "Command", "what to do"),
-            Field("arg", "f32", "-", "argument: NUDGE's setpoint shift in m, else unused (0)"),
+            Field(
+                "arg",
+                "f32",
+                "-",
+                "NUDGE: setpoint shift in m; ARM: 1 overrides unconfirmed wiring; else 0",
+            ),
         ),
         "A command; answered by COMMAND_ACK.",
     ),
@@ -545,6 +637,7 @@ _ENUMS: Final[tuple[type[IntEnum], ...]] = (
     ResetCause,
     EventCode,
     EventLevel,
+    WiringFlag,
 )
 
 
@@ -565,7 +658,11 @@ def canonical_json() -> str:
     spec = {
         "version": PROTOCOL_VERSION,
         "framing": {"header": HEADER_SIZE, "crc": CRC_SIZE, "body_max": BODY_MAX},
-        "commands": {"nudge_max_m": NUDGE_MAX_M},
+        "commands": {
+            "nudge_max_m": NUDGE_MAX_M,
+            "arm_arg_unconfirmed_wiring": ARM_ARG_UNCONFIRMED_WIRING,
+        },
+        "imu_mounts": [[m.code, m.forward, m.left, m.up] for m in MOUNTS],
         "enums": {e.__name__: {m.name: int(m.value) for m in e} for e in _ENUMS},
         "params": [[p.name, p.wire_type, p.min, p.max] for p in PARAM_FIELDS],
         "messages": [

@@ -34,6 +34,28 @@ typedef char robot_lqr_layout_check[(offsetof(proto_params_t, r) - offsetof(prot
 #endif
 
 /*
+ * The IMU mountings (proto_gen.h's table), two bytes each: the forward and left chip axes
+ * + 3 in three bits each, the up axis + 3. In flash on the AVR (read at a parameter change
+ * only).
+ */
+#if defined(__AVR__)
+#define ROBOT_FLASH __attribute__((__progmem__))
+static uint8_t robot_rom(const uint8_t *a)
+{
+    uint8_t v;
+    __asm__("lpm %0, Z" : "=r"(v) : "z"(a));
+    return v;
+}
+#else
+#define ROBOT_FLASH
+#define robot_rom(a) (*(a))
+#endif
+#define ROBOT_MOUNT(code, name, f, l, u) \
+    {(uint8_t)(((f) + 3) | (((l) + 3) << 3)), (uint8_t)((u) + 3)},
+static const ROBOT_FLASH uint8_t robot_mounts[PROTO_IMU_MOUNT_COUNT][2] = {
+    PROTO_IMU_MOUNT_TABLE(ROBOT_MOUNT)};
+
+/*
  * EVENT frames carry no text: string literals would live in the AVR's RAM
  * (.data), and code + arg say it all; the station renders the words.
  */
@@ -49,8 +71,12 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
     r->enc_fallback = 0; /* an encoder fallback lasts until the robot leaves ARMED */
     r->lost_n = 0;
     drive_off(&r->drive); /* the duties' roundings start afresh */
+    r->run_n = 0;
+    r->ex_u = 0.0f; /* the excitation runs only while ARMED */
     if (mode == PROTO_MODE_ARMED) {
         r->drive.sat = 0; /* saturation is counted per balancing run */
+        r->ex_lfsr = r->params.excite_seed; /* each run the same sequence */
+        r->ex_bit_n = 0;
     }
     event(r, PROTO_EVENT_MODE_CHANGE, PROTO_LEVEL_INFO, mode, 0.0f);
     if (mode == PROTO_MODE_FAULT) {
@@ -58,6 +84,37 @@ static void on_mode(void *ctx, uint8_t mode, uint8_t fault)
         r->imu_fault_latched =
             (fault == PROTO_FAULT_IMU_TIMEOUT || fault == PROTO_FAULT_IMU_WHOAMI);
     }
+}
+
+/* derive_wiring addresses a chip axis as ax or gx plus 2 per axis index. */
+typedef char robot_in_axes_check[(offsetof(robot_in_t, ay) == offsetof(robot_in_t, ax) + 2u &&
+                                  offsetof(robot_in_t, az) == offsetof(robot_in_t, ax) + 4u &&
+                                  offsetof(robot_in_t, gy) == offsetof(robot_in_t, gx) + 2u &&
+                                  offsetof(robot_in_t, gz) == offsetof(robot_in_t, gx) + 4u)
+                                     ? 1
+                                     : -1];
+
+/* Whole loop periods in ms_ milliseconds, at least 1. */
+static uint16_t iterations(const robot_t *r, uint16_t ms_)
+{
+    const uint32_t n = ((uint32_t)ms_ * 1000u + r->period_us / 2u) / r->period_us;
+    return n == 0u ? 1u : n > 0xFFFFu ? 0xFFFFu : (uint16_t)n;
+}
+
+/* The IMU axes and the reversed leads and encoders of the parameters (robot_t, robot.h). */
+static ROBOT_COLD void derive_wiring(robot_t *r)
+{
+    const uint8_t code = (uint8_t)r->params.imu_mount; /* < PROTO_IMU_MOUNT_COUNT: validated */
+    const uint8_t fl = robot_rom(&robot_mounts[code][0]);
+    const int8_t fwd = (int8_t)((fl & 7u) - 3), left = (int8_t)(((fl >> 3) & 7u) - 3);
+    const int8_t up = (int8_t)(robot_rom(&robot_mounts[code][1]) - 3);
+    /* ax along forward, az along up; phi's rate is about robot y, which is left. */
+    r->imu_ax = (uint8_t)(offsetof(robot_in_t, ax) + 2u * (uint8_t)((fwd < 0 ? -fwd : fwd) - 1));
+    r->imu_az = (uint8_t)(offsetof(robot_in_t, ax) + 2u * (uint8_t)((up < 0 ? -up : up) - 1));
+    r->imu_gy =
+        (uint8_t)(offsetof(robot_in_t, gx) + 2u * (uint8_t)((left < 0 ? -left : left) - 1));
+    r->imu_neg = (uint8_t)((fwd < 0) | ((up < 0) << 1) | ((left < 0) << 2));
+    r->reversed = (uint8_t)r->params.wiring_reversed;
 }
 
 /*
@@ -91,12 +148,20 @@ static ROBOT_COLD void derive_lqr(robot_t *r)
     r->use_x = p->k_x != 0.0f || p->k_xdot != 0.0f || p->q_x != 0.0f || p->q_xdot != 0.0f;
     accomp_set_scale(&r->accomp, m, inv_dt, p->wheel_radius_m);
     drive_derive(&r->drive, p, dt);
+    /* Runaway: one wheel's counts per tick at wheel_speed_max_mps, v dt cpr / (2 pi R)
+     * (x = mean(left, right) * pi R / cpr per count pair, so one wheel's is m * 2). */
+    const float lim = p->wheel_speed_max_mps * dt / (2.0f * m);
+    r->run_lim = lim < 32767.0f ? (int16_t)lim : (int16_t)32767;
+    r->run_len = iterations(r, p->runaway_ms);
+    r->ex_bit_len = iterations(r, p->excite_bit_ms);
+    r->ex_on = p->excite_amp_n != 0.0f; /* a byte test in the loop, not a float compare */
 }
 
 /* Constants derived from the parameters, so the loop multiplies instead of dividing. */
 static ROBOT_COLD void derive(robot_t *r)
 {
     kf_tune(&r->kf, r->params.kf_q_angle, r->params.kf_q_bias, r->params.kf_r);
+    derive_wiring(r);
     derive_lqr(r);
 }
 
@@ -156,6 +221,12 @@ void robot_init(robot_t *r, const robot_io_t *io, const uint8_t *eeprom_image,
     r->x_held = 0;
     r->enc_fallback = 0;
     r->lost_n = 0;
+    r->run_prev_left = 0u;
+    r->run_prev_right = 0u;
+    r->run_n = 0;
+    r->ex_lfsr = 1u;
+    r->ex_bit_n = 0;
+    r->ex_u = 0.0f;
     drive_init(&r->drive);
     accomp_reset(&r->accomp);
     r->overruns = 0;
@@ -240,6 +311,11 @@ static uint8_t command(robot_t *r, uint8_t cmd, float arg, robot_out_t *out)
     }
     switch (cmd) {
     case PROTO_CMD_ARM: {
+        /* Never-checked wiring can make the first ARM a fall: only with the override. */
+        if (r->ctrl.mode == PROTO_MODE_READY && !r->params.wiring_confirmed &&
+            arg != PROTO_ARM_ARG_UNCONFIRMED_WIRING) {
+            return PROTO_CMD_STATUS_REFUSED_WIRING;
+        }
         const uint8_t st = ctrl_arm(&r->ctrl, r->kf.angle_deg, r->params.arm_window_deg);
         if (st == PROTO_CMD_STATUS_OK) {
             r->J = 0.0f; /* J measures one balancing run */
@@ -379,12 +455,12 @@ static void apply_pending(robot_t *r, robot_out_t *out)
  * ENCODER_FALLBACK once: arg = the dead wheels (1 left, 2 right, 3 both),
  * value = u_sat (N) of the iteration that tripped.
  */
-static void watch_encoders(robot_t *r, const robot_in_t *in, float u_sat, uint8_t hard,
-                           uint8_t limit)
+static void watch_encoders(robot_t *r, int32_t enc_left, int32_t enc_right, float u_sat,
+                           uint8_t hard, uint8_t limit)
 {
     /* The low byte of a count tells whether it changed: a wheel cannot move by a multiple of
      * 256 counts in one period (that is ~100 m/s at 1496 counts per revolution). */
-    const uint8_t left = (uint8_t)in->enc_left, right = (uint8_t)in->enc_right;
+    const uint8_t left = (uint8_t)enc_left, right = (uint8_t)enc_right;
     if (left != r->enc_seen_left) {
         r->enc_seen_left = left;
         r->enc_stuck_left = 0;
@@ -403,6 +479,27 @@ static void watch_encoders(robot_t *r, const robot_in_t *in, float u_sat, uint8_
         r->enc_fallback = dead;
         event(r, PROTO_EVENT_ENCODER_FALLBACK, PROTO_LEVEL_WARNING, dead, u_sat);
     }
+}
+
+/* The robot_in_t member at byte offset off (one of ax .. gz), negated when neg; -32768
+ * becomes +32767. Read through the bytes: one offset per axis, chosen at a parameter
+ * change, instead of copying all six readings into arrays every iteration. */
+static int16_t chip_axis(const robot_in_t *in, uint8_t off, uint8_t neg)
+{
+    int16_t v;
+    memcpy(&v, (const uint8_t *)in + off, sizeof v);
+    if (!neg) {
+        return v;
+    }
+    return v == INT16_MIN ? INT16_MAX : (int16_t)-v;
+}
+
+/* |counts this tick| > lim for the runaway guard; 16 bits wrap-safe (|d| < 2^15 a tick). */
+static uint8_t beyond(int32_t now, uint16_t *prev, int16_t lim)
+{
+    const int16_t d = (int16_t)(uint16_t)((uint16_t)now - *prev);
+    *prev = (uint16_t)now;
+    return d > lim || d < -lim;
 }
 
 void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
@@ -433,17 +530,29 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     ctrl_loop_timing(&r->ctrl, late);
 
     ROBOT_PROBE(1);
-    /* 2. the sample: tilt from gravity, rate from the gyro, fused by the Kalman filter */
+    /* 2. the sample in the robot's axes: the chip's as mounted (imu_mount), the wheels'
+     *    counts + forward (wiring_reversed); everything below sees only these */
+    const int16_t ax = chip_axis(in, r->imu_ax, r->imu_neg & 1u);
+    const int16_t az = chip_axis(in, r->imu_az, r->imu_neg & 2u);
+    const int16_t gy = chip_axis(in, r->imu_gy, r->imu_neg & 4u);
+    /* negated as unsigned: modulo 2^32 like every count difference below, never overflow */
+    const int32_t enc_left = (r->reversed & PROTO_WIRING_ENCODER_LEFT)
+                                 ? (int32_t)(0u - (uint32_t)in->enc_left)
+                                 : in->enc_left;
+    const int32_t enc_right = (r->reversed & PROTO_WIRING_ENCODER_RIGHT)
+                                  ? (int32_t)(0u - (uint32_t)in->enc_right)
+                                  : in->enc_right;
+    /*    tilt from gravity, rate from the gyro, fused by the Kalman filter */
     float acc_angle_deg = 0.0f;
     float gyro_rate_dps = 0.0f;
     /* the chip's own acceleration (wheels and tangential), which it also senses (accel_comp.h) */
-    const float chip_acc_deg = accomp_step(&r->accomp, in->enc_left + in->enc_right, in->gy);
+    const float chip_acc_deg = accomp_step(&r->accomp, enc_left + enc_right, gy);
     if (in->imu_status == ROBOT_IMU_OK) {
         /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract);
          * the chip's acceleration comes off the angle, linearly (accel_comp.h says why). */
-        acc_angle_deg = fm_atan2_deg(in->ax, in->az) - chip_acc_deg;
-        /* phi positive backward is a negative rotation about the chip's +Y axis. */
-        gyro_rate_dps = (float)in->gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
+        acc_angle_deg = fm_atan2_deg(ax, az) - chip_acc_deg;
+        /* phi positive backward is a negative rotation about the robot's +y axis. */
+        gyro_rate_dps = (float)gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
         kf_step(&r->kf, acc_angle_deg, gyro_rate_dps, r->dt_s);
         /* 3. interlocks that need a sample */
         if (ctrl_calib_sample(&r->ctrl, gyro_rate_dps, acc_angle_deg)) {
@@ -474,15 +583,15 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     ROBOT_PROBE(3);
     /* 5. the balance law, computed in every mode so the station sees what it would do */
     lqr_state_t st; /* loop units, see derive_lqr */
-    const int32_t enc_sum = in->enc_left + in->enc_right;
+    const int32_t enc_sum = enc_left + enc_right;
     /* Position hold, unless the encoders were found dead (then the paper's 2-state law). */
     const uint8_t with_x = r->use_x && !r->enc_fallback;
     if (!r->x_held) {
         /* The x terms enter the law now (ARM, or position hold switched on while ARMED): x
          * starts at 0 here, so u does not jump, and the encoder watch starts afresh. */
         r->x_zero = enc_sum;
-        r->enc_seen_left = (uint8_t)in->enc_left;
-        r->enc_seen_right = (uint8_t)in->enc_right;
+        r->enc_seen_left = (uint8_t)enc_left;
+        r->enc_seen_right = (uint8_t)enc_right;
         r->enc_stuck_left = 0;
         r->enc_stuck_right = 0;
     }
@@ -494,11 +603,25 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     }
     r->enc_sum_prev = enc_sum;
     /* the drive's wheel speeds and battery, every iteration so they are current at ARM */
-    drive_sense(&r->drive, in->enc_left, in->enc_right, r->enc_fallback, in->batt_adc);
+    drive_sense(&r->drive, enc_left, enc_right, r->enc_fallback, in->batt_adc);
     st.phi_rad = r->kf.angle_deg;
     st.phidot_radps = gyro_rate_dps - r->kf.bias_dps;
     r->u = lqr_u(&r->k_loop, &st, with_x);
+    if (r->ex_on && ctrl_motors_on(&r->ctrl)) {
+        /* the identification's PRBS (robot.h): a new bit every ex_bit_len iterations */
+        if (r->ex_bit_n == 0u) {
+            r->ex_lfsr = (uint16_t)((r->ex_lfsr >> 1) ^ (-(r->ex_lfsr & 1u) & 0xB400u));
+            r->ex_u = (r->ex_lfsr & 1u) ? r->params.excite_amp_n : -r->params.excite_amp_n;
+            r->ex_bit_n = r->ex_bit_len;
+        }
+        r->ex_bit_n--;
+        r->u += r->ex_u;
+    }
     const float u_sat = lqr_saturate(r->u, r->params.u_max);
+    /* runaway guard (robot.h): either wheel's counts this tick beyond run_lim */
+    const uint8_t fast = (uint8_t)(beyond(enc_left, &r->run_prev_left, r->run_lim) |
+                                   beyond(enc_right, &r->run_prev_right, r->run_lim));
+    int16_t duty_left = 0, duty_right = 0; /* + forward, before a reversed lead's flip */
     r->x_held = 0;
     if (ctrl_motors_on(&r->ctrl) && in->imu_status == ROBOT_IMU_OK) {
         /* |u_sat| >= u_max / 2 on the IEEE bits: halving a normal float is one off its exponent. */
@@ -514,15 +637,27 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
                 ctrl_fault(&r->ctrl, PROTO_FAULT_ENCODER);
             }
         }
+        if (fast) {
+            if (++r->run_n >= r->run_len) {
+                ctrl_fault(&r->ctrl, PROTO_FAULT_RUNAWAY); /* motors off in this iteration */
+            }
+        } else if (r->run_n) {
+            r->run_n--;
+        }
         if (ctrl_motors_on(&r->ctrl)) {
             r->J += lqr_cost_rate(&r->w_loop, &st, u_sat, with_x); /* weights carry dt */
             drive_duty(&r->drive, u_sat); /* the duties' roundings carry over (lqr_quantise64) */
-            out->duty_left = r->drive.duty_left;
-            out->duty_right = r->drive.duty_right;
+            duty_left = r->drive.duty_left;
+            duty_right = r->drive.duty_right;
+            /* a motor with swapped leads turns the other way for the same pins */
+            out->duty_left = (r->reversed & PROTO_WIRING_MOTOR_LEFT) ? (int16_t)-duty_left
+                                                                      : duty_left;
+            out->duty_right = (r->reversed & PROTO_WIRING_MOTOR_RIGHT) ? (int16_t)-duty_right
+                                                                        : duty_right;
             out->motors_on = 1;
             if (with_x) {
                 r->x_held = 1;
-                watch_encoders(r, in, u_sat, hard, limit);
+                watch_encoders(r, enc_left, enc_right, u_sat, hard, limit);
             }
         }
     }
@@ -541,8 +676,8 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     t.gyro_rate_dps = gyro_rate_dps;
     t.kf_angle_deg = r->kf.angle_deg;
     t.kf_bias_dps = r->kf.bias_dps;
-    t.enc_left = in->enc_left;
-    t.enc_right = in->enc_right;
+    t.enc_left = enc_left;
+    t.enc_right = enc_right;
     t.u = r->u;
     t.J = r->J;
     t.mode = r->ctrl.mode;
@@ -552,8 +687,8 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     t.tx_dropped = r->link.tx_dropped;
     t.drive_sat = r->drive.sat;
     t.batt_mv = r->drive.batt_mv;
-    t.duty_left = out->duty_left;
-    t.duty_right = out->duty_right;
+    t.duty_left = duty_left;
+    t.duty_right = duty_right;
     ROBOT_PROBE(5);
     link_send_telemetry(&r->link, &t);
     ROBOT_PROBE(6);

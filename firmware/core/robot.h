@@ -9,10 +9,14 @@
  *   1. a pending PARAM_SET: checked in the iteration after its receipt (a
  *      rejected one answered then), applied atomically at the start of the
  *      next; its hash, PARAM_ACK and PARAMS_APPLIED follow in the next three
- *   2. the sample: accelerometer angle, gyro rate, Kalman predict + correct
+ *   2. the sample, turned into the robot's axes (imu_mount; the encoders'
+ *      directions, wiring_reversed): accelerometer angle, gyro rate, Kalman
+ *      predict + correct
  *   3. interlocks: IMU, loop timing, calibration, tilt
  *   4. received frames: COMMAND, PARAM_SET, PARAM_GET
- *   5. LQR u, saturation, the drive's two duties (drive.h); J while ARMED
+ *   5. LQR u plus the identification excitation, saturation, the runaway
+ *      guard, the drive's two duties (drive.h; a reversed motor's negated as
+ *      they leave); J while ARMED
  *   6. TELEMETRY; HELLO (and TX_OVERFLOW) once per second
  * The motors are driven only when the mode after steps 1-4 is ARMED, so any
  * exit from ARMED stops them in the same iteration.
@@ -47,6 +51,18 @@
  * (robot.c watch_encoders). A wheel on the ground moves a count within a
  * few ms at that force, so healthy encoders never get near it. In the
  * fallback, 1/4 s of hard drive on end is FAULT ENCODER (the robot is lost).
+ *
+ * Runaway guard: while ARMED, an up/down count of the iterations in which
+ * either wheel turned faster than wheel_speed_max_mps (+1 beyond, -1 within,
+ * never below 0) reaching runaway_ms worth of iterations is FAULT RUNAWAY.
+ * Counting down instead of restarting keeps a speed that hovers at the limit
+ * (its count per tick alternating around it) from resetting the guard.
+ *
+ * Excitation for identification (excite_amp_n > 0): while ARMED, u gets
+ * +-excite_amp_n from a maximal-length 16-bit Galois LFSR (taps 0xB400, one
+ * bit per excite_bit_ms rounded to whole periods, the bit is its low bit after
+ * the shift: 1 -> +, 0 -> -). It restarts from excite_seed at every ARM, and
+ * stops with ARMED (DISARM or any fault). TELEMETRY.u includes it.
  */
 
 /* What the IMU read of this iteration gave. */
@@ -140,6 +156,21 @@ typedef struct {
     uint8_t enc_fallback;
     uint8_t lost_n; /* in the fallback: consecutive hard-driven iterations (FAULT ENCODER) */
     accomp_t accomp; /* wheel acceleration taken out of ax before the filter */
+    /*
+     * Wiring (derive_wiring): the chip axis read as robot ax, as az and as gy, each the
+     * byte offset of its robot_in_t member and a sign (imu_neg bit 0 ax, 1 az, 2 gy:
+     * negate), and params.wiring_reversed's bits.
+     */
+    uint8_t imu_ax, imu_az, imu_gy, imu_neg;
+    uint8_t reversed;
+    /* Runaway guard (robot.h above): counts per tick allowed, iterations it may last. */
+    uint16_t run_prev_left, run_prev_right; /* low 16 bits of the last iteration's counts */
+    int16_t run_lim;
+    uint16_t run_len, run_n;
+    /* Excitation: the LFSR, iterations per bit, iterations left of this bit, its force. */
+    uint16_t ex_lfsr, ex_bit_len, ex_bit_n;
+    uint8_t ex_on; /* excite_amp_n != 0 */
+    float ex_u;
     float u, J;
     uint16_t period_us;
     uint16_t hello_ticks;       /* ticks until the next heartbeat */

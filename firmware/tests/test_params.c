@@ -158,12 +158,30 @@ static void test_image_round_trip(void)
     CHECK_EQ_INT(q.loop_hz, 250);
 }
 
+/* The defaults, with the wiring never confirmed: what a robot boots with without an image. */
 static void expect_defaults(const uint8_t *img, uint8_t source)
 {
     proto_params_t q, d = defaults();
+    d.wiring_confirmed = 0;
     memset(&q, 0x5A, sizeof q);
     CHECK_EQ_INT(params_image_load(img, &q), source);
     CHECK_EQ_INT(proto_params_hash(&q), proto_params_hash(&d));
+    CHECK_EQ_INT(q.wiring_confirmed, 0);
+}
+
+static void test_the_elf_preset_gives_the_defaults_with_the_wiring_confirmed(void)
+{
+    uint8_t img[PARAMS_IMAGE_LEN];
+    memset(img, 0xFF, sizeof img); /* the rest of the EEPROM blank, as simavr leaves it */
+    img[0] = PARAMS_PRESET_0;
+    img[1] = PARAMS_PRESET_1;
+    proto_params_t q, d = defaults();
+    memset(&q, 0x5A, sizeof q);
+    CHECK_EQ_INT(params_image_load(img, &q), PROTO_PARAM_SOURCE_DEFAULTS);
+    CHECK_EQ_INT(proto_params_hash(&q), proto_params_hash(&d));
+    CHECK_EQ_INT(q.wiring_confirmed, 1);
+    img[1] ^= 0x01u; /* one bit off: not the preset, not an image */
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
 }
 
 static void test_bad_images_give_defaults(void)
@@ -206,6 +224,19 @@ static void test_bad_images_give_defaults(void)
     img[40] ^= 0x01u; /* the same, damaged */
     expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
 
+    /* Version 2: the 102-byte block before the wiring, with a confirmed-looking robot's
+     * values. Defaults, unconfirmed: the old firmware never checked the wiring. */
+    memset(img, 0xFF, sizeof img);
+    params_image_build(&p, img);
+    img[0] = 2u;
+    img[1] = PARAMS_IMAGE_V2_BLOCK;
+    crc = proto_crc16(img, PARAMS_IMAGE_V2_BLOCK + 2u);
+    img[PARAMS_IMAGE_V2_BLOCK + 2u] = (uint8_t)(crc >> 8);
+    img[PARAMS_IMAGE_V2_BLOCK + 3u] = (uint8_t)crc;
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_OLD_DEFAULTS);
+    img[PARAMS_IMAGE_V2_BLOCK] ^= 0x01u;
+    expect_defaults(img, PROTO_PARAM_SOURCE_EEPROM_CORRUPT_DEFAULTS);
+
     /* A consistent image whose values are out of today's bounds. */
     p = defaults();
     p.u_max = 1000.0f;
@@ -240,6 +271,65 @@ static void test_check_agrees_with_generated(void)
     }
 }
 
+static void test_wiring_and_guard_fields_are_bounded(void)
+{
+    proto_params_t p = defaults();
+    uint8_t field = 0;
+    p.imu_mount = PROTO_IMU_MOUNT_COUNT - 1u; /* the last mounting */
+    CHECK_EQ_INT(params_check(&p, &field), PROTO_PARAM_STATUS_OK);
+    p.imu_mount = PROTO_IMU_MOUNT_COUNT; /* no such mounting */
+    CHECK_EQ_INT(params_check(&p, &field), PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_IMU_MOUNT_INDEX);
+    p = defaults();
+    p.wiring_reversed = 16u; /* no such bit */
+    CHECK_EQ_INT(params_check(&p, &field), PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_WIRING_REVERSED_INDEX);
+    p = defaults();
+    p.wiring_confirmed = 2u;
+    CHECK_EQ_INT(params_check(&p, &field), PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_WIRING_CONFIRMED_INDEX);
+    p = defaults();
+    p.excite_amp_n = 3.5f; /* beyond the excitation's bound */
+    CHECK_EQ_INT(params_check(&p, &field), PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_EXCITE_AMP_N_INDEX);
+    p = defaults();
+    p.excite_seed = 0u; /* an LFSR stuck at 0 */
+    CHECK_EQ_INT(params_check(&p, &field), PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_EXCITE_SEED_INDEX);
+    p = defaults();
+    p.excite_seed = 65535u;
+    p.wheel_speed_max_mps = 0.05f;
+    CHECK_EQ_INT(params_check(&p, &field), PROTO_PARAM_STATUS_OUT_OF_BOUNDS);
+    CHECK_EQ_INT(field, PROTO_PARAM_WHEEL_SPEED_MAX_MPS_INDEX);
+}
+
+static void test_wiring_cannot_change_while_armed(void)
+{
+    const proto_params_t cur = defaults();
+    proto_params_t req = cur;
+    uint8_t field = 0;
+    req.imu_mount = 4u;
+    CHECK_EQ_INT(params_validate(&req, &cur, PROTO_MODE_ARMED, &field),
+                 PROTO_PARAM_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(field, PROTO_PARAM_IMU_MOUNT_INDEX);
+    CHECK_EQ_INT(params_validate(&req, &cur, PROTO_MODE_READY, &field), PROTO_PARAM_STATUS_OK);
+    req = cur;
+    req.wiring_reversed = PROTO_WIRING_ENCODER_LEFT;
+    CHECK_EQ_INT(params_validate(&req, &cur, PROTO_MODE_ARMED, &field),
+                 PROTO_PARAM_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(field, PROTO_PARAM_WIRING_REVERSED_INDEX);
+    req.loop_hz = 250u; /* loop_hz comes first in table order */
+    CHECK_EQ_INT(params_validate(&req, &cur, PROTO_MODE_ARMED, &field),
+                 PROTO_PARAM_STATUS_REFUSED_MODE);
+    CHECK_EQ_INT(field, PROTO_PARAM_LOOP_HZ_INDEX);
+    /* The confirmation, the guard and the excitation may change mid-balance. */
+    req = cur;
+    req.wiring_confirmed = 0u;
+    req.wheel_speed_max_mps = 1.0f;
+    req.excite_amp_n = 0.5f;
+    CHECK_EQ_INT(params_validate(&req, &cur, PROTO_MODE_ARMED, &field), PROTO_PARAM_STATUS_OK);
+}
+
 int main(void)
 {
     test_check_agrees_with_generated();
@@ -249,5 +339,8 @@ int main(void)
     test_loop_hz_change_refused_while_armed();
     test_image_round_trip();
     test_bad_images_give_defaults();
+    test_the_elf_preset_gives_the_defaults_with_the_wiring_confirmed();
+    test_wiring_and_guard_fields_are_bounded();
+    test_wiring_cannot_change_while_armed();
     return check_exit("test_params");
 }

@@ -240,9 +240,13 @@ static void boot(harness_t *h, const uint8_t *img, uint8_t reset_cause, uint8_t 
     h->last_seq = -1;
     proto_decoder_init(&h->dec);
     const robot_io_t io = {fake_rx, fake_tx, h};
-    uint8_t blank[PARAMS_IMAGE_LEN];
-    memset(blank, 0xFF, sizeof blank);
-    robot_init(&h->r, &io, img ? img : blank, reset_cause, imu, 2000);
+    /* Without an image: what the simulated robot boots from, robot.elf's preset (the
+     * defaults, wiring confirmed; params.h), on an otherwise blank EEPROM. */
+    uint8_t preset[PARAMS_IMAGE_LEN];
+    memset(preset, 0xFF, sizeof preset);
+    preset[0] = PARAMS_PRESET_0;
+    preset[1] = PARAMS_PRESET_1;
+    robot_init(&h->r, &io, img ? img : preset, reset_cause, imu, 2000);
 }
 
 /* Boot and calibrate still at angle_deg with a 1.5 dps gyro offset: READY. */
@@ -269,7 +273,7 @@ static void test_boot_and_calibration(void)
 {
     harness_t h;
     boot(&h, NULL, PROTO_RESET_POWER_ON, ROBOT_IMU_OK);
-    /* HELLO first, then the BOOT event and the defaults notice (blank EEPROM). */
+    /* HELLO first, then the BOOT event and the defaults notice (no saved image). */
     CHECK(h.n_msgs >= 3);
     CHECK_EQ_INT(h.msgs[0].msg_id, PROTO_MSG_HELLO);
     CHECK_EQ_INT(h.msgs[0].seq, 0);
@@ -1170,9 +1174,10 @@ static void test_position_hold_switch_while_armed_is_bumpless(void)
     send_command(&h, 1, PROTO_CMD_ARM);
     step(&h, &in);
     CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
-    /* Paper mode: the robot drifts; the encoders count 30,000 each (4.1 m), then stand. */
-    for (int i = 1; i <= 300; i++) {
-        in.enc_left = in.enc_right = 100 * i;
+    /* Paper mode: the robot drifts; the encoders count 30,000 each (4.1 m, at 2 m/s: within
+     * the runaway guard's limit), then stand. */
+    for (int i = 1; i <= 1000; i++) {
+        in.enc_left = in.enc_right = 30 * i;
         step(&h, &in);
     }
     for (int i = 0; i < 3000; i++) { /* the stop's deceleration has left the filter */
@@ -1359,6 +1364,267 @@ static void test_dc_drive_per_wheel_duties_and_telemetry(void)
     CHECK_EQ_INT(telemetry(&h).drive_sat, 0);
 }
 
+/* ---- wiring: IMU mounting, reversed leads and encoders, the ARM interlock ---- */
+
+static proto_command_ack_t arm_with(harness_t *h, uint16_t req, float arg, const robot_in_t *in)
+{
+    send_command_arg(h, req, PROTO_CMD_ARM, arg);
+    step(h, in);
+    return command_ack(h);
+}
+
+static void test_unconfirmed_wiring_refuses_arm_unless_overridden(void)
+{
+    harness_t h;
+    uint8_t blank[PARAMS_IMAGE_LEN];
+    memset(blank, 0xFF, sizeof blank); /* a new robot: nothing saved, nothing checked */
+    boot(&h, blank, PROTO_RESET_POWER_ON, ROBOT_IMU_OK);
+    CHECK_EQ_INT(h.r.params.wiring_confirmed, 0);
+    CHECK_EQ_INT(h.r.param_source, PROTO_PARAM_SOURCE_DEFAULTS);
+    const robot_in_t in = sample(0.0f, 1.5f);
+    for (int i = 0; i < 500; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+    proto_command_ack_t a = arm_with(&h, 1, 0.0f, &in);
+    CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_REFUSED_WIRING);
+    CHECK_EQ_INT(a.mode, PROTO_MODE_READY);
+    CHECK(!h.out.motors_on);
+    /* Any other argument is not the override. */
+    CHECK_EQ_INT(arm_with(&h, 2, 2.0f, &in).status, PROTO_CMD_STATUS_REFUSED_WIRING);
+    /* The expert override arms with the wiring as it is. */
+    a = arm_with(&h, 3, PROTO_ARM_ARG_UNCONFIRMED_WIRING, &in);
+    CHECK_EQ_INT(a.status, PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(a.mode, PROTO_MODE_ARMED);
+    CHECK(h.out.motors_on);
+    send_command(&h, 4, PROTO_CMD_DISARM);
+    step(&h, &in);
+    /* A station that confirms the wiring (PARAM_SET, as for any parameter): ARM as usual. */
+    send_command(&h, 5, PROTO_CMD_CALIBRATE);
+    for (int i = 0; i < 500; i++) {
+        step(&h, &in);
+    }
+    proto_params_t p = h.r.params;
+    p.wiring_confirmed = 1;
+    apply_params(&h, &p, &in);
+    CHECK_EQ_INT(arm_with(&h, 6, 0.0f, &in).status, PROTO_CMD_STATUS_OK);
+    /* Saved, it is this robot's from the next boot on. */
+    send_command(&h, 7, PROTO_CMD_DISARM);
+    step(&h, &in);
+    send_command(&h, 8, PROTO_CMD_SAVE_PARAMS);
+    step(&h, &in);
+    CHECK(h.out.save);
+    uint8_t img[PARAMS_IMAGE_LEN];
+    memcpy(img, h.r.image, sizeof img);
+    boot(&h, img, PROTO_RESET_POWER_ON, ROBOT_IMU_OK);
+    CHECK_EQ_INT(h.r.param_source, PROTO_PARAM_SOURCE_EEPROM);
+    CHECK_EQ_INT(h.r.params.wiring_confirmed, 1);
+}
+
+/* What a chip mounted as `code` reads for a robot-frame sample (the table's inverse). */
+#define MOUNT_ROW(code, name, f, l, u) {f, l, u},
+static const int8_t mount_axes[PROTO_IMU_MOUNT_COUNT][3] = {PROTO_IMU_MOUNT_TABLE(MOUNT_ROW)};
+
+static robot_in_t mounted(uint8_t code, const robot_in_t *robot_frame)
+{
+    robot_in_t in = *robot_frame;
+    const int16_t acc[3] = {robot_frame->ax, robot_frame->ay, robot_frame->az};
+    const int16_t gyr[3] = {robot_frame->gx, robot_frame->gy, robot_frame->gz};
+    int16_t chip_acc[3] = {0, 0, 0}, chip_gyr[3] = {0, 0, 0};
+    for (int i = 0; i < 3; i++) {
+        const int8_t axis = mount_axes[code][i];
+        const int k = (axis < 0 ? -axis : axis) - 1;
+        chip_acc[k] = (int16_t)(axis < 0 ? -acc[i] : acc[i]);
+        chip_gyr[k] = (int16_t)(axis < 0 ? -gyr[i] : gyr[i]);
+    }
+    in.ax = chip_acc[0];
+    in.ay = chip_acc[1];
+    in.az = chip_acc[2];
+    in.gx = chip_gyr[0];
+    in.gy = chip_gyr[1];
+    in.gz = chip_gyr[2];
+    return in;
+}
+
+static void test_every_imu_mounting_gives_the_robots_tilt_and_rate(void)
+{
+    /* A robot leaning 7 deg backward, turning backward at 11 dps, some yaw and roll on the
+     * other axes: with imu_mount set to how the chip sits, the angle and rate are the
+     * standard chip's, and TELEMETRY keeps the chip's raw axes. */
+    robot_in_t robot = sample(7.0f, 11.0f);
+    robot.ay = 900;
+    robot.gx = -300;
+    robot.gz = 450;
+    const robot_in_t upright = sample(0.0f, 1.5f);
+    harness_t ref; /* the standard chip, through the same iterations */
+    boot_ready(&ref, 0.0f);
+    apply_params(&ref, &ref.r.params, &upright);
+    for (int i = 0; i < 300; i++) { /* the accelerometer compensation's filters settle */
+        step(&ref, &upright);
+    }
+    step(&ref, &robot);
+    const proto_telemetry_t want = telemetry(&ref);
+    for (uint8_t code = 0; code < PROTO_IMU_MOUNT_COUNT; code++) {
+        harness_t h;
+        boot_ready(&h, 0.0f);
+        proto_params_t p = h.r.params;
+        p.imu_mount = code;
+        const robot_in_t calib = mounted(code, &upright);
+        apply_params(&h, &p, &calib);
+        for (int i = 0; i < 300; i++) {
+            step(&h, &calib);
+        }
+        const robot_in_t in = mounted(code, &robot);
+        step(&h, &in);
+        const proto_telemetry_t t = telemetry(&h);
+        /* 2e-3 deg: where the compensation's integer filters come to rest after the switch
+         * (a wrong axis or sign would be degrees off) */
+        CHECK_NEAR(t.acc_angle_deg, want.acc_angle_deg, 2e-3);
+        CHECK_NEAR(t.gyro_rate_dps, want.gyro_rate_dps, 1e-4);
+        CHECK_EQ_INT(t.ax, in.ax); /* raw, as the chip read it */
+        CHECK_EQ_INT(t.gz, in.gz);
+    }
+}
+
+static void test_reversed_encoders_and_motors_are_turned_round(void)
+{
+    harness_t h;
+    boot_ready(&h, -4.0f);
+    robot_in_t in = sample(-4.0f, 1.5f); /* leaning forward: both wheels driven forward */
+    proto_params_t p = h.r.params;
+    p.wiring_reversed = PROTO_WIRING_MOTOR_LEFT | PROTO_WIRING_ENCODER_RIGHT;
+    apply_params(&h, &p, &in);
+    send_command(&h, 1, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    /* Both wheels roll forward: the right encoder, wired backward, counts down. */
+    for (int i = 0; i < 40; i++) {
+        in.enc_left += 2;
+        in.enc_right -= 2;
+        step(&h, &in);
+    }
+    const proto_telemetry_t t = telemetry(&h);
+    CHECK_EQ_INT(t.enc_left, in.enc_left);
+    CHECK_EQ_INT(t.enc_right, -in.enc_right); /* + forward in the telemetry */
+    CHECK(t.duty_left > 0 && t.duty_right > 0); /* the drive's duties: both forward */
+    CHECK_EQ_INT(h.out.duty_left, -t.duty_left); /* the swapped leads get the opposite pins */
+    CHECK_EQ_INT(h.out.duty_right, t.duty_right);
+    /* Position hold sees the robot moving forward (x > 0 pulls it back: u lower than at
+     * rest), not standing still as the raw sum (left + right = 0) would say. */
+    CHECK(h.r.enc_sum_prev == 2 * in.enc_left);
+}
+
+/* ---- the runaway guard ---- */
+
+static void test_runaway_guard_faults_a_wheel_beyond_the_speed_limit(void)
+{
+    harness_t h;
+    boot_armed(&h);
+    robot_in_t in = sample(0.0f, 1.5f);
+    /* 2.5 m/s at R = 32.5 mm, 1496 counts/rev, 500 Hz: 36.6 counts a tick. */
+    CHECK_EQ_INT(h.r.run_lim, 36);
+    CHECK_EQ_INT(h.r.run_len, 250); /* 500 ms */
+    /* Just within: never. */
+    for (int i = 0; i < 600; i++) {
+        in.enc_left += 36;
+        in.enc_right += 36;
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    /* Hovering at the limit (37, 35, 37, ...: as often beyond as within): never either. */
+    for (int i = 0; i < 600; i++) {
+        in.enc_right += (i & 1) ? 35 : 37;
+        in.enc_left += 30;
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    /* One wheel beyond (spinning on the spot counts too): FAULT RUNAWAY after 500 ms. */
+    int n = 0;
+    while (h.r.ctrl.mode == PROTO_MODE_ARMED && n < 1000) {
+        in.enc_left -= 40;
+        step(&h, &in);
+        n++;
+    }
+    CHECK(n >= 250 && n <= 252); /* the hovering left at most a count or two */
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_FAULT);
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_RUNAWAY);
+    CHECK(has_event(&h, PROTO_EVENT_FAULT, PROTO_FAULT_RUNAWAY));
+    CHECK(!h.out.motors_on); /* off in the iteration that found it */
+    CHECK_EQ_INT(telemetry(&h).fault, PROTO_FAULT_RUNAWAY);
+}
+
+static void test_runaway_guard_only_while_armed_and_restarts_at_arm(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    for (int i = 0; i < 400; i++) { /* wheels turned fast by hand while READY */
+        in.enc_left += 80;
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+    send_command(&h, 1, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    for (int i = 0; i < 248; i++) {
+        in.enc_left += 80;
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED); /* 500 ms from ARM, not from READY */
+    for (int i = 0; i < 3; i++) {
+        in.enc_left += 80;
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.fault, PROTO_FAULT_RUNAWAY);
+}
+
+/* ---- the identification excitation ---- */
+
+static void test_excitation_is_the_documented_prbs_while_armed(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    const robot_in_t in = sample(0.0f, 1.5f);
+    proto_params_t p = h.r.params;
+    p.excite_amp_n = 0.75f;
+    p.excite_bit_ms = 10; /* 5 iterations a bit */
+    p.excite_seed = 0xACE1u;
+    apply_params(&h, &p, &in);
+    /* Not ARMED: u is the law's alone (0 upright, still, calibrated). */
+    step(&h, &in);
+    CHECK_NEAR(telemetry(&h).u, 0.0, 1e-3);
+    send_command(&h, 1, PROTO_CMD_ARM);
+    uint16_t lfsr = 0xACE1u;
+    float bit_u = 0.0f;
+    int plus = 0, minus = 0;
+    for (int i = 0; i < 400; i++) {
+        step(&h, &in);
+        if (i % 5 == 0) {
+            lfsr = (uint16_t)((lfsr >> 1) ^ (-(lfsr & 1u) & 0xB400u));
+            bit_u = (lfsr & 1u) ? 0.75f : -0.75f;
+        }
+        const proto_telemetry_t t = telemetry(&h);
+        CHECK_NEAR(t.u, bit_u, 1e-3); /* the law gives ~0 for the still sample */
+        CHECK((t.duty_left > 0) == (bit_u > 0)); /* and it is what drives the wheels */
+        plus += bit_u > 0;
+        minus += bit_u < 0;
+    }
+    CHECK(plus > 120 && minus > 120);
+    /* DISARM stops it in the same iteration; the next ARM replays the same sequence. */
+    send_command(&h, 2, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK_NEAR(telemetry(&h).u, 0.0, 1e-3);
+    CHECK(!h.out.motors_on);
+    send_command(&h, 3, PROTO_CMD_CALIBRATE);
+    for (int i = 0; i < 500; i++) {
+        step(&h, &in);
+    }
+    send_command(&h, 4, PROTO_CMD_ARM);
+    step(&h, &in);
+    lfsr = (uint16_t)((0xACE1u >> 1) ^ (-(0xACE1u & 1u) & 0xB400u));
+    CHECK_NEAR(telemetry(&h).u, (lfsr & 1u) ? 0.75 : -0.75, 1e-3);
+}
+
 int main(void)
 {
     test_golden_station_frames();
@@ -1385,5 +1651,11 @@ int main(void)
     test_position_hold_switch_while_armed_is_bumpless();
     test_nudge_moves_the_setpoint();
     test_dc_drive_per_wheel_duties_and_telemetry();
+    test_unconfirmed_wiring_refuses_arm_unless_overridden();
+    test_every_imu_mounting_gives_the_robots_tilt_and_rate();
+    test_reversed_encoders_and_motors_are_turned_round();
+    test_runaway_guard_faults_a_wheel_beyond_the_speed_limit();
+    test_runaway_guard_only_while_armed_and_restarts_at_arm();
+    test_excitation_is_the_documented_prbs_while_armed();
     return check_exit("test_robot");
 }

@@ -52,7 +52,9 @@ from protocol.messages import (
     position_hold,
 )
 from protocol.spec import (
+    ARM_ARG_UNCONFIRMED_WIRING,
     CRC_SIZE,
+    PARAM_FIELDS,
     PROTOCOL_VERSION,
     SPEC_HASH,
     Command,
@@ -67,6 +69,10 @@ from protocol.spec import (
 )
 
 __all__ = ["PtyRobot"]
+
+_ARMED_FROZEN = ("loop_hz", "imu_mount", "wiring_reversed")
+"""Parameters the firmware refuses to change while ARMED (REFUSED_MODE), in table order."""
+_FIELD_INDEX = {p.name: i for i, p in enumerate(PARAM_FIELDS)}
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +97,10 @@ class PtyRobot:
         by default the robot's uptime.
     answer_ping_with_hello
         Also send a HELLO after acknowledging a PING.
+    wiring_confirmed
+        Boot with the wiring confirmed, as the simulated robot does (robot.elf's EEPROM
+        preset); False plays a real robot without a saved image, which refuses ARM with
+        REFUSED_WIRING until a PARAM_SET sets ``wiring_confirmed`` (or ARM's override).
 
     """
 
@@ -105,6 +115,7 @@ class PtyRobot:
         proto_version: int = PROTOCOL_VERSION,
         t_us_clock: Callable[[], int] | None = None,
         answer_ping_with_hello: bool = True,
+        wiring_confirmed: bool = True,
     ) -> None:
         self.port_path = Path(port_path)
         self.telemetry_hz = telemetry_hz
@@ -114,7 +125,8 @@ class PtyRobot:
         self.answer_ping_with_hello = answer_ping_with_hello
         self._t_us_clock = t_us_clock
         self._lock = threading.RLock()
-        self.params = Params.defaults()
+        self._boot_wiring_confirmed = int(wiring_confirmed)
+        self.params = self._boot_params()
         self.mode = mode
         self.fault = Fault.NONE
         self.tilt_deg = 0.0
@@ -205,13 +217,18 @@ class PtyRobot:
             self.reboot(ResetCause.EXTERNAL)
         self._plug()
 
+    def _boot_params(self) -> Params:
+        return msgspec.structs.replace(
+            Params.defaults(), wiring_confirmed=self._boot_wiring_confirmed
+        )
+
     def reboot(self, cause: ResetCause = ResetCause.SOFTWARE) -> None:
         """Restart: uptime, sequence and parameters back to boot values, boot HELLO."""
         with self._lock:
             self._boot_mono_ns = time.monotonic_ns()
             self._seq = 0
             self.reset_cause = cause
-            self.params = Params.defaults()
+            self.params = self._boot_params()
             self.param_source = ParamSource.DEFAULTS
             self.mode = Mode.DISARMED
             self.fault = Fault.NONE
@@ -395,12 +412,14 @@ class PtyRobot:
         status, field = check_params(message.params)
         if self.force_param_status is not None:
             status, field = self.force_param_status, 0
-        elif (
-            status == ParamStatus.OK
-            and self.mode == Mode.ARMED
-            and message.params.loop_hz != self.params.loop_hz
-        ):
-            status, field = ParamStatus.REFUSED_MODE, 16
+        elif status == ParamStatus.OK and self.mode == Mode.ARMED:
+            # What the firmware refuses to change mid-balance, the first in table order.
+            frozen = next(
+                (n for n in _ARMED_FROZEN if getattr(message.params, n) != getattr(self.params, n)),
+                None,
+            )
+            if frozen is not None:
+                status, field = ParamStatus.REFUSED_MODE, _FIELD_INDEX[frozen]
         if status == ParamStatus.OK:
             if not self._x_held():
                 self.nudge_setpoint_m = 0.0  # the firmware's x starts at 0 where hold begins
@@ -432,14 +451,16 @@ class PtyRobot:
         if self.mode == Mode.ARMED and command in armed_refused:
             return CommandStatus.REFUSED_MODE
         if command == Command.ARM:
-            return self._arm_status()
+            return self._arm_status(arg)
         if command == Command.NUDGE:
             return check_nudge(arg) if self._x_held() else CommandStatus.REFUSED_MODE
         return CommandStatus.OK
 
-    def _arm_status(self) -> CommandStatus:
+    def _arm_status(self, arg: float) -> CommandStatus:
         if self.mode != Mode.READY:
             return CommandStatus.REFUSED_MODE
+        if not self.params.wiring_confirmed and arg != ARM_ARG_UNCONFIRMED_WIRING:
+            return CommandStatus.REFUSED_WIRING
         window = self.params.arm_window_deg
         if not -window <= self.tilt_deg <= window:
             return CommandStatus.REFUSED_TILT

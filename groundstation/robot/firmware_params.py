@@ -7,6 +7,9 @@ mapping between the two: :func:`params_for_robot` builds the set to send (the
 simulator gets it before it is armed), and :func:`robot_differences` lists the
 drive and geometry parameters of a real robot that disagree with its file,
 so the station can say so without changing anything the user did not Apply.
+:class:`Wiring` is the one mapping between a robot file's wiring (how the IMU is
+mounted, which leads and encoders are reversed) and the firmware's
+``imu_mount`` / ``wiring_reversed`` / ``wiring_confirmed`` parameters.
 """
 
 from __future__ import annotations
@@ -20,13 +23,15 @@ import numpy as np
 
 from groundstation.design.lqr import LqrDesign
 from groundstation.robot._types import Robot
+from protocol.imu_mount import MOUNTS_BY_CODE, mount_named
 from protocol.messages import Params
-from protocol.spec import PARAM_FIELDS
+from protocol.spec import PARAM_FIELDS, WiringFlag
 
 __all__ = [
     "DRIVE_MODE_DC",
     "DRIVE_MODE_FORCE",
     "ParamDifference",
+    "Wiring",
     "params_for_robot",
     "robot_differences",
     "robot_fields",
@@ -40,6 +45,62 @@ DRIVE_MODE_DC = 1
 """``drive_mode`` of DC gear motors behind an H-bridge: the firmware inverts the motor model."""
 
 _UNITS = {p.name: p.unit for p in PARAM_FIELDS}
+
+
+@dataclass(frozen=True, slots=True)
+class Wiring:
+    """How a robot is wired, as the robot file's ``[wiring]`` table says it.
+
+    Attributes
+    ----------
+    imu_mount
+        The MPU6050's orientation, a name of ``protocol.imu_mount`` (``"standard"``:
+        chip X forward, Y left, Z up).
+    motor_left_reversed, motor_right_reversed
+        That motor's leads are swapped (IN1=1 IN2=0 drives it backward).
+    encoder_left_reversed, encoder_right_reversed
+        That encoder counts down when its wheel rolls forward.
+
+    """
+
+    imu_mount: str = "standard"
+    motor_left_reversed: bool = False
+    motor_right_reversed: bool = False
+    encoder_left_reversed: bool = False
+    encoder_right_reversed: bool = False
+
+    def fields(self) -> dict[str, int]:
+        """The PARAMS fields that carry this wiring, confirmed (``wiring_confirmed`` = 1).
+
+        Raises
+        ------
+        ValueError
+            One line naming the valid mountings when ``imu_mount`` is none of them.
+
+        """
+        flags = (
+            (self.motor_left_reversed, WiringFlag.MOTOR_LEFT),
+            (self.motor_right_reversed, WiringFlag.MOTOR_RIGHT),
+            (self.encoder_left_reversed, WiringFlag.ENCODER_LEFT),
+            (self.encoder_right_reversed, WiringFlag.ENCODER_RIGHT),
+        )
+        return {
+            "imu_mount": mount_named(self.imu_mount).code,
+            "wiring_reversed": sum(int(flag) for on, flag in flags if on),
+            "wiring_confirmed": 1,
+        }
+
+    @classmethod
+    def from_params(cls, params: Params) -> Wiring:
+        """The wiring a parameter set (a robot's PARAM_ACK) carries, confirmed or not."""
+        bits = params.wiring_reversed
+        return cls(
+            imu_mount=MOUNTS_BY_CODE[params.imu_mount].name,
+            motor_left_reversed=bool(bits & WiringFlag.MOTOR_LEFT),
+            motor_right_reversed=bool(bits & WiringFlag.MOTOR_RIGHT),
+            encoder_left_reversed=bool(bits & WiringFlag.ENCODER_LEFT),
+            encoder_right_reversed=bool(bits & WiringFlag.ENCODER_RIGHT),
+        )
 
 
 def robot_fields(robot: Robot) -> dict[str, float]:
@@ -72,6 +133,7 @@ def params_for_robot(
     *,
     drive: DriveKind = "dc",
     base: Params | None = None,
+    wiring: Wiring | None = None,
 ) -> Params:
     """The parameter set that runs ``robot`` with ``design``'s gains.
 
@@ -87,6 +149,10 @@ def params_for_robot(
     base
         Values of the fields neither the file nor the design decides (the Kalman
         settings, the arm window); default: the firmware's defaults.
+    wiring
+        The robot's wiring, which the set then confirms (``wiring_confirmed`` = 1); None
+        keeps ``base``'s wiring fields (the defaults: the standard wiring, confirmed,
+        as the simulated robot is built).
 
     Returns
     -------
@@ -107,6 +173,7 @@ def params_for_robot(
         "q_phidot": weights["q_phidot"],
         "r": design.r,
         "drive_mode": DRIVE_MODE_DC if drive == "dc" else DRIVE_MODE_FORCE,
+        **(wiring.fields() if wiring is not None else {}),
     }
     start = base if base is not None else Params.defaults()
     wire = {p.name: p.wire_type for p in PARAM_FIELDS}

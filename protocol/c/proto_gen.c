@@ -98,6 +98,14 @@ size_t proto_pack_params(const proto_params_t *p, uint8_t *out) {
     put_f32(out + 92, p->batt_divider);
     put_f32(out + 96, p->drive_drop_v);
     put_u16(out + 100, p->drive_mode);
+    put_u16(out + 102, p->imu_mount);
+    put_u16(out + 104, p->wiring_reversed);
+    put_u16(out + 106, p->wiring_confirmed);
+    put_f32(out + 108, p->wheel_speed_max_mps);
+    put_f32(out + 112, p->excite_amp_n);
+    put_u16(out + 116, p->runaway_ms);
+    put_u16(out + 118, p->excite_bit_ms);
+    put_u16(out + 120, p->excite_seed);
     return PROTO_PARAMS_LEN;
 }
 
@@ -132,6 +140,14 @@ int proto_unpack_params(const uint8_t *in, size_t len, proto_params_t *p) {
     p->batt_divider = get_f32(in + 92);
     p->drive_drop_v = get_f32(in + 96);
     p->drive_mode = get_u16(in + 100);
+    p->imu_mount = get_u16(in + 102);
+    p->wiring_reversed = get_u16(in + 104);
+    p->wiring_confirmed = get_u16(in + 106);
+    p->wheel_speed_max_mps = get_f32(in + 108);
+    p->excite_amp_n = get_f32(in + 112);
+    p->runaway_ms = get_u16(in + 116);
+    p->excite_bit_ms = get_u16(in + 118);
+    p->excite_seed = get_u16(in + 120);
     return 0;
 }
 
@@ -234,7 +250,7 @@ size_t proto_pack_param_ack(const proto_param_ack_t *msg, uint8_t *out) {
     out[2] = msg->status;
     out[3] = msg->field;
     (void)proto_pack_params(&msg->params, out + 4);
-    put_u32(out + 106, msg->param_hash);
+    put_u32(out + 126, msg->param_hash);
     return PROTO_PARAM_ACK_LEN;
 }
 
@@ -246,7 +262,7 @@ int proto_unpack_param_ack(const uint8_t *in, size_t len, proto_param_ack_t *msg
     msg->status = in[2];
     msg->field = in[3];
     (void)proto_unpack_params(in + 4, PROTO_PARAMS_LEN, &msg->params);
-    msg->param_hash = get_u32(in + 106);
+    msg->param_hash = get_u32(in + 126);
     return 0;
 }
 
@@ -387,6 +403,14 @@ uint32_t proto_params_hash(const proto_params_t *p) {
     h = fnv_u32(h, f32_bits(p->batt_divider));
     h = fnv_u32(h, f32_bits(p->drive_drop_v));
     h = fnv_u16(h, p->drive_mode);
+    h = fnv_u16(h, p->imu_mount);
+    h = fnv_u16(h, p->wiring_reversed);
+    h = fnv_u16(h, p->wiring_confirmed);
+    h = fnv_u32(h, f32_bits(p->wheel_speed_max_mps));
+    h = fnv_u32(h, f32_bits(p->excite_amp_n));
+    h = fnv_u16(h, p->runaway_ms);
+    h = fnv_u16(h, p->excite_bit_ms);
+    h = fnv_u16(h, p->excite_seed);
     return h;
 }
 
@@ -418,6 +442,14 @@ void proto_params_defaults(proto_params_t *p) {
     p->batt_divider = PROTO_PARAM_BATT_DIVIDER_DEFAULT;
     p->drive_drop_v = PROTO_PARAM_DRIVE_DROP_V_DEFAULT;
     p->drive_mode = PROTO_PARAM_DRIVE_MODE_DEFAULT;
+    p->imu_mount = PROTO_PARAM_IMU_MOUNT_DEFAULT;
+    p->wiring_reversed = PROTO_PARAM_WIRING_REVERSED_DEFAULT;
+    p->wiring_confirmed = PROTO_PARAM_WIRING_CONFIRMED_DEFAULT;
+    p->wheel_speed_max_mps = PROTO_PARAM_WHEEL_SPEED_MAX_MPS_DEFAULT;
+    p->excite_amp_n = PROTO_PARAM_EXCITE_AMP_N_DEFAULT;
+    p->runaway_ms = PROTO_PARAM_RUNAWAY_MS_DEFAULT;
+    p->excite_bit_ms = PROTO_PARAM_EXCITE_BIT_MS_DEFAULT;
+    p->excite_seed = PROTO_PARAM_EXCITE_SEED_DEFAULT;
 }
 
 int proto_param_bounds(uint8_t index, float *min, float *max) {
@@ -529,6 +561,38 @@ int proto_param_bounds(uint8_t index, float *min, float *max) {
     case 26u:
         *min = (float)PROTO_PARAM_DRIVE_MODE_MIN;
         *max = (float)PROTO_PARAM_DRIVE_MODE_MAX;
+        return 0;
+    case 27u:
+        *min = (float)PROTO_PARAM_IMU_MOUNT_MIN;
+        *max = (float)PROTO_PARAM_IMU_MOUNT_MAX;
+        return 0;
+    case 28u:
+        *min = (float)PROTO_PARAM_WIRING_REVERSED_MIN;
+        *max = (float)PROTO_PARAM_WIRING_REVERSED_MAX;
+        return 0;
+    case 29u:
+        *min = (float)PROTO_PARAM_WIRING_CONFIRMED_MIN;
+        *max = (float)PROTO_PARAM_WIRING_CONFIRMED_MAX;
+        return 0;
+    case 30u:
+        *min = (float)PROTO_PARAM_WHEEL_SPEED_MAX_MPS_MIN;
+        *max = (float)PROTO_PARAM_WHEEL_SPEED_MAX_MPS_MAX;
+        return 0;
+    case 31u:
+        *min = (float)PROTO_PARAM_EXCITE_AMP_N_MIN;
+        *max = (float)PROTO_PARAM_EXCITE_AMP_N_MAX;
+        return 0;
+    case 32u:
+        *min = (float)PROTO_PARAM_RUNAWAY_MS_MIN;
+        *max = (float)PROTO_PARAM_RUNAWAY_MS_MAX;
+        return 0;
+    case 33u:
+        *min = (float)PROTO_PARAM_EXCITE_BIT_MS_MIN;
+        *max = (float)PROTO_PARAM_EXCITE_BIT_MS_MAX;
+        return 0;
+    case 34u:
+        *min = (float)PROTO_PARAM_EXCITE_SEED_MIN;
+        *max = (float)PROTO_PARAM_EXCITE_SEED_MAX;
         return 0;
     default:
         return -1;
@@ -738,6 +802,46 @@ uint8_t proto_params_check(const proto_params_t *p, uint8_t *field_index) {
     }
     if (p->drive_mode > PROTO_PARAM_DRIVE_MODE_MAX) {
         *field_index = 26u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (p->imu_mount > PROTO_PARAM_IMU_MOUNT_MAX) {
+        *field_index = 27u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (p->wiring_reversed > PROTO_PARAM_WIRING_REVERSED_MAX) {
+        *field_index = 28u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (p->wiring_confirmed > PROTO_PARAM_WIRING_CONFIRMED_MAX) {
+        *field_index = 29u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->wheel_speed_max_mps)) {
+        *field_index = 30u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->wheel_speed_max_mps < PROTO_PARAM_WHEEL_SPEED_MAX_MPS_MIN || p->wheel_speed_max_mps > PROTO_PARAM_WHEEL_SPEED_MAX_MPS_MAX) {
+        *field_index = 30u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (!f32_finite(p->excite_amp_n)) {
+        *field_index = 31u;
+        return PROTO_PARAM_STATUS_NOT_FINITE;
+    }
+    if (p->excite_amp_n < PROTO_PARAM_EXCITE_AMP_N_MIN || p->excite_amp_n > PROTO_PARAM_EXCITE_AMP_N_MAX) {
+        *field_index = 31u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (p->runaway_ms < PROTO_PARAM_RUNAWAY_MS_MIN || p->runaway_ms > PROTO_PARAM_RUNAWAY_MS_MAX) {
+        *field_index = 32u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (p->excite_bit_ms < PROTO_PARAM_EXCITE_BIT_MS_MIN || p->excite_bit_ms > PROTO_PARAM_EXCITE_BIT_MS_MAX) {
+        *field_index = 33u;
+        return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
+    }
+    if (p->excite_seed < PROTO_PARAM_EXCITE_SEED_MIN) {
+        *field_index = 34u;
         return PROTO_PARAM_STATUS_OUT_OF_BOUNDS;
     }
     *field_index = PROTO_FIELD_NONE;

@@ -11,15 +11,16 @@
 extern "C" {
 #endif
 
-#define PROTO_VERSION 3u
-#define PROTO_SPEC_HASH 0x95EFB2D9UL
+#define PROTO_VERSION 4u
+#define PROTO_SPEC_HASH 0xE27593FAUL
 #define PROTO_HEADER_SIZE 4u
 #define PROTO_CRC_SIZE 3u
-#define PROTO_BODY_MAX 120u  /* header + payload */
-#define PROTO_ENCODED_MAX 124u  /* COBS(body) + crc3 */
+#define PROTO_BODY_MAX 140u  /* header + payload */
+#define PROTO_ENCODED_MAX 144u  /* COBS(body) + crc3 */
 #define PROTO_TEXT_SIZE 24u
 #define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */
 #define PROTO_NUDGE_MAX_M 0.1f  /* m: largest |COMMAND.arg| of NUDGE */
+#define PROTO_ARM_ARG_UNCONFIRMED_WIRING 1.0f  /* ARM's arg that overrides wiring_confirmed = 0 */
 
 /* Message ids (header byte 1). 0x0X: robot -> station, 0x1X: station -> robot. */
 enum proto_msg_id {
@@ -51,6 +52,7 @@ enum proto_fault {
     PROTO_FAULT_OVERRUN = 4,
     PROTO_FAULT_ENCODER = 5,
     PROTO_FAULT_WATCHDOG = 6,
+    PROTO_FAULT_RUNAWAY = 7,
 };
 
 /* Commands the station sends in COMMAND. */
@@ -74,6 +76,7 @@ enum proto_command_status {
     PROTO_CMD_STATUS_UNKNOWN_COMMAND = 4,
     PROTO_CMD_STATUS_EEPROM_ERROR = 5,
     PROTO_CMD_STATUS_INVALID_ARG = 6,
+    PROTO_CMD_STATUS_REFUSED_WIRING = 7,
 };
 
 /* Result of a PARAM_SET, in PARAM_ACK (PENDING and UNSTABLE are station-side only). */
@@ -127,9 +130,21 @@ enum proto_event_level {
     PROTO_LEVEL_ERROR = 4,
 };
 
+/* Bits of the ``wiring_reversed`` parameter: what the firmware turns round.
+
+    A reversed motor has its leads swapped (IN1=1 IN2=0 drives it backward): the
+    firmware negates that wheel's duty. A reversed encoder counts down when its
+    wheel rolls forward: the firmware negates that count where it enters. */
+enum proto_wiring_flag {
+    PROTO_WIRING_MOTOR_LEFT = 1,
+    PROTO_WIRING_MOTOR_RIGHT = 2,
+    PROTO_WIRING_ENCODER_LEFT = 4,
+    PROTO_WIRING_ENCODER_RIGHT = 8,
+};
+
 /* ---- PARAMS block (the parameter hash is FNV-1a over its packed bytes) ---- */
-#define PROTO_PARAMS_LEN 102u
-#define PROTO_PARAM_COUNT 27u
+#define PROTO_PARAMS_LEN 122u
+#define PROTO_PARAM_COUNT 35u
 /* k_x [N/m]: state-feedback gain on x (cart position) */
 #define PROTO_PARAM_K_X_INDEX 0u
 #define PROTO_PARAM_K_X_DEFAULT 0.0f
@@ -265,6 +280,46 @@ enum proto_event_level {
 #define PROTO_PARAM_DRIVE_MODE_DEFAULT 1u
 #define PROTO_PARAM_DRIVE_MODE_MIN 0u
 #define PROTO_PARAM_DRIVE_MODE_MAX 1u
+/* imu_mount [-]: how the MPU6050 sits on the robot: a protocol/imu_mount.py code (0: standard) */
+#define PROTO_PARAM_IMU_MOUNT_INDEX 27u
+#define PROTO_PARAM_IMU_MOUNT_DEFAULT 0u
+#define PROTO_PARAM_IMU_MOUNT_MIN 0u
+#define PROTO_PARAM_IMU_MOUNT_MAX 23u
+/* wiring_reversed [WiringFlag]: reversed motor leads and encoders (WiringFlag bits) */
+#define PROTO_PARAM_WIRING_REVERSED_INDEX 28u
+#define PROTO_PARAM_WIRING_REVERSED_DEFAULT 0u
+#define PROTO_PARAM_WIRING_REVERSED_MIN 0u
+#define PROTO_PARAM_WIRING_REVERSED_MAX 15u
+/* wiring_confirmed [-]: 1: the wiring above is this robot's; 0: ARM refused (a robot boots 0 without an image) */
+#define PROTO_PARAM_WIRING_CONFIRMED_INDEX 29u
+#define PROTO_PARAM_WIRING_CONFIRMED_DEFAULT 1u
+#define PROTO_PARAM_WIRING_CONFIRMED_MIN 0u
+#define PROTO_PARAM_WIRING_CONFIRMED_MAX 1u
+/* wheel_speed_max_mps [m/s]: runaway guard: a wheel faster than this for runaway_ms while ARMED -> FAULT RUNAWAY */
+#define PROTO_PARAM_WHEEL_SPEED_MAX_MPS_INDEX 30u
+#define PROTO_PARAM_WHEEL_SPEED_MAX_MPS_DEFAULT 2.5f
+#define PROTO_PARAM_WHEEL_SPEED_MAX_MPS_MIN 0.1f
+#define PROTO_PARAM_WHEEL_SPEED_MAX_MPS_MAX 20.0f
+/* excite_amp_n [N]: identification: a PRBS of +-this added to u while ARMED (0: off) */
+#define PROTO_PARAM_EXCITE_AMP_N_INDEX 31u
+#define PROTO_PARAM_EXCITE_AMP_N_DEFAULT 0.0f
+#define PROTO_PARAM_EXCITE_AMP_N_MIN 0.0f
+#define PROTO_PARAM_EXCITE_AMP_N_MAX 3.0f
+/* runaway_ms [ms]: how long the runaway guard waits */
+#define PROTO_PARAM_RUNAWAY_MS_INDEX 32u
+#define PROTO_PARAM_RUNAWAY_MS_DEFAULT 500u
+#define PROTO_PARAM_RUNAWAY_MS_MIN 10u
+#define PROTO_PARAM_RUNAWAY_MS_MAX 10000u
+/* excite_bit_ms [ms]: identification: PRBS bit period */
+#define PROTO_PARAM_EXCITE_BIT_MS_INDEX 33u
+#define PROTO_PARAM_EXCITE_BIT_MS_DEFAULT 20u
+#define PROTO_PARAM_EXCITE_BIT_MS_MIN 2u
+#define PROTO_PARAM_EXCITE_BIT_MS_MAX 1000u
+/* excite_seed [-]: identification: PRBS start state (restarts at ARM) */
+#define PROTO_PARAM_EXCITE_SEED_INDEX 34u
+#define PROTO_PARAM_EXCITE_SEED_DEFAULT 1u
+#define PROTO_PARAM_EXCITE_SEED_MIN 1u
+#define PROTO_PARAM_EXCITE_SEED_MAX 65535u
 
 /* X-macro over the PARAMS table: X(index, name, type F32|U16, default, min, max).
  * Expands to code/constants only, so the table costs no RAM. */
@@ -296,6 +351,14 @@ enum proto_event_level {
     X(24, batt_divider, F32, 4.0f, 0.0f, 20.0f) \
     X(25, drive_drop_v, F32, 1.8f, 0.0f, 5.0f) \
     X(26, drive_mode, U16, 1u, 0u, 1u) \
+    X(27, imu_mount, U16, 0u, 0u, 23u) \
+    X(28, wiring_reversed, U16, 0u, 0u, 15u) \
+    X(29, wiring_confirmed, U16, 1u, 0u, 1u) \
+    X(30, wheel_speed_max_mps, F32, 2.5f, 0.1f, 20.0f) \
+    X(31, excite_amp_n, F32, 0.0f, 0.0f, 3.0f) \
+    X(32, runaway_ms, U16, 500u, 10u, 10000u) \
+    X(33, excite_bit_ms, U16, 20u, 2u, 1000u) \
+    X(34, excite_seed, U16, 1u, 1u, 65535u) \
     /* end */
 
 typedef struct {
@@ -326,6 +389,14 @@ typedef struct {
     float batt_divider;                 /* -, [0, 20] */
     float drive_drop_v;                 /* V, [0, 5] */
     uint16_t drive_mode;                /* -, [0, 1] */
+    uint16_t imu_mount;                 /* -, [0, 23] */
+    uint16_t wiring_reversed;           /* WiringFlag, [0, 15] */
+    uint16_t wiring_confirmed;          /* -, [0, 1] */
+    float wheel_speed_max_mps;          /* m/s, [0.1, 20] */
+    float excite_amp_n;                 /* N, [0, 3] */
+    uint16_t runaway_ms;                /* ms, [10, 10000] */
+    uint16_t excite_bit_ms;             /* ms, [2, 1000] */
+    uint16_t excite_seed;               /* -, [1, 65535] */
 } proto_params_t;
 
 /* ---- IMU mountings (the imu_mount parameter; protocol/imu_mount.py) ----
@@ -382,19 +453,19 @@ typedef struct {
 #define PROTO_TELEMETRY_LEN 64u
 typedef struct {
     uint32_t t_us;                      /* us: MCU clock (wraps after 71.6 min) */
-    int16_t ax;                         /* counts: raw MPU6050 accelerometer x */
-    int16_t ay;                         /* counts: raw MPU6050 accelerometer y */
-    int16_t az;                         /* counts: raw MPU6050 accelerometer z */
-    int16_t gx;                         /* counts: raw MPU6050 gyro x */
-    int16_t gy;                         /* counts: raw MPU6050 gyro y */
-    int16_t gz;                         /* counts: raw MPU6050 gyro z */
+    int16_t ax;                         /* counts: raw MPU6050 accelerometer X (chip axes) */
+    int16_t ay;                         /* counts: raw MPU6050 accelerometer Y (chip axes) */
+    int16_t az;                         /* counts: raw MPU6050 accelerometer Z (chip axes) */
+    int16_t gx;                         /* counts: raw MPU6050 gyro X (chip axes) */
+    int16_t gy;                         /* counts: raw MPU6050 gyro Y (chip axes) */
+    int16_t gz;                         /* counts: raw MPU6050 gyro Z (chip axes) */
     float acc_angle_deg;                /* deg: tilt from the accelerometer */
     float gyro_rate_dps;                /* deg/s: tilt rate from the gyro */
     float kf_angle_deg;                 /* deg: Kalman tilt estimate */
     float kf_bias_dps;                  /* deg/s: Kalman gyro bias estimate */
-    int32_t enc_left;                   /* counts: left wheel encoder (quadrature x4) */
-    int32_t enc_right;                  /* counts: right wheel encoder (quadrature x4) */
-    float u;                            /* N: control input: force on the cart (see u_max) */
+    int32_t enc_left;                   /* counts: left wheel encoder (x4), + forward (wiring applied) */
+    int32_t enc_right;                  /* counts: right wheel encoder (x4), + forward */
+    float u;                            /* N: force asked for: the law's u + the excitation, unsaturated */
     float J;                            /* -: accumulated LQR cost since ARM/RESET_J */
     uint8_t mode;                       /* Mode: controller mode */
     uint8_t fault;                      /* Fault: latched fault */
@@ -403,12 +474,12 @@ typedef struct {
     uint16_t tx_dropped;                /* -: frames dropped on a full TX buffer (total, wraps) */
     uint16_t drive_sat;                 /* -: iterations the duty was clipped to +-1 since ARM (wraps) */
     uint16_t batt_mv;                   /* mV: battery voltage the drive uses (filtered ADC1 or batt_v) */
-    int16_t duty_left;                  /* 1/255: signed duty applied to the left motor (+ forward) */
+    int16_t duty_left;                  /* 1/255: left wheel's signed duty (+ forward; wiring applied) */
     int16_t duty_right;                 /* 1/255: signed duty applied to the right motor */
 } proto_telemetry_t;
 
 /* PARAM_ACK 0x03 (robot): Answer to PARAM_SET/PARAM_GET; params are the values now applied (on reject, the unchanged current ones). */
-#define PROTO_PARAM_ACK_LEN 110u
+#define PROTO_PARAM_ACK_LEN 130u
 typedef struct {
     uint16_t request_id;                /* -: request_id of the PARAM_SET/PARAM_GET answered */
     uint8_t status;                     /* ParamStatus: OK or why the set was rejected */
@@ -437,7 +508,7 @@ typedef struct {
 } proto_event_t;
 
 /* PARAM_SET 0x10 (station): The whole parameter set in one frame; answered by PARAM_ACK. */
-#define PROTO_PARAM_SET_LEN 104u
+#define PROTO_PARAM_SET_LEN 124u
 typedef struct {
     uint16_t request_id;                /* -: echoed in PARAM_ACK */
     proto_params_t params;              /* PARAMS: the PARAMS block (see PARAM_FIELDS) */
@@ -454,7 +525,7 @@ typedef struct {
 typedef struct {
     uint16_t request_id;                /* -: echoed in COMMAND_ACK */
     uint8_t command;                    /* Command: what to do */
-    float arg;                          /* -: argument: NUDGE's setpoint shift in m, else unused (0) */
+    float arg;                          /* -: NUDGE: setpoint shift in m; ARM: 1 overrides unconfirmed wiring; else 0 */
 } proto_command_t;
 
 /* Payload length of a message id, or -1 when the id is unknown. */

@@ -206,6 +206,11 @@ def cases() -> dict[str, list[tuple[str, int, Message]]]:
                 102,
                 CommandAck(7, Command.NUDGE, CommandStatus.INVALID_ARG, Mode.ARMED),
             ),
+            (
+                "command_ack_refused_wiring",
+                103,
+                CommandAck(8, Command.ARM, CommandStatus.REFUSED_WIRING, Mode.READY),
+            ),
         ],
         "event": [
             (
@@ -219,6 +224,11 @@ def cases() -> dict[str, list[tuple[str, int, Message]]]:
                 Event(EventCode.TX_OVERFLOW, EventLevel.WARNING, -2147483648, -FLT_MAX, "X" * 24),
             ),
             ("event_empty_text", 7, Event(EventCode.BOOT, EventLevel.INFO, 2147483647, 0.0, "")),
+            (
+                "event_fault_runaway",
+                8,
+                Event(EventCode.FAULT, EventLevel.ERROR, Fault.RUNAWAY, 0.0, ""),
+            ),
         ],
         "param_set": [
             ("param_set_defaults", 0, ParamSet(1, d)),
@@ -233,6 +243,7 @@ def cases() -> dict[str, list[tuple[str, int, Message]]]:
             ("command_arm", 3, CommandMsg(4, Command.ARM, 0.0)),
             ("command_ping_arg", 0, CommandMsg(65535, Command.PING, -1.5)),
             ("command_nudge_back", 4, CommandMsg(5, Command.NUDGE, -0.0625)),  # f32-exact
+            ("command_arm_unconfirmed_wiring", 5, CommandMsg(6, Command.ARM, 1.0)),
         ],
     }
 
@@ -274,6 +285,11 @@ def frame_payload(frame: bytes) -> bytes:
 
     body = open_frame(frame)
     return body[spec.HEADER_SIZE :]
+
+
+def _filler(payload: bytes) -> bytes:
+    n = spec.BODY_MAX - spec.HEADER_SIZE - len(payload) + 8
+    return bytes(1 + i % 255 for i in range(n))
 
 
 def invalid_vectors() -> list[dict[str, Any]]:
@@ -356,7 +372,8 @@ def invalid_vectors() -> list[dict[str, Any]]:
         },
         {
             "name": "oversize_body",
-            "frame_hex": wire(build_body(MsgId.TELEMETRY, 1, tel_payload + bytes(range(1, 60)))),
+            # Zero-free filler: the body comes out 8 bytes over BODY_MAX (and COBS one byte).
+            "frame_hex": wire(build_body(MsgId.TELEMETRY, 1, tel_payload + _filler(tel_payload))),
             "error": "CobsError",
             "c_status": "ERR_OVERFLOW",
         },

@@ -67,9 +67,9 @@ def ref_payload(m: spec.MessageSpec, fields: dict[str, Any]) -> bytes:
 
 
 def ref_frame(msg_id: int, seq: int, payload: bytes) -> bytes:
-    # Protocol version 3 (version 2's framing, larger PARAMS): COBS(header | payload) | crc3 |
+    # Protocol version 4 (version 2's framing, larger PARAMS): COBS(header | payload) | crc3 |
     # 0x00, the CRC over the encoding.
-    encoded = ref_cobs(bytes([3, msg_id, seq & 0xFF, seq >> 8]) + payload)
+    encoded = ref_cobs(bytes([4, msg_id, seq & 0xFF, seq >> 8]) + payload)
     crc = ref_crc16(encoded)
     crc3 = bytes([0x80 | crc & 0x7F, 0x80 | (crc >> 7) & 0x7F, 0x80 | crc >> 14])
     return encoded + crc3 + b"\x00"

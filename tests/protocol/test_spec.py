@@ -35,14 +35,14 @@ def test_message_ids_and_sizes_follow_the_contract() -> None:
     assert sizes == {
         "HELLO": 22,
         "TELEMETRY": 64,
-        "PARAM_ACK": 110,
+        "PARAM_ACK": 130,
         "COMMAND_ACK": 5,
         "EVENT": 34,
-        "PARAM_SET": 104,
+        "PARAM_SET": 124,
         "PARAM_GET": 2,
         "COMMAND": 7,
     }
-    assert spec.PARAMS_SIZE == 102
+    assert spec.PARAMS_SIZE == 122
     for m in MESSAGES:
         assert spec.HEADER_SIZE + spec.payload_size(m) + spec.CRC_SIZE <= spec.BODY_MAX
 
@@ -63,6 +63,8 @@ def test_enums_follow_the_contract() -> None:
         spec.Mode.FAULT: "fault",
     }
     assert spec.Fault.WATCHDOG == 6 and spec.Fault.ENCODER == 5
+    assert int(spec.Fault.RUNAWAY) == 7 and int(spec.CommandStatus.REFUSED_WIRING) == 7
+    assert spec.ARM_ARG_UNCONFIRMED_WIRING == 1.0
     assert spec.Command.PING == 7 and spec.Command.ARM == 1
     assert spec.CommandStatus.EEPROM_ERROR == 5
     assert spec.Command.NUDGE == 8 and spec.CommandStatus.INVALID_ARG == 6
@@ -80,6 +82,8 @@ def test_params_table_follows_the_contract() -> None:
         "kf_q_angle", "kf_q_bias", "kf_r", "u_max", "arm_window_deg", "tilt_cutoff_deg",
         "wheel_radius_m", "loop_hz", "enc_cpr", "motor_r_ohm", "motor_kt_nm_per_a", "gear_ratio",
         "gear_eff", "motor_friction_nm", "batt_v", "batt_divider", "drive_drop_v", "drive_mode",
+        "imu_mount", "wiring_reversed", "wiring_confirmed", "wheel_speed_max_mps", "excite_amp_n",
+        "runaway_ms", "excite_bit_ms", "excite_seed",
     ]  # fmt: skip
     assert table["k_phi"] == ("f32", 29.6942, 0.0, 500.0)
     assert table["k_phidot"] == ("f32", 4.1158, 0.0, 100.0)
@@ -97,6 +101,23 @@ def test_params_table_follows_the_contract() -> None:
     assert table["batt_divider"] == ("f32", 4.0, 0.0, 20.0)
     assert table["drive_drop_v"] == ("f32", 1.8, 0.0, 5.0)
     assert table["drive_mode"] == ("u16", 1, 0, 1)  # the DC-motor drive: a real robot's
+    # The wiring: a code of protocol.imu_mount (0 standard), four WiringFlag bits, and the
+    # confirmation a robot without a saved image boots without (firmware/core/params.h).
+    assert table["imu_mount"] == ("u16", 0, 0, 23)
+    assert table["wiring_reversed"] == ("u16", 0, 0, 15)
+    assert table["wiring_confirmed"] == ("u16", 1, 0, 1)
+    assert [f.value for f in spec.WiringFlag] == [1, 2, 4, 8]
+    # The runaway guard and the identification excitation (0 N: off by default).
+    assert table["wheel_speed_max_mps"] == ("f32", 2.5, 0.1, 20.0)
+    assert table["runaway_ms"] == ("u16", 500, 10, 10000)
+    assert table["excite_amp_n"] == ("f32", 0.0, 0.0, 3.0)
+    assert table["excite_bit_ms"] == ("u16", 20, 2, 1000)
+    assert table["excite_seed"] == ("u16", 1, 1, 65535)
+    # Every f32 at a multiple of 4: the C struct has no padding (test_c packs it as one).
+    offset = 0
+    for p in PARAM_FIELDS:
+        assert p.wire_type == "u16" or offset % 4 == 0, p.name
+        offset += spec.WIRE_SIZES[p.wire_type]
     for p in PARAM_FIELDS:
         assert p.min <= p.default <= p.max, p.name
 
@@ -212,7 +233,10 @@ def test_generated_header_has_the_contract_names() -> None:
         "PROTO_PARAM_K_PHI_DEFAULT",
         "PROTO_PARAM_K_PHI_MIN",
         "PROTO_PARAM_K_PHI_MAX",
-        "PROTO_PARAM_COUNT 27u",
+        "PROTO_PARAM_COUNT 35u",
+        "PROTO_IMU_MOUNT_TABLE(X)",
+        "PROTO_WIRING_MOTOR_LEFT",
+        "PROTO_ARM_ARG_UNCONFIRMED_WIRING",
         "PROTO_PARAMS_TABLE(X)",
         "size_t proto_pack_telemetry(const proto_telemetry_t *msg, uint8_t *out);",
         "int proto_unpack_param_set(const uint8_t *in, size_t len, proto_param_set_t *msg);",
@@ -236,7 +260,8 @@ def test_spec_md_documents_every_message_and_field() -> None:
     for p in PARAM_FIELDS:
         assert f"`{p.name}`" in text, p.name
     for enum in (spec.Mode, spec.Fault, spec.Command, spec.CommandStatus, spec.ParamStatus,
-                 spec.ParamSource, spec.ResetCause, spec.EventCode, spec.EventLevel):  # fmt: skip
+                 spec.ParamSource, spec.ResetCause, spec.EventCode, spec.EventLevel,
+                 spec.WiringFlag):  # fmt: skip
         for member in enum:
             assert member.name in text, f"{enum.__name__}.{member.name}"
     assert f"0x{spec.SPEC_HASH:08X}" in text, "SPEC.md states the current SPEC_HASH"

@@ -11,6 +11,17 @@
 #include <avr/io.h>
 
 #include "hal.h"
+#include "params.h"
+
+/*
+ * The ELF's EEPROM contents: the preset that says "the defaults, wiring confirmed"
+ * (params.h). simavr loads it with robot.elf, so the simulated robot, which is wired as the
+ * contract says, arms without a station having confirmed its wiring; robot.hex, which is
+ * what gets flashed, is made without the .eeprom section, so a real robot's EEPROM is never
+ * touched by flashing and an unconfigured one boots unconfirmed.
+ */
+__attribute__((used, section(".eeprom"))) static const uint8_t preset[2] = {PARAMS_PRESET_0,
+                                                                              PARAMS_PRESET_1};
 
 static const uint8_t *wr_buf;
 static uint16_t wr_addr;

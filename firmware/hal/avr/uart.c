@@ -21,8 +21,9 @@
 #include "uart.h"
 
 #define TX_SIZE 256u /* uint8_t indices wrap by themselves */
-#define RX_SIZE 128u
-#define RX_MASK (RX_SIZE - 1u)
+/* A whole PARAM_SET frame (133 wire bytes) arrives in 1.3 ms, faster than the loop decodes
+ * it (ROBOT_RX_BUDGET bytes an iteration): the ring holds it and a COMMAND beside it. */
+#define RX_SIZE 192u
 
 static uint8_t tx_buf[TX_SIZE];
 static volatile uint8_t tx_head, tx_tail;
@@ -45,7 +46,7 @@ ISR(USART_RX_vect)
 {
     const uint8_t b = UDR0;
     const uint8_t h = rx_head;
-    const uint8_t next = (uint8_t)((h + 1u) & RX_MASK);
+    const uint8_t next = h == RX_SIZE - 1u ? 0u : (uint8_t)(h + 1u);
     if (next == rx_tail) {
         rx_dropped++;
         return;
@@ -69,7 +70,7 @@ uint8_t hal_uart_rx(uint8_t *b)
         return 0;
     }
     *b = rx_buf[t];
-    rx_tail = (uint8_t)((t + 1u) & RX_MASK);
+    rx_tail = t == RX_SIZE - 1u ? 0u : (uint8_t)(t + 1u);
     return 1;
 }
 

@@ -26,43 +26,46 @@ typedef struct {
 } proto_invalid_vector_t;
 
 static const proto_vector_t proto_vectors[] = {
-    {"command_arm", 0x12u, 3u, "\x04\x00\x01\x00\x00\x00\x00", 7u, "\x04\x03\x12\x03\x02\x04\x02\x01\x01\x01\x01\x01\xea\xb6\x82\x00", 16u},
-    {"command_ping_arg", 0x12u, 0u, "\xff\xff\x07\x00\x00\xc0\xbf", 7u, "\x03\x03\x12\x01\x04\xff\xff\x07\x01\x03\xc0\xbf\xd0\xdc\x82\x00", 16u},
-    {"command_nudge_back", 0x12u, 4u, "\x05\x00\x08\x00\x00\x80\xbd", 7u, "\x04\x03\x12\x04\x02\x05\x02\x08\x01\x03\x80\xbd\xc2\xb4\x80\x00", 16u},
-    {"command_ack_arm_ok", 0x04u, 100u, "\x2a\x00\x01\x00\x03", 5u, "\x04\x03\x04\x64\x02\x2a\x02\x01\x02\x03\xfa\xab\x81\x00", 14u},
-    {"command_ack_refused_tilt", 0x04u, 101u, "\xff\xff\x01\x02\x02", 5u, "\x04\x03\x04\x65\x06\xff\xff\x01\x02\x02\xe5\x92\x81\x00", 14u},
-    {"command_ack_nudge_invalid_arg", 0x04u, 102u, "\x07\x00\x08\x06\x03", 5u, "\x04\x03\x04\x66\x02\x07\x04\x08\x06\x03\x9b\xd2\x81\x00", 14u},
-    {"event_fault_tilt", 0x05u, 5u, "\x03\x04\x01\x00\x00\x00\x00\x00\x3a\x42\x74\x69\x6c\x74\x20\x34\x36\x2e\x35\x20\x64\x65\x67\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 34u, "\x04\x03\x05\x05\x04\x03\x04\x01\x01\x01\x01\x01\x10\x3a\x42\x74\x69\x6c\x74\x20\x34\x36\x2e\x35\x20\x64\x65\x67\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x8b\xb9\x83\x00", 43u},
-    {"event_full_text", 0x05u, 6u, "\x08\x03\x00\x00\x00\x80\xff\xff\x7f\xff\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58", 34u, "\x04\x03\x05\x06\x03\x08\x03\x01\x01\x1e\x80\xff\xff\x7f\xff\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\xa4\xb4\x82\x00", 43u},
-    {"event_empty_text", 0x05u, 7u, "\x01\x02\xff\xff\xff\x7f\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 34u, "\x04\x03\x05\x07\x07\x01\x02\xff\xff\xff\x7f\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\xc4\xa6\x81\x00", 43u},
-    {"hello_boot", 0x01u, 0u, "\x01\x00\x01\x00\xd9\xb2\xef\x95\xde\x30\x89\x2c\xf4\x01\x0c\x00\x00\x00\x01\x00\x00\x00", 22u, "\x03\x03\x01\x01\x02\x01\x02\x01\x0c\xd9\xb2\xef\x95\xde\x30\x89\x2c\xf4\x01\x0c\x01\x01\x02\x01\x01\x01\x01\xd9\xab\x82\x00", 31u},
-    {"hello_max", 0x01u, 65535u, "\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x02\x05\x04\x06", 22u, "\x1b\x03\x01\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x02\x05\x04\x06\x87\xf7\x83\x00", 31u},
-    {"param_ack_ok_defaults", 0x03u, 7u, "\x01\x00\x00\xff\x00\x00\x00\x00\x00\x00\x00\x00\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x40\xce\x44\x00\x00\xc8\x41\x00\x00\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x00\x00\x80\x3f\x00\x00\x20\x41\x00\x00\x20\x41\x00\x00\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x00\x00\x80\x40\x0e\x4f\x2f\x3c\x00\x00\x08\x42\x00\x00\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x00\x00\x80\x40\x66\x66\xe6\x3f\x01\x00\xde\x30\x89\x2c", 110u, "\x04\x03\x03\x07\x02\x01\x01\x02\xff\x01\x01\x01\x01\x01\x01\x01\x09\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x01\x01\x01\x01\x01\x01\x01\x01\x04\x40\xce\x44\x01\x03\xc8\x41\x01\x0b\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x01\x03\x80\x3f\x01\x03\x20\x41\x01\x03\x20\x41\x01\x0b\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x01\x07\x80\x40\x0e\x4f\x2f\x3c\x01\x03\x08\x42\x01\x0b\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x01\x08\x80\x40\x66\x66\xe6\x3f\x01\x05\xde\x30\x89\x2c\xf6\xca\x83\x00", 119u},
-    {"param_ack_rejected_min", 0x03u, 8u, "\xff\xff\x02\x11\x00\x00\xfa\xc3\x00\x00\xfa\xc3\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x00\x00\x80\x3f\x00\x00\x20\x41\x0a\xd7\xa3\x3b\x64\x00\x01\x00\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x00\x00\x80\x3f\xcd\xcc\xcc\x3d\x00\x00\x00\x00\x00\x00\x40\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\xbf\x5d\xc4\xf4", 110u, "\x04\x03\x03\x08\x05\xff\xff\x02\x11\x01\x03\xfa\xc3\x01\x03\xfa\xc3\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x15\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x01\x03\x80\x3f\x01\x08\x20\x41\x0a\xd7\xa3\x3b\x64\x02\x01\x09\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x01\x07\x80\x3f\xcd\xcc\xcc\x3d\x01\x01\x01\x01\x01\x03\x40\x40\x01\x01\x01\x01\x01\x01\x01\x01\x01\x05\xbf\x5d\xc4\xf4\xd1\xc0\x83\x00", 119u},
-    {"param_ack_max", 0x03u, 9u, "\x00\x00\x04\x10\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xc8\x42\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x00\xc8\x42\x00\x00\xc8\x42\x00\x40\x1c\x46\x00\x00\xc8\x42\x00\x00\xf0\x41\x00\x00\xa0\x42\x00\x00\x00\x3f\xe8\x03\x60\xea\x00\x00\xc8\x42\x00\x00\x80\x3f\x00\x00\x7a\x44\x00\x00\x80\x3f\x00\x00\x00\x3f\x00\x00\xf0\x41\x00\x00\xa0\x41\x00\x00\xa0\x40\x01\x00\x7c\x1e\xcb\x53", 110u, "\x04\x03\x03\x09\x01\x01\x03\x04\x10\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xc8\x42\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x01\x03\xc8\x42\x01\x03\xc8\x42\x04\x40\x1c\x46\x01\x03\xc8\x42\x01\x03\xf0\x41\x01\x03\xa0\x42\x01\x01\x06\x3f\xe8\x03\x60\xea\x01\x03\xc8\x42\x01\x03\x80\x3f\x01\x03\x7a\x44\x01\x03\x80\x3f\x01\x01\x02\x3f\x01\x03\xf0\x41\x01\x03\xa0\x41\x01\x04\xa0\x40\x01\x05\x7c\x1e\xcb\x53\xbb\x99\x81\x00", 119u},
-    {"param_get", 0x11u, 2u, "\x03\x00", 2u, "\x04\x03\x11\x02\x02\x03\x01\x99\xad\x82\x00", 11u},
-    {"param_get_max", 0x11u, 65535u, "\xff\xff", 2u, "\x07\x03\x11\xff\xff\xff\xff\xae\xa3\x80\x00", 11u},
-    {"param_set_defaults", 0x10u, 0u, "\x01\x00\x00\x00\x00\x00\x00\x00\x00\x00\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x40\xce\x44\x00\x00\xc8\x41\x00\x00\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x00\x00\x80\x3f\x00\x00\x20\x41\x00\x00\x20\x41\x00\x00\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x00\x00\x80\x40\x0e\x4f\x2f\x3c\x00\x00\x08\x42\x00\x00\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x00\x00\x80\x40\x66\x66\xe6\x3f\x01\x00", 104u, "\x03\x03\x10\x01\x02\x01\x01\x01\x01\x01\x01\x01\x01\x01\x09\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x01\x01\x01\x01\x01\x01\x01\x01\x04\x40\xce\x44\x01\x03\xc8\x41\x01\x0b\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x01\x03\x80\x3f\x01\x03\x20\x41\x01\x03\x20\x41\x01\x0b\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x01\x07\x80\x40\x0e\x4f\x2f\x3c\x01\x03\x08\x42\x01\x0b\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x01\x08\x80\x40\x66\x66\xe6\x3f\x01\x01\xd8\x8a\x81\x00", 113u},
-    {"param_set_min", 0x10u, 65535u, "\x02\x00\x00\x00\xfa\xc3\x00\x00\xfa\xc3\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x00\x00\x80\x3f\x00\x00\x20\x41\x0a\xd7\xa3\x3b\x64\x00\x01\x00\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x00\x00\x80\x3f\xcd\xcc\xcc\x3d\x00\x00\x00\x00\x00\x00\x40\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 104u, "\x06\x03\x10\xff\xff\x02\x01\x01\x03\xfa\xc3\x01\x03\xfa\xc3\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x15\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x01\x03\x80\x3f\x01\x08\x20\x41\x0a\xd7\xa3\x3b\x64\x02\x01\x09\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x01\x07\x80\x3f\xcd\xcc\xcc\x3d\x01\x01\x01\x01\x01\x03\x40\x40\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\xd6\xb5\x82\x00", 113u},
-    {"param_set_max", 0x10u, 1u, "\xff\xff\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xc8\x42\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x00\xc8\x42\x00\x00\xc8\x42\x00\x40\x1c\x46\x00\x00\xc8\x42\x00\x00\xf0\x41\x00\x00\xa0\x42\x00\x00\x00\x3f\xe8\x03\x60\xea\x00\x00\xc8\x42\x00\x00\x80\x3f\x00\x00\x7a\x44\x00\x00\x80\x3f\x00\x00\x00\x3f\x00\x00\xf0\x41\x00\x00\xa0\x41\x00\x00\xa0\x40\x01\x00", 104u, "\x04\x03\x10\x01\x03\xff\xff\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xc8\x42\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x01\x03\xc8\x42\x01\x03\xc8\x42\x04\x40\x1c\x46\x01\x03\xc8\x42\x01\x03\xf0\x41\x01\x03\xa0\x42\x01\x01\x06\x3f\xe8\x03\x60\xea\x01\x03\xc8\x42\x01\x03\x80\x3f\x01\x03\x7a\x44\x01\x03\x80\x3f\x01\x01\x02\x3f\x01\x03\xf0\x41\x01\x03\xa0\x41\x01\x04\xa0\x40\x01\x01\x88\xa3\x83\x00", 113u},
-    {"telemetry_typical", 0x02u, 1234u, "\xc0\xc6\x2d\x00\x64\xfe\x25\x00\x52\x3f\x7d\xff\x06\x01\xfb\xff\x00\x00\xa0\xbf\x00\x00\x20\x40\x00\x00\x98\xbf\x00\x00\x00\x3d\x28\xfa\xff\xff\xdc\x05\x00\x00\x00\x00\x40\xbf\x00\x00\x48\x41\x03\x00\x2c\x03\x00\x00\x03\x00\x11\x00\x40\x2e\x7d\xff\x7f\xff", 64u, "\x08\x03\x02\xd2\x04\xc0\xc6\x2d\x04\x64\xfe\x25\x09\x52\x3f\x7d\xff\x06\x01\xfb\xff\x01\x03\xa0\xbf\x01\x03\x20\x40\x01\x03\x98\xbf\x01\x01\x08\x3d\x28\xfa\xff\xff\xdc\x05\x01\x01\x01\x03\x40\xbf\x01\x04\x48\x41\x03\x03\x2c\x03\x01\x02\x03\x02\x11\x07\x40\x2e\x7d\xff\x7f\xff\xc0\xc0\x81\x00", 73u},
-    {"telemetry_min", 0x02u, 65535u, "\x00\x00\x00\x00\x00\x80\x00\x80\x00\x80\x00\x80\x00\x80\x00\x80\xff\xff\x7f\xff\xff\xff\x7f\xff\x00\x00\x80\x80\x00\x00\x80\xbf\x00\x00\x00\x80\x00\x00\x00\x80\xff\xff\x7f\xff\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x80\x00\x80", 64u, "\x05\x03\x02\xff\xff\x01\x01\x01\x01\x02\x80\x02\x80\x02\x80\x02\x80\x02\x80\x0a\x80\xff\xff\x7f\xff\xff\xff\x7f\xff\x01\x03\x80\x80\x01\x03\x80\xbf\x01\x01\x02\x80\x01\x01\x06\x80\xff\xff\x7f\xff\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x02\x80\x02\x80\x98\xcc\x81\x00", 73u},
-    {"telemetry_max", 0x02u, 0u, "\xff\xff\xff\xff\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x00\x00\x80\x00\x00\x00\x80\x3f\xff\xff\xff\x7f\xff\xff\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x04\x06\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x7f\xff\x7f", 64u, "\x03\x03\x02\x01\x19\xff\xff\xff\xff\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x01\x02\x80\x01\x01\x23\x80\x3f\xff\xff\xff\x7f\xff\xff\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x04\x06\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x7f\xff\x7f\xb3\xf5\x83\x00", 73u},
-    {"telemetry_zero", 0x02u, 1u, "\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 64u, "\x04\x03\x02\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\xe7\xdc\x81\x00", 73u},
+    {"command_arm", 0x12u, 3u, "\x04\x00\x01\x00\x00\x00\x00", 7u, "\x04\x04\x12\x03\x02\x04\x02\x01\x01\x01\x01\x01\xd7\xe5\x82\x00", 16u},
+    {"command_ping_arg", 0x12u, 0u, "\xff\xff\x07\x00\x00\xc0\xbf", 7u, "\x03\x04\x12\x01\x04\xff\xff\x07\x01\x03\xc0\xbf\xed\x8f\x82\x00", 16u},
+    {"command_nudge_back", 0x12u, 4u, "\x05\x00\x08\x00\x00\x80\xbd", 7u, "\x04\x04\x12\x04\x02\x05\x02\x08\x01\x03\x80\xbd\xff\xe7\x80\x00", 16u},
+    {"command_arm_unconfirmed_wiring", 0x12u, 5u, "\x06\x00\x01\x00\x00\x80\x3f", 7u, "\x04\x04\x12\x05\x02\x06\x02\x01\x01\x03\x80\x3f\xe8\xb3\x80\x00", 16u},
+    {"command_ack_arm_ok", 0x04u, 100u, "\x2a\x00\x01\x00\x03", 5u, "\x04\x04\x04\x64\x02\x2a\x02\x01\x02\x03\xd1\xc8\x83\x00", 14u},
+    {"command_ack_refused_tilt", 0x04u, 101u, "\xff\xff\x01\x02\x02", 5u, "\x04\x04\x04\x65\x06\xff\xff\x01\x02\x02\xce\xf1\x83\x00", 14u},
+    {"command_ack_nudge_invalid_arg", 0x04u, 102u, "\x07\x00\x08\x06\x03", 5u, "\x04\x04\x04\x66\x02\x07\x04\x08\x06\x03\xb0\xb1\x83\x00", 14u},
+    {"command_ack_refused_wiring", 0x04u, 103u, "\x08\x00\x01\x07\x02", 5u, "\x04\x04\x04\x67\x02\x08\x04\x01\x07\x02\xa9\xf1\x82\x00", 14u},
+    {"event_fault_tilt", 0x05u, 5u, "\x03\x04\x01\x00\x00\x00\x00\x00\x3a\x42\x74\x69\x6c\x74\x20\x34\x36\x2e\x35\x20\x64\x65\x67\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 34u, "\x04\x04\x05\x05\x04\x03\x04\x01\x01\x01\x01\x01\x10\x3a\x42\x74\x69\x6c\x74\x20\x34\x36\x2e\x35\x20\x64\x65\x67\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x88\x86\x81\x00", 43u},
+    {"event_full_text", 0x05u, 6u, "\x08\x03\x00\x00\x00\x80\xff\xff\x7f\xff\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58", 34u, "\x04\x04\x05\x06\x03\x08\x03\x01\x01\x1e\x80\xff\xff\x7f\xff\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\x58\xa7\x8b\x80\x00", 43u},
+    {"event_empty_text", 0x05u, 7u, "\x01\x02\xff\xff\xff\x7f\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 34u, "\x04\x04\x05\x07\x07\x01\x02\xff\xff\xff\x7f\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\xc7\x99\x83\x00", 43u},
+    {"event_fault_runaway", 0x05u, 8u, "\x03\x04\x07\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 34u, "\x04\x04\x05\x08\x04\x03\x04\x07\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x83\xd6\x81\x00", 43u},
+    {"hello_boot", 0x01u, 0u, "\x01\x00\x01\x00\xfa\x93\x75\xe2\x05\x38\x15\xb8\xf4\x01\x0c\x00\x00\x00\x01\x00\x00\x00", 22u, "\x03\x04\x01\x01\x02\x01\x02\x01\x0c\xfa\x93\x75\xe2\x05\x38\x15\xb8\xf4\x01\x0c\x01\x01\x02\x01\x01\x01\x01\xbe\xa7\x80\x00", 31u},
+    {"hello_max", 0x01u, 65535u, "\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x02\x05\x04\x06", 22u, "\x1b\x04\x01\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x02\x05\x04\x06\xc3\x9d\x82\x00", 31u},
+    {"param_ack_ok_defaults", 0x03u, 7u, "\x01\x00\x00\xff\x00\x00\x00\x00\x00\x00\x00\x00\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x40\xce\x44\x00\x00\xc8\x41\x00\x00\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x00\x00\x80\x3f\x00\x00\x20\x41\x00\x00\x20\x41\x00\x00\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x00\x00\x80\x40\x0e\x4f\x2f\x3c\x00\x00\x08\x42\x00\x00\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x00\x00\x80\x40\x66\x66\xe6\x3f\x01\x00\x00\x00\x00\x00\x01\x00\x00\x00\x20\x40\x00\x00\x00\x00\xf4\x01\x14\x00\x01\x00\x05\x38\x15\xb8", 130u, "\x04\x04\x03\x07\x02\x01\x01\x02\xff\x01\x01\x01\x01\x01\x01\x01\x09\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x01\x01\x01\x01\x01\x01\x01\x01\x04\x40\xce\x44\x01\x03\xc8\x41\x01\x0b\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x01\x03\x80\x3f\x01\x03\x20\x41\x01\x03\x20\x41\x01\x0b\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x01\x07\x80\x40\x0e\x4f\x2f\x3c\x01\x03\x08\x42\x01\x0b\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x01\x08\x80\x40\x66\x66\xe6\x3f\x01\x01\x01\x01\x01\x02\x01\x01\x01\x03\x20\x40\x01\x01\x01\x04\xf4\x01\x14\x02\x01\x05\x05\x38\x15\xb8\x87\xf3\x82\x00", 139u},
+    {"param_ack_rejected_min", 0x03u, 8u, "\xff\xff\x02\x11\x00\x00\xfa\xc3\x00\x00\xfa\xc3\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x00\x00\x80\x3f\x00\x00\x20\x41\x0a\xd7\xa3\x3b\x64\x00\x01\x00\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x00\x00\x80\x3f\xcd\xcc\xcc\x3d\x00\x00\x00\x00\x00\x00\x40\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\xcd\xcc\xcc\x3d\x00\x00\x00\x00\x0a\x00\x02\x00\x01\x00\xf0\x97\x37\xb4", 130u, "\x04\x04\x03\x08\x05\xff\xff\x02\x11\x01\x03\xfa\xc3\x01\x03\xfa\xc3\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x15\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x01\x03\x80\x3f\x01\x08\x20\x41\x0a\xd7\xa3\x3b\x64\x02\x01\x09\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x01\x07\x80\x3f\xcd\xcc\xcc\x3d\x01\x01\x01\x01\x01\x03\x40\x40\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x05\xcd\xcc\xcc\x3d\x01\x01\x01\x02\x0a\x02\x02\x02\x01\x05\xf0\x97\x37\xb4\xa6\xbb\x81\x00", 139u},
+    {"param_ack_max", 0x03u, 9u, "\x00\x00\x04\x10\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xc8\x42\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x00\xc8\x42\x00\x00\xc8\x42\x00\x40\x1c\x46\x00\x00\xc8\x42\x00\x00\xf0\x41\x00\x00\xa0\x42\x00\x00\x00\x3f\xe8\x03\x60\xea\x00\x00\xc8\x42\x00\x00\x80\x3f\x00\x00\x7a\x44\x00\x00\x80\x3f\x00\x00\x00\x3f\x00\x00\xf0\x41\x00\x00\xa0\x41\x00\x00\xa0\x40\x01\x00\x17\x00\x0f\x00\x01\x00\x00\x00\xa0\x41\x00\x00\x40\x40\x10\x27\xe8\x03\xff\xff\x8c\xed\xc5\x14", 130u, "\x04\x04\x03\x09\x01\x01\x03\x04\x10\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xc8\x42\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x01\x03\xc8\x42\x01\x03\xc8\x42\x04\x40\x1c\x46\x01\x03\xc8\x42\x01\x03\xf0\x41\x01\x03\xa0\x42\x01\x01\x06\x3f\xe8\x03\x60\xea\x01\x03\xc8\x42\x01\x03\x80\x3f\x01\x03\x7a\x44\x01\x03\x80\x3f\x01\x01\x02\x3f\x01\x03\xf0\x41\x01\x03\xa0\x41\x01\x04\xa0\x40\x01\x02\x17\x02\x0f\x02\x01\x01\x01\x03\xa0\x41\x01\x0d\x40\x40\x10\x27\xe8\x03\xff\xff\x8c\xed\xc5\x14\xda\xa4\x80\x00", 139u},
+    {"param_get", 0x11u, 2u, "\x03\x00", 2u, "\x04\x04\x11\x02\x02\x03\x01\xd8\xbd\x81\x00", 11u},
+    {"param_get_max", 0x11u, 65535u, "\xff\xff", 2u, "\x07\x04\x11\xff\xff\xff\xff\xef\xb3\x83\x00", 11u},
+    {"param_set_defaults", 0x10u, 0u, "\x01\x00\x00\x00\x00\x00\x00\x00\x00\x00\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x40\xce\x44\x00\x00\xc8\x41\x00\x00\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x00\x00\x80\x3f\x00\x00\x20\x41\x00\x00\x20\x41\x00\x00\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x00\x00\x80\x40\x0e\x4f\x2f\x3c\x00\x00\x08\x42\x00\x00\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x00\x00\x80\x40\x66\x66\xe6\x3f\x01\x00\x00\x00\x00\x00\x01\x00\x00\x00\x20\x40\x00\x00\x00\x00\xf4\x01\x14\x00\x01\x00", 124u, "\x03\x04\x10\x01\x02\x01\x01\x01\x01\x01\x01\x01\x01\x01\x09\xb9\x8d\xed\x41\xa2\xb4\x83\x40\x01\x01\x01\x01\x01\x01\x01\x01\x04\x40\xce\x44\x01\x03\xc8\x41\x01\x0b\x40\x40\x6f\x12\x83\x3a\xa6\x9b\x44\x3b\x01\x03\x80\x3f\x01\x03\x20\x41\x01\x03\x20\x41\x01\x0b\x34\x42\xb8\x1e\x05\x3d\xf4\x01\xd8\x05\x01\x07\x80\x40\x0e\x4f\x2f\x3c\x01\x03\x08\x42\x01\x0b\x40\x3f\xfa\xed\xeb\x3a\x9a\x99\x31\x41\x01\x08\x80\x40\x66\x66\xe6\x3f\x01\x01\x01\x01\x01\x02\x01\x01\x01\x03\x20\x40\x01\x01\x01\x04\xf4\x01\x14\x02\x01\x01\xa4\xe7\x83\x00", 133u},
+    {"param_set_min", 0x10u, 65535u, "\x02\x00\x00\x00\xfa\xc3\x00\x00\xfa\xc3\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x00\x00\x80\x3f\x00\x00\x20\x41\x0a\xd7\xa3\x3b\x64\x00\x01\x00\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x00\x00\x80\x3f\xcd\xcc\xcc\x3d\x00\x00\x00\x00\x00\x00\x40\x40\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\xcd\xcc\xcc\x3d\x00\x00\x00\x00\x0a\x00\x02\x00\x01\x00", 124u, "\x06\x04\x10\xff\xff\x02\x01\x01\x03\xfa\xc3\x01\x03\xfa\xc3\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x15\x17\xb7\xd1\x38\xbd\x37\x86\x35\xbd\x37\x86\x35\x17\xb7\xd1\x38\xcd\xcc\xcc\x3d\x01\x03\x80\x3f\x01\x08\x20\x41\x0a\xd7\xa3\x3b\x64\x02\x01\x09\xcd\xcc\xcc\x3d\x17\xb7\xd1\x38\x01\x07\x80\x3f\xcd\xcc\xcc\x3d\x01\x01\x01\x01\x01\x03\x40\x40\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x05\xcd\xcc\xcc\x3d\x01\x01\x01\x02\x0a\x02\x02\x02\x01\x01\xf6\x9e\x82\x00", 133u},
+    {"param_set_max", 0x10u, 1u, "\xff\xff\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xfa\x43\x00\x00\xc8\x42\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x24\x74\x49\x00\x00\xc8\x42\x00\x00\xc8\x42\x00\x40\x1c\x46\x00\x00\xc8\x42\x00\x00\xf0\x41\x00\x00\xa0\x42\x00\x00\x00\x3f\xe8\x03\x60\xea\x00\x00\xc8\x42\x00\x00\x80\x3f\x00\x00\x7a\x44\x00\x00\x80\x3f\x00\x00\x00\x3f\x00\x00\xf0\x41\x00\x00\xa0\x41\x00\x00\xa0\x40\x01\x00\x17\x00\x0f\x00\x01\x00\x00\x00\xa0\x41\x00\x00\x40\x40\x10\x27\xe8\x03\xff\xff", 124u, "\x04\x04\x10\x01\x03\xff\xff\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xfa\x43\x01\x03\xc8\x42\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x04\x24\x74\x49\x01\x03\xc8\x42\x01\x03\xc8\x42\x04\x40\x1c\x46\x01\x03\xc8\x42\x01\x03\xf0\x41\x01\x03\xa0\x42\x01\x01\x06\x3f\xe8\x03\x60\xea\x01\x03\xc8\x42\x01\x03\x80\x3f\x01\x03\x7a\x44\x01\x03\x80\x3f\x01\x01\x02\x3f\x01\x03\xf0\x41\x01\x03\xa0\x41\x01\x04\xa0\x40\x01\x02\x17\x02\x0f\x02\x01\x01\x01\x03\xa0\x41\x01\x09\x40\x40\x10\x27\xe8\x03\xff\xff\xaf\xb7\x80\x00", 133u},
+    {"telemetry_typical", 0x02u, 1234u, "\xc0\xc6\x2d\x00\x64\xfe\x25\x00\x52\x3f\x7d\xff\x06\x01\xfb\xff\x00\x00\xa0\xbf\x00\x00\x20\x40\x00\x00\x98\xbf\x00\x00\x00\x3d\x28\xfa\xff\xff\xdc\x05\x00\x00\x00\x00\x40\xbf\x00\x00\x48\x41\x03\x00\x2c\x03\x00\x00\x03\x00\x11\x00\x40\x2e\x7d\xff\x7f\xff", 64u, "\x08\x04\x02\xd2\x04\xc0\xc6\x2d\x04\x64\xfe\x25\x09\x52\x3f\x7d\xff\x06\x01\xfb\xff\x01\x03\xa0\xbf\x01\x03\x20\x40\x01\x03\x98\xbf\x01\x01\x08\x3d\x28\xfa\xff\xff\xdc\x05\x01\x01\x01\x03\x40\xbf\x01\x04\x48\x41\x03\x03\x2c\x03\x01\x02\x03\x02\x11\x07\x40\x2e\x7d\xff\x7f\xff\x85\x89\x83\x00", 73u},
+    {"telemetry_min", 0x02u, 65535u, "\x00\x00\x00\x00\x00\x80\x00\x80\x00\x80\x00\x80\x00\x80\x00\x80\xff\xff\x7f\xff\xff\xff\x7f\xff\x00\x00\x80\x80\x00\x00\x80\xbf\x00\x00\x00\x80\x00\x00\x00\x80\xff\xff\x7f\xff\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x80\x00\x80", 64u, "\x05\x04\x02\xff\xff\x01\x01\x01\x01\x02\x80\x02\x80\x02\x80\x02\x80\x02\x80\x0a\x80\xff\xff\x7f\xff\xff\xff\x7f\xff\x01\x03\x80\x80\x01\x03\x80\xbf\x01\x01\x02\x80\x01\x01\x06\x80\xff\xff\x7f\xff\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x02\x80\x02\x80\xdd\x85\x83\x00", 73u},
+    {"telemetry_max", 0x02u, 0u, "\xff\xff\xff\xff\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x00\x00\x80\x00\x00\x00\x80\x3f\xff\xff\xff\x7f\xff\xff\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x04\x06\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x7f\xff\x7f", 64u, "\x03\x04\x02\x01\x19\xff\xff\xff\xff\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x01\x02\x80\x01\x01\x23\x80\x3f\xff\xff\xff\x7f\xff\xff\xff\x7f\xff\xff\x7f\x7f\xff\xff\x7f\x7f\x04\x06\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x7f\xff\x7f\xf6\xbc\x81\x00", 73u},
+    {"telemetry_zero", 0x02u, 1u, "\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00", 64u, "\x04\x04\x02\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\x01\xa2\x95\x83\x00", 73u},
 };
-#define PROTO_VECTOR_COUNT 23u
+#define PROTO_VECTOR_COUNT 26u
 
 static const proto_invalid_vector_t proto_invalid_vectors[] = {
-    {"crc_bit_flip", "\x04\x03\x11\x12\x02\x03\x01\x99\xad\x82\x00", 11u, PROTO_FEED_ERR_CRC},
-    {"crc3_top_bit_clear", "\x04\x03\x11\x02\x02\x03\x01\x99\xad\x02\x00", 11u, PROTO_FEED_ERR_CRC},
+    {"crc_bit_flip", "\x04\x04\x11\x12\x02\x03\x01\xd8\xbd\x81\x00", 11u, PROTO_FEED_ERR_CRC},
+    {"crc3_top_bit_clear", "\x04\x04\x11\x02\x02\x03\x01\xd8\xbd\x01\x00", 11u, PROTO_FEED_ERR_CRC},
     {"truncated_cobs_block", "\x10\x02\x11\x05\x01\x03\xa6\xab\x83\x00", 10u, PROTO_FEED_ERR_COBS},
-    {"short_frame", "\x03\x03\x11\x01\xaf\xcc\x81\x00", 8u, PROTO_FEED_ERR_LENGTH},
-    {"wrong_length_for_id", "\x04\x03\x11\x05\x02\x03\x01\x01\x8a\x9b\x80\x00", 12u, PROTO_FEED_ERR_LENGTH},
+    {"short_frame", "\x03\x04\x11\x01\xbf\xc7\x83\x00", 8u, PROTO_FEED_ERR_LENGTH},
+    {"wrong_length_for_id", "\x04\x04\x11\x05\x02\x03\x01\x01\xce\xa9\x80\x00", 12u, PROTO_FEED_ERR_LENGTH},
     {"version_1_header", "\x04\x01\x11\x05\x02\x03\x01\xf4\x99\x81\x00", 11u, PROTO_FEED_ERR_VERSION},
     {"version_2_header", "\x04\x02\x11\x05\x02\x03\x01\x94\x84\x82\x00", 11u, PROTO_FEED_ERR_VERSION},
     {"version_1_framing", "\x04\x01\x11\x05\x02\x03\x03\x0c\xad\x00", 10u, PROTO_FEED_ERR_CRC},
-    {"unknown_id_0x7f", "\x04\x03\x7f\x05\x02\x03\x01\xc0\xa3\x80\x00", 11u, PROTO_FEED_ERR_UNKNOWN_ID},
-    {"oversize_body", "\x04\x03\x02\x01\x04\xc0\xc6\x2d\x04\x64\xfe\x25\x09\x52\x3f\x7d\xff\x06\x01\xfb\xff\x01\x03\xa0\xbf\x01\x03\x20\x40\x01\x03\x98\xbf\x01\x01\x08\x3d\x28\xfa\xff\xff\xdc\x05\x01\x01\x01\x03\x40\xbf\x01\x04\x48\x41\x03\x03\x2c\x03\x01\x02\x03\x02\x11\x42\x40\x2e\x7d\xff\x7f\xff\x01\x02\x03\x04\x05\x06\x07\x08\x09\x0a\x0b\x0c\x0d\x0e\x0f\x10\x11\x12\x13\x14\x15\x16\x17\x18\x19\x1a\x1b\x1c\x1d\x1e\x1f\x20\x21\x22\x23\x24\x25\x26\x27\x28\x29\x2a\x2b\x2c\x2d\x2e\x2f\x30\x31\x32\x33\x34\x35\x36\x37\x38\x39\x3a\x3b\xa1\xdb\x83\x00", 132u, PROTO_FEED_ERR_OVERFLOW},
+    {"unknown_id_0x7f", "\x04\x04\x7f\x05\x02\x03\x01\x81\xb3\x83\x00", 11u, PROTO_FEED_ERR_UNKNOWN_ID},
+    {"oversize_body", "\x04\x04\x02\x01\x04\xc0\xc6\x2d\x04\x64\xfe\x25\x09\x52\x3f\x7d\xff\x06\x01\xfb\xff\x01\x03\xa0\xbf\x01\x03\x20\x40\x01\x03\x98\xbf\x01\x01\x08\x3d\x28\xfa\xff\xff\xdc\x05\x01\x01\x01\x03\x40\xbf\x01\x04\x48\x41\x03\x03\x2c\x03\x01\x02\x03\x02\x11\x57\x40\x2e\x7d\xff\x7f\xff\x01\x02\x03\x04\x05\x06\x07\x08\x09\x0a\x0b\x0c\x0d\x0e\x0f\x10\x11\x12\x13\x14\x15\x16\x17\x18\x19\x1a\x1b\x1c\x1d\x1e\x1f\x20\x21\x22\x23\x24\x25\x26\x27\x28\x29\x2a\x2b\x2c\x2d\x2e\x2f\x30\x31\x32\x33\x34\x35\x36\x37\x38\x39\x3a\x3b\x3c\x3d\x3e\x3f\x40\x41\x42\x43\x44\x45\x46\x47\x48\x49\x4a\x4b\x4c\x4d\x4e\x4f\x50\x99\xdc\x83\x00", 153u, PROTO_FEED_ERR_OVERFLOW},
 };
 #define PROTO_INVALID_VECTOR_COUNT 10u
 
@@ -139,6 +142,14 @@ static int proto_vector_equal_param_ack(const proto_param_ack_t *a, const proto_
            a->params.batt_divider == b->params.batt_divider &&
            a->params.drive_drop_v == b->params.drive_drop_v &&
            a->params.drive_mode == b->params.drive_mode &&
+           a->params.imu_mount == b->params.imu_mount &&
+           a->params.wiring_reversed == b->params.wiring_reversed &&
+           a->params.wiring_confirmed == b->params.wiring_confirmed &&
+           a->params.wheel_speed_max_mps == b->params.wheel_speed_max_mps &&
+           a->params.excite_amp_n == b->params.excite_amp_n &&
+           a->params.runaway_ms == b->params.runaway_ms &&
+           a->params.excite_bit_ms == b->params.excite_bit_ms &&
+           a->params.excite_seed == b->params.excite_seed &&
            a->param_hash == b->param_hash;
 }
 
@@ -185,7 +196,15 @@ static int proto_vector_equal_param_set(const proto_param_set_t *a, const proto_
            a->params.batt_v == b->params.batt_v &&
            a->params.batt_divider == b->params.batt_divider &&
            a->params.drive_drop_v == b->params.drive_drop_v &&
-           a->params.drive_mode == b->params.drive_mode;
+           a->params.drive_mode == b->params.drive_mode &&
+           a->params.imu_mount == b->params.imu_mount &&
+           a->params.wiring_reversed == b->params.wiring_reversed &&
+           a->params.wiring_confirmed == b->params.wiring_confirmed &&
+           a->params.wheel_speed_max_mps == b->params.wheel_speed_max_mps &&
+           a->params.excite_amp_n == b->params.excite_amp_n &&
+           a->params.runaway_ms == b->params.runaway_ms &&
+           a->params.excite_bit_ms == b->params.excite_bit_ms &&
+           a->params.excite_seed == b->params.excite_seed;
 }
 
 static int proto_vector_equal_param_get(const proto_param_get_t *a, const proto_param_get_t *b) {
@@ -204,46 +223,52 @@ static const proto_command_t proto_vector_0_msg = {4UL, 1UL, 0x0.0p+0f};
 static const proto_command_t proto_vector_1_msg = {65535UL, 7UL, -0x1.8000000000000p+0f};
 /* command_nudge_back */
 static const proto_command_t proto_vector_2_msg = {5UL, 8UL, -0x1.0000000000000p-4f};
+/* command_arm_unconfirmed_wiring */
+static const proto_command_t proto_vector_3_msg = {6UL, 1UL, 0x1.0000000000000p+0f};
 /* command_ack_arm_ok */
-static const proto_command_ack_t proto_vector_3_msg = {42UL, 1UL, 0UL, 3UL};
+static const proto_command_ack_t proto_vector_4_msg = {42UL, 1UL, 0UL, 3UL};
 /* command_ack_refused_tilt */
-static const proto_command_ack_t proto_vector_4_msg = {65535UL, 1UL, 2UL, 2UL};
+static const proto_command_ack_t proto_vector_5_msg = {65535UL, 1UL, 2UL, 2UL};
 /* command_ack_nudge_invalid_arg */
-static const proto_command_ack_t proto_vector_5_msg = {7UL, 8UL, 6UL, 3UL};
+static const proto_command_ack_t proto_vector_6_msg = {7UL, 8UL, 6UL, 3UL};
+/* command_ack_refused_wiring */
+static const proto_command_ack_t proto_vector_7_msg = {8UL, 1UL, 7UL, 2UL};
 /* event_fault_tilt */
-static const proto_event_t proto_vector_6_msg = {3UL, 4UL, 1UL, 0x1.7400000000000p+5f, {0x74, 0x69, 0x6c, 0x74, 0x20, 0x34, 0x36, 0x2e, 0x35, 0x20, 0x64, 0x65, 0x67, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
+static const proto_event_t proto_vector_8_msg = {3UL, 4UL, 1UL, 0x1.7400000000000p+5f, {0x74, 0x69, 0x6c, 0x74, 0x20, 0x34, 0x36, 0x2e, 0x35, 0x20, 0x64, 0x65, 0x67, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
 /* event_full_text */
-static const proto_event_t proto_vector_7_msg = {8UL, 3UL, (-2147483647L - 1), -0x1.fffffe0000000p+127f, {0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58}};
+static const proto_event_t proto_vector_9_msg = {8UL, 3UL, (-2147483647L - 1), -0x1.fffffe0000000p+127f, {0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58, 0x58}};
 /* event_empty_text */
-static const proto_event_t proto_vector_8_msg = {1UL, 2UL, 2147483647UL, 0x0.0p+0f, {0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
+static const proto_event_t proto_vector_10_msg = {1UL, 2UL, 2147483647UL, 0x0.0p+0f, {0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
+/* event_fault_runaway */
+static const proto_event_t proto_vector_11_msg = {3UL, 4UL, 7UL, 0x0.0p+0f, {0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00}};
 /* hello_boot */
-static const proto_hello_t proto_vector_9_msg = {1UL, 0UL, 1UL, 0UL, 2515514073UL, 747188446UL, 500UL, 12UL, 1UL, 0UL, 0UL, 0UL};
+static const proto_hello_t proto_vector_12_msg = {1UL, 0UL, 1UL, 0UL, 3799356410UL, 3088398341UL, 500UL, 12UL, 1UL, 0UL, 0UL, 0UL};
 /* hello_max */
-static const proto_hello_t proto_vector_10_msg = {255UL, 255UL, 255UL, 255UL, 4294967295UL, 4294967295UL, 65535UL, 4294967295UL, 2UL, 5UL, 4UL, 6UL};
+static const proto_hello_t proto_vector_13_msg = {255UL, 255UL, 255UL, 255UL, 4294967295UL, 4294967295UL, 65535UL, 4294967295UL, 2UL, 5UL, 4UL, 6UL};
 /* param_ack_ok_defaults */
-static const proto_param_ack_t proto_vector_11_msg = {1UL, 0UL, 255UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL, 0x1.0000000000000p+2f, 0x1.5e9e1c0000000p-7f, 0x1.1000000000000p+5f, 0x1.8000000000000p-1f, 0x1.d7dbf40000000p-10f, 0x1.6333340000000p+3f, 0x1.0000000000000p+2f, 0x1.cccccc0000000p+0f, 1UL}, 747188446UL};
+static const proto_param_ack_t proto_vector_14_msg = {1UL, 0UL, 255UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL, 0x1.0000000000000p+2f, 0x1.5e9e1c0000000p-7f, 0x1.1000000000000p+5f, 0x1.8000000000000p-1f, 0x1.d7dbf40000000p-10f, 0x1.6333340000000p+3f, 0x1.0000000000000p+2f, 0x1.cccccc0000000p+0f, 1UL, 0UL, 0UL, 1UL, 0x1.4000000000000p+1f, 0x0.0p+0f, 500UL, 20UL, 1UL}, 3088398341UL};
 /* param_ack_rejected_min */
-static const proto_param_ack_t proto_vector_12_msg = {65535UL, 2UL, 17UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL, 0x1.99999a0000000p-4f, 0x1.a36e2e0000000p-14f, 0x1.0000000000000p+0f, 0x1.99999a0000000p-4f, 0x0.0p+0f, 0x1.8000000000000p+1f, 0x0.0p+0f, 0x0.0p+0f, 0UL}, 4106509759UL};
+static const proto_param_ack_t proto_vector_15_msg = {65535UL, 2UL, 17UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL, 0x1.99999a0000000p-4f, 0x1.a36e2e0000000p-14f, 0x1.0000000000000p+0f, 0x1.99999a0000000p-4f, 0x0.0p+0f, 0x1.8000000000000p+1f, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0x1.99999a0000000p-4f, 0x0.0p+0f, 10UL, 2UL, 1UL}, 3023542256UL};
 /* param_ack_max */
-static const proto_param_ack_t proto_vector_13_msg = {0UL, 4UL, 16UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL, 0x1.9000000000000p+6f, 0x1.0000000000000p+0f, 0x1.f400000000000p+9f, 0x1.0000000000000p+0f, 0x1.0000000000000p-1f, 0x1.e000000000000p+4f, 0x1.4000000000000p+4f, 0x1.4000000000000p+2f, 1UL}, 1405820540UL};
+static const proto_param_ack_t proto_vector_16_msg = {0UL, 4UL, 16UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL, 0x1.9000000000000p+6f, 0x1.0000000000000p+0f, 0x1.f400000000000p+9f, 0x1.0000000000000p+0f, 0x1.0000000000000p-1f, 0x1.e000000000000p+4f, 0x1.4000000000000p+4f, 0x1.4000000000000p+2f, 1UL, 23UL, 15UL, 1UL, 0x1.4000000000000p+4f, 0x1.8000000000000p+1f, 10000UL, 1000UL, 65535UL}, 348515724UL};
 /* param_get */
-static const proto_param_get_t proto_vector_14_msg = {3UL};
+static const proto_param_get_t proto_vector_17_msg = {3UL};
 /* param_get_max */
-static const proto_param_get_t proto_vector_15_msg = {65535UL};
+static const proto_param_get_t proto_vector_18_msg = {65535UL};
 /* param_set_defaults */
-static const proto_param_set_t proto_vector_16_msg = {1UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL, 0x1.0000000000000p+2f, 0x1.5e9e1c0000000p-7f, 0x1.1000000000000p+5f, 0x1.8000000000000p-1f, 0x1.d7dbf40000000p-10f, 0x1.6333340000000p+3f, 0x1.0000000000000p+2f, 0x1.cccccc0000000p+0f, 1UL}};
+static const proto_param_set_t proto_vector_19_msg = {1UL, {0x0.0p+0f, 0x0.0p+0f, 0x1.db1b720000000p+4f, 0x1.0769440000000p+2f, 0x0.0p+0f, 0x0.0p+0f, 0x1.9c80000000000p+10f, 0x1.9000000000000p+4f, 0x1.8000000000000p+1f, 0x1.0624de0000000p-10f, 0x1.89374c0000000p-9f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.4000000000000p+3f, 0x1.6800000000000p+5f, 0x1.0a3d700000000p-5f, 500UL, 1496UL, 0x1.0000000000000p+2f, 0x1.5e9e1c0000000p-7f, 0x1.1000000000000p+5f, 0x1.8000000000000p-1f, 0x1.d7dbf40000000p-10f, 0x1.6333340000000p+3f, 0x1.0000000000000p+2f, 0x1.cccccc0000000p+0f, 1UL, 0UL, 0UL, 1UL, 0x1.4000000000000p+1f, 0x0.0p+0f, 500UL, 20UL, 1UL}};
 /* param_set_min */
-static const proto_param_set_t proto_vector_17_msg = {2UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL, 0x1.99999a0000000p-4f, 0x1.a36e2e0000000p-14f, 0x1.0000000000000p+0f, 0x1.99999a0000000p-4f, 0x0.0p+0f, 0x1.8000000000000p+1f, 0x0.0p+0f, 0x0.0p+0f, 0UL}};
+static const proto_param_set_t proto_vector_20_msg = {2UL, {-0x1.f400000000000p+8f, -0x1.f400000000000p+8f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x1.a36e2e0000000p-14f, 0x1.0c6f7a0000000p-20f, 0x1.0c6f7a0000000p-20f, 0x1.a36e2e0000000p-14f, 0x1.99999a0000000p-4f, 0x1.0000000000000p+0f, 0x1.4000000000000p+3f, 0x1.47ae140000000p-8f, 100UL, 1UL, 0x1.99999a0000000p-4f, 0x1.a36e2e0000000p-14f, 0x1.0000000000000p+0f, 0x1.99999a0000000p-4f, 0x0.0p+0f, 0x1.8000000000000p+1f, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0x1.99999a0000000p-4f, 0x0.0p+0f, 10UL, 2UL, 1UL}};
 /* param_set_max */
-static const proto_param_set_t proto_vector_18_msg = {65535UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL, 0x1.9000000000000p+6f, 0x1.0000000000000p+0f, 0x1.f400000000000p+9f, 0x1.0000000000000p+0f, 0x1.0000000000000p-1f, 0x1.e000000000000p+4f, 0x1.4000000000000p+4f, 0x1.4000000000000p+2f, 1UL}};
+static const proto_param_set_t proto_vector_21_msg = {65535UL, {0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.f400000000000p+8f, 0x1.9000000000000p+6f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.e848000000000p+19f, 0x1.9000000000000p+6f, 0x1.9000000000000p+6f, 0x1.3880000000000p+13f, 0x1.9000000000000p+6f, 0x1.e000000000000p+4f, 0x1.4000000000000p+6f, 0x1.0000000000000p-1f, 1000UL, 60000UL, 0x1.9000000000000p+6f, 0x1.0000000000000p+0f, 0x1.f400000000000p+9f, 0x1.0000000000000p+0f, 0x1.0000000000000p-1f, 0x1.e000000000000p+4f, 0x1.4000000000000p+4f, 0x1.4000000000000p+2f, 1UL, 23UL, 15UL, 1UL, 0x1.4000000000000p+4f, 0x1.8000000000000p+1f, 10000UL, 1000UL, 65535UL}};
 /* telemetry_typical */
-static const proto_telemetry_t proto_vector_19_msg = {3000000UL, (-411L - 1), 37UL, 16210UL, (-130L - 1), 262UL, (-4L - 1), -0x1.4000000000000p+0f, 0x1.4000000000000p+1f, -0x1.3000000000000p+0f, 0x1.0000000000000p-5f, (-1495L - 1), 1500UL, -0x1.8000000000000p-1f, 0x1.9000000000000p+3f, 3UL, 0UL, 812UL, 0UL, 3UL, 17UL, 11840UL, (-130L - 1), (-128L - 1)};
+static const proto_telemetry_t proto_vector_22_msg = {3000000UL, (-411L - 1), 37UL, 16210UL, (-130L - 1), 262UL, (-4L - 1), -0x1.4000000000000p+0f, 0x1.4000000000000p+1f, -0x1.3000000000000p+0f, 0x1.0000000000000p-5f, (-1495L - 1), 1500UL, -0x1.8000000000000p-1f, 0x1.9000000000000p+3f, 3UL, 0UL, 812UL, 0UL, 3UL, 17UL, 11840UL, (-130L - 1), (-128L - 1)};
 /* telemetry_min */
-static const proto_telemetry_t proto_vector_20_msg = {0UL, (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), -0x1.fffffe0000000p+127f, -0x1.fffffe0000000p+127f, -0x1.0000000000000p-126f, -0x1.0000000000000p+0f, (-2147483647L - 1), (-2147483647L - 1), -0x1.fffffe0000000p+127f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, (-32767L - 1), (-32767L - 1)};
+static const proto_telemetry_t proto_vector_23_msg = {0UL, (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), (-32767L - 1), -0x1.fffffe0000000p+127f, -0x1.fffffe0000000p+127f, -0x1.0000000000000p-126f, -0x1.0000000000000p+0f, (-2147483647L - 1), (-2147483647L - 1), -0x1.fffffe0000000p+127f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, (-32767L - 1), (-32767L - 1)};
 /* telemetry_max */
-static const proto_telemetry_t proto_vector_21_msg = {4294967295UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 0x1.0000000000000p-126f, 0x1.0000000000000p+0f, 2147483647UL, 2147483647UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 4UL, 6UL, 65535UL, 65535UL, 65535UL, 65535UL, 65535UL, 32767UL, 32767UL};
+static const proto_telemetry_t proto_vector_24_msg = {4294967295UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 32767UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 0x1.0000000000000p-126f, 0x1.0000000000000p+0f, 2147483647UL, 2147483647UL, 0x1.fffffe0000000p+127f, 0x1.fffffe0000000p+127f, 4UL, 6UL, 65535UL, 65535UL, 65535UL, 65535UL, 65535UL, 32767UL, 32767UL};
 /* telemetry_zero */
-static const proto_telemetry_t proto_vector_22_msg = {0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL};
+static const proto_telemetry_t proto_vector_25_msg = {0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0x0.0p+0f, 0x0.0p+0f, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL, 0UL};
 
 /* Check vector `index` against pack/unpack (and the params hash for messages with
  * PARAMS). Returns 0, 1 pack mismatch, 2 unpack failed, 3 unpacked fields differ,
@@ -309,20 +334,20 @@ static int proto_vector_check(size_t index) {
         return 0;
     }
     case 3u: {
-        const proto_command_ack_t *want = &proto_vector_3_msg;
+        const proto_command_t *want = &proto_vector_3_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[3].payload;
-        proto_command_ack_t got;
-        if (proto_pack_command_ack(want, buf) != PROTO_COMMAND_ACK_LEN ||
-            memcmp(buf, payload, PROTO_COMMAND_ACK_LEN) != 0) {
+        proto_command_t got;
+        if (proto_pack_command(want, buf) != PROTO_COMMAND_LEN ||
+            memcmp(buf, payload, PROTO_COMMAND_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN, &got) != 0) {
+        if (proto_unpack_command(payload, PROTO_COMMAND_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_command_ack(&got, want)) {
+        if (!proto_vector_equal_command(&got, want)) {
             return 3;
         }
-        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN - 1u, &got) != -1) {
+        if (proto_unpack_command(payload, PROTO_COMMAND_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
@@ -366,39 +391,39 @@ static int proto_vector_check(size_t index) {
         return 0;
     }
     case 6u: {
-        const proto_event_t *want = &proto_vector_6_msg;
+        const proto_command_ack_t *want = &proto_vector_6_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[6].payload;
-        proto_event_t got;
-        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
-            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
+        proto_command_ack_t got;
+        if (proto_pack_command_ack(want, buf) != PROTO_COMMAND_ACK_LEN ||
+            memcmp(buf, payload, PROTO_COMMAND_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_event(&got, want)) {
+        if (!proto_vector_equal_command_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
     }
     case 7u: {
-        const proto_event_t *want = &proto_vector_7_msg;
+        const proto_command_ack_t *want = &proto_vector_7_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[7].payload;
-        proto_event_t got;
-        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
-            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
+        proto_command_ack_t got;
+        if (proto_pack_command_ack(want, buf) != PROTO_COMMAND_ACK_LEN ||
+            memcmp(buf, payload, PROTO_COMMAND_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_event(&got, want)) {
+        if (!proto_vector_equal_command_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
+        if (proto_unpack_command_ack(payload, PROTO_COMMAND_ACK_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
@@ -423,27 +448,65 @@ static int proto_vector_check(size_t index) {
         return 0;
     }
     case 9u: {
-        const proto_hello_t *want = &proto_vector_9_msg;
+        const proto_event_t *want = &proto_vector_9_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[9].payload;
-        proto_hello_t got;
-        if (proto_pack_hello(want, buf) != PROTO_HELLO_LEN ||
-            memcmp(buf, payload, PROTO_HELLO_LEN) != 0) {
+        proto_event_t got;
+        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
+            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_hello(payload, PROTO_HELLO_LEN, &got) != 0) {
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_hello(&got, want)) {
+        if (!proto_vector_equal_event(&got, want)) {
             return 3;
         }
-        if (proto_unpack_hello(payload, PROTO_HELLO_LEN - 1u, &got) != -1) {
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
             return 4;
         }
         return 0;
     }
     case 10u: {
-        const proto_hello_t *want = &proto_vector_10_msg;
+        const proto_event_t *want = &proto_vector_10_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[10].payload;
+        proto_event_t got;
+        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
+            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_event(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 11u: {
+        const proto_event_t *want = &proto_vector_11_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[11].payload;
+        proto_event_t got;
+        if (proto_pack_event(want, buf) != PROTO_EVENT_LEN ||
+            memcmp(buf, payload, PROTO_EVENT_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_event(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_event(payload, PROTO_EVENT_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 12u: {
+        const proto_hello_t *want = &proto_vector_12_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[12].payload;
         proto_hello_t got;
         if (proto_pack_hello(want, buf) != PROTO_HELLO_LEN ||
             memcmp(buf, payload, PROTO_HELLO_LEN) != 0) {
@@ -460,157 +523,132 @@ static int proto_vector_check(size_t index) {
         }
         return 0;
     }
-    case 11u: {
-        const proto_param_ack_t *want = &proto_vector_11_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[11].payload;
-        proto_param_ack_t got;
-        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
-            return 1;
-        }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
-            return 2;
-        }
-        if (!proto_vector_equal_param_ack(&got, want)) {
-            return 3;
-        }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
-            return 4;
-        }
-        if (proto_params_hash(&want->params) != 747188446UL) {
-            return 5;
-        }
-        return 0;
-    }
-    case 12u: {
-        const proto_param_ack_t *want = &proto_vector_12_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[12].payload;
-        proto_param_ack_t got;
-        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
-            return 1;
-        }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
-            return 2;
-        }
-        if (!proto_vector_equal_param_ack(&got, want)) {
-            return 3;
-        }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
-            return 4;
-        }
-        if (proto_params_hash(&want->params) != 4106509759UL) {
-            return 5;
-        }
-        return 0;
-    }
     case 13u: {
-        const proto_param_ack_t *want = &proto_vector_13_msg;
+        const proto_hello_t *want = &proto_vector_13_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[13].payload;
-        proto_param_ack_t got;
-        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
+        proto_hello_t got;
+        if (proto_pack_hello(want, buf) != PROTO_HELLO_LEN ||
+            memcmp(buf, payload, PROTO_HELLO_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
+        if (proto_unpack_hello(payload, PROTO_HELLO_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_param_ack(&got, want)) {
+        if (!proto_vector_equal_hello(&got, want)) {
             return 3;
         }
-        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
+        if (proto_unpack_hello(payload, PROTO_HELLO_LEN - 1u, &got) != -1) {
             return 4;
-        }
-        if (proto_params_hash(&want->params) != 1405820540UL) {
-            return 5;
         }
         return 0;
     }
     case 14u: {
-        const proto_param_get_t *want = &proto_vector_14_msg;
+        const proto_param_ack_t *want = &proto_vector_14_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[14].payload;
-        proto_param_get_t got;
-        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
+        proto_param_ack_t got;
+        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_param_get(&got, want)) {
+        if (!proto_vector_equal_param_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
             return 4;
+        }
+        if (proto_params_hash(&want->params) != 3088398341UL) {
+            return 5;
         }
         return 0;
     }
     case 15u: {
-        const proto_param_get_t *want = &proto_vector_15_msg;
+        const proto_param_ack_t *want = &proto_vector_15_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[15].payload;
-        proto_param_get_t got;
-        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
+        proto_param_ack_t got;
+        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_param_get(&got, want)) {
+        if (!proto_vector_equal_param_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
             return 4;
+        }
+        if (proto_params_hash(&want->params) != 3023542256UL) {
+            return 5;
         }
         return 0;
     }
     case 16u: {
-        const proto_param_set_t *want = &proto_vector_16_msg;
+        const proto_param_ack_t *want = &proto_vector_16_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[16].payload;
-        proto_param_set_t got;
-        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
+        proto_param_ack_t got;
+        if (proto_pack_param_ack(want, buf) != PROTO_PARAM_ACK_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_ACK_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_param_set(&got, want)) {
+        if (!proto_vector_equal_param_ack(&got, want)) {
             return 3;
         }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_ack(payload, PROTO_PARAM_ACK_LEN - 1u, &got) != -1) {
             return 4;
         }
-        if (proto_params_hash(&want->params) != 747188446UL) {
+        if (proto_params_hash(&want->params) != 348515724UL) {
             return 5;
         }
         return 0;
     }
     case 17u: {
-        const proto_param_set_t *want = &proto_vector_17_msg;
+        const proto_param_get_t *want = &proto_vector_17_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[17].payload;
-        proto_param_set_t got;
-        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
-            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
+        proto_param_get_t got;
+        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_param_set(&got, want)) {
+        if (!proto_vector_equal_param_get(&got, want)) {
             return 3;
         }
-        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
             return 4;
-        }
-        if (proto_params_hash(&want->params) != 4106509759UL) {
-            return 5;
         }
         return 0;
     }
     case 18u: {
-        const proto_param_set_t *want = &proto_vector_18_msg;
+        const proto_param_get_t *want = &proto_vector_18_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[18].payload;
+        proto_param_get_t got;
+        if (proto_pack_param_get(want, buf) != PROTO_PARAM_GET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_GET_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_param_get(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_param_get(payload, PROTO_PARAM_GET_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 19u: {
+        const proto_param_set_t *want = &proto_vector_19_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[19].payload;
         proto_param_set_t got;
         if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
             memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
@@ -625,71 +663,115 @@ static int proto_vector_check(size_t index) {
         if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
             return 4;
         }
-        if (proto_params_hash(&want->params) != 1405820540UL) {
+        if (proto_params_hash(&want->params) != 3088398341UL) {
             return 5;
         }
         return 0;
     }
-    case 19u: {
-        const proto_telemetry_t *want = &proto_vector_19_msg;
-        const uint8_t *payload = (const uint8_t *)proto_vectors[19].payload;
-        proto_telemetry_t got;
-        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
-            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
-            return 1;
-        }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
-            return 2;
-        }
-        if (!proto_vector_equal_telemetry(&got, want)) {
-            return 3;
-        }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
-            return 4;
-        }
-        return 0;
-    }
     case 20u: {
-        const proto_telemetry_t *want = &proto_vector_20_msg;
+        const proto_param_set_t *want = &proto_vector_20_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[20].payload;
-        proto_telemetry_t got;
-        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
-            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+        proto_param_set_t got;
+        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_telemetry(&got, want)) {
+        if (!proto_vector_equal_param_set(&got, want)) {
             return 3;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
             return 4;
+        }
+        if (proto_params_hash(&want->params) != 3023542256UL) {
+            return 5;
         }
         return 0;
     }
     case 21u: {
-        const proto_telemetry_t *want = &proto_vector_21_msg;
+        const proto_param_set_t *want = &proto_vector_21_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[21].payload;
-        proto_telemetry_t got;
-        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
-            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+        proto_param_set_t got;
+        if (proto_pack_param_set(want, buf) != PROTO_PARAM_SET_LEN ||
+            memcmp(buf, payload, PROTO_PARAM_SET_LEN) != 0) {
             return 1;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN, &got) != 0) {
             return 2;
         }
-        if (!proto_vector_equal_telemetry(&got, want)) {
+        if (!proto_vector_equal_param_set(&got, want)) {
             return 3;
         }
-        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+        if (proto_unpack_param_set(payload, PROTO_PARAM_SET_LEN - 1u, &got) != -1) {
             return 4;
+        }
+        if (proto_params_hash(&want->params) != 348515724UL) {
+            return 5;
         }
         return 0;
     }
     case 22u: {
         const proto_telemetry_t *want = &proto_vector_22_msg;
         const uint8_t *payload = (const uint8_t *)proto_vectors[22].payload;
+        proto_telemetry_t got;
+        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
+            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_telemetry(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 23u: {
+        const proto_telemetry_t *want = &proto_vector_23_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[23].payload;
+        proto_telemetry_t got;
+        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
+            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_telemetry(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 24u: {
+        const proto_telemetry_t *want = &proto_vector_24_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[24].payload;
+        proto_telemetry_t got;
+        if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
+            memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
+            return 1;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN, &got) != 0) {
+            return 2;
+        }
+        if (!proto_vector_equal_telemetry(&got, want)) {
+            return 3;
+        }
+        if (proto_unpack_telemetry(payload, PROTO_TELEMETRY_LEN - 1u, &got) != -1) {
+            return 4;
+        }
+        return 0;
+    }
+    case 25u: {
+        const proto_telemetry_t *want = &proto_vector_25_msg;
+        const uint8_t *payload = (const uint8_t *)proto_vectors[25].payload;
         proto_telemetry_t got;
         if (proto_pack_telemetry(want, buf) != PROTO_TELEMETRY_LEN ||
             memcmp(buf, payload, PROTO_TELEMETRY_LEN) != 0) {
