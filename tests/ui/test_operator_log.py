@@ -233,3 +233,49 @@ def test_a_record_option_file_starts_with_the_set_the_robot_runs(recording_stati
     # The robot file's set is in the file (its ack, or the set in effect at the start).
     assert hashes and hashes[-1] == params_hash(applied)
     assert by_topic["/params"][0][0] <= by_topic["/telemetry"][0][0]
+
+
+def test_each_controller_action_is_one_line_naming_its_operator() -> None:
+    """Against the in-process test robot: an accepted nudge and every other kind of line."""
+    from groundstation.design.lqr import POSITION_HOLD_WEIGHTS
+    from groundstation.ui.controller import Controller
+    from groundstation.ui.design_adapter import StationDesigner
+    from tests.ui.fakes import FakeRobot
+
+    robot = FakeRobot()
+    c = Controller(robot, StationDesigner(), sim=robot)
+    robot.listeners.append(c)
+    robot.step(1)
+    me = Operator(4, "10.1.2.3")
+    with acting_as(me):
+        c.apply_lqr4(*POSITION_HOLD_WEIGHTS, 3.0)
+        c.command(Command.ARM)
+        robot.step(1)
+        c.nudge(5.0, 1)
+        c.nudge(50.0, 1)  # beyond the rule: refused
+        c.set_live(True)
+        c.set_live(False)
+        c.apply_kalman(0.002, 0.003, 1.0)
+        c.revert()
+    lines = [(code, text) for _level, source, code, text in robot.events if source == "ui"]
+    by = "by client 4 from 10.1.2.3"
+    assert [code for code, _ in lines] == [
+        "control_mode",
+        "apply",
+        "arm",
+        "nudge",
+        "refused",
+        "live",
+        "live",
+        "apply",
+        "revert",
+    ]
+    texts = dict(lines[2:])  # the last line of each code
+    assert texts["nudge"] == f"NUDGE +5.0 cm {by}: sent"
+    assert texts["arm"] == f"ARM {by}: sent"
+    assert lines[1][1].startswith(f"position-hold design {by}: sent K_x = ")
+    assert texts["apply"].startswith(f"Kalman tuning {by}: sent ")
+    assert texts["apply"].endswith("Q_angle = 0.002, Q_bias = 0.003, R_measure = 1")
+    assert texts["refused"].startswith(f"NUDGE {by}: station refused: ")
+    assert texts["revert"].startswith(f"revert {by}: sent K_x = ")
+    assert texts["revert"].endswith("Q_angle = 0.001, Q_bias = 0.003, R_measure = 1")
