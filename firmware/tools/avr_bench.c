@@ -11,6 +11,7 @@
 #include <avr/io.h>
 #include <avr/pgmspace.h>
 #include <avr/sleep.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -97,6 +98,38 @@ static __attribute__((noinline)) void bench_kf_steady(void)
     }
     TIME("kf_step (P at its fixed point)",
          sink = kf_step(&kf, 4.9f, (float)raw_gy * (-1.0f / 131.0f), 0.002f));
+}
+
+/*
+ * fm_atan2_deg as the AVR compiles it (its int is 16 bits, the host's 32: an int product
+ * that fits on the host can overflow here) against avr-libc's atan2f, over pseudo-random
+ * raw pairs in every octant and the near-diagonal ones: the worst error in micro-degrees
+ * (tests/firmware/test_avr_fastmath.py holds it to fastmath.h's bound).
+ */
+static __attribute__((noinline)) void check_atan2(void)
+{
+    uint32_t seed = 1u, worst_udeg = 0u;
+    for (uint16_t i = 0; i < 3000u; i++) {
+        seed = seed * 1103515245u + 12345u;
+        const int16_t y = (int16_t)(seed >> 16);
+        seed = seed * 1103515245u + 12345u;
+        int16_t x = (int16_t)(seed >> 16);
+        if ((i & 7u) == 0u) {
+            x = (int16_t)(y + (int16_t)(i & 0x70u) - 56); /* near the diagonal: t near 1 */
+        }
+        float e = fm_atan2_deg(y, x) - atan2f((float)y, (float)x) * 57.2957795f;
+        e = e < 0.0f ? -e : e;
+        if (e > 180.0f) {
+            e = 360.0f - e; /* +-180 are the same angle */
+        }
+        const uint32_t udeg = (uint32_t)(e * 1e6f);
+        worst_udeg = udeg > worst_udeg ? udeg : worst_udeg;
+    }
+    char buf[12];
+    puts_("fm_atan2_deg max error (udeg) ");
+    ultoa(worst_udeg, buf, 10);
+    puts_(buf);
+    putc_('\n');
 }
 
 /* The pieces, in a frame of their own: with the robot's frames on top of it the stack would
@@ -248,6 +281,7 @@ int main(void)
     TCNT1 = 0;
     overhead = TCNT1;
     bench_parts();
+    check_atan2();
     bench_kf_steady();
     bench_robot();
     puts_("done\n");
