@@ -26,6 +26,7 @@ from groundstation.session_types import (
     ParamsSnapshot,
     RejectedParams,
 )
+from protocol.imu_mount import MOUNTS
 from protocol.messages import FIELD_NOT_APPLICABLE, ParamAck, Params, check_params, pack_params
 from protocol.spec import PARAM_FIELDS, ParamStatus
 
@@ -38,6 +39,7 @@ _PARAMS_LAYOUT = struct.Struct(
     "<" + "".join("f" if p.wire_type == "f32" else "H" for p in PARAM_FIELDS)
 )
 _GAIN_FIELDS = ("k_x", "k_xdot", "k_phi", "k_phidot")
+_MOUNT_CODES = f"0 {MOUNTS[0].name} .. {len(MOUNTS) - 1} {MOUNTS[-1].name}, protocol/imu_mount.py"
 
 
 def field_name(index: int) -> str | None:
@@ -93,11 +95,13 @@ def check_params_station(
     if status != ParamStatus.OK:
         spec = PARAM_FIELDS[index]
         value = values[index]
-        reason = (
-            f"{spec.name} = {value} is not finite"
-            if status == ParamStatus.NOT_FINITE
-            else f"{spec.name} = {value} is outside [{spec.min:g}, {spec.max:g}] {spec.unit}"
-        )
+        if status == ParamStatus.NOT_FINITE:
+            reason = f"{spec.name} = {value} is not finite"
+        elif spec.name == "imu_mount":
+            reason = f"imu_mount = {value} is not a mounting code ({_MOUNT_CODES})"
+        else:
+            unit = "" if spec.unit in {"-", "WiringFlag"} else f" {spec.unit}"
+            reason = f"{spec.name} = {value} is outside [{spec.min:g}, {spec.max:g}]{unit}"
         return ParamStatus(status), spec.name, reason
     from groundstation.design.lqr import validate_gains
 

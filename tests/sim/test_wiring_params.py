@@ -18,6 +18,7 @@ import msgspec
 import pytest
 
 from groundstation.robot.firmware_params import Wiring
+from groundstation.session_params import check_params_station
 from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
 from protocol import messages as msg
 from protocol.imu_mount import MOUNTS
@@ -150,3 +151,26 @@ def test_the_robot_files_wiring_maps_to_the_parameters_and_back() -> None:
         assert Wiring.from_params(msgspec.structs.replace(p, imu_mount=m.code)).imu_mount == m.name
     with pytest.raises(ValueError, match=r"^unknown IMU mounting 'sideways' "):
         Wiring("sideways").fields()
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "reason"),
+    [
+        (
+            "imu_mount",
+            24,
+            "imu_mount = 24 is not a mounting code "
+            "(0 standard .. 23 z_backward_y_down, protocol/imu_mount.py)",
+        ),
+        ("wiring_reversed", 16, "wiring_reversed = 16 is outside [0, 15]"),
+        ("wiring_confirmed", 2, "wiring_confirmed = 2 is outside [0, 1]"),
+        ("excite_amp_n", 5.0, "excite_amp_n = 5.0 is outside [0, 3] N"),
+        ("wheel_speed_max_mps", 0.0, "wheel_speed_max_mps = 0.0 is outside [0.1, 20] m/s"),
+    ],
+)
+def test_the_station_refuses_a_bad_wiring_or_guard_value_in_one_line(
+    field: str, value: float, reason: str
+) -> None:
+    p = msgspec.structs.replace(msg.Params.defaults(), **{field: value})
+    status, name, text = check_params_station(p, model=None, rate_hz=None)
+    assert (status, name, text) == (ParamStatus.OUT_OF_BOUNDS, field, reason)
