@@ -44,6 +44,7 @@ import msgspec
 __all__ = [
     "OVERVIEW_MEDIA_TYPE",
     "OVERVIEW_NAME",
+    "OVERVIEW_TOPICS",
     "SETTLE_BAND_DEG",
     "SETTLE_HOLD_S",
     "STEADY_AFTER_S",
@@ -61,6 +62,8 @@ __all__ = [
     "decode_overview",
 ]
 
+OVERVIEW_TOPICS: Final = frozenset({"/telemetry", "/link", "/params", "/log", "/sim/truth"})
+"""The topics ``OverviewBuilder.feed`` rebuilds an overview from (the others it ignores)."""
 OVERVIEW_NAME: Final = "overview.json"
 OVERVIEW_MEDIA_TYPE: Final = "application/json"
 OVERVIEW_FORMAT: Final = "groundstation.overview"
