@@ -31,6 +31,7 @@ from groundstation.bringup.steps import (
     Hand,
     SimHand,
     StepResult,
+    _refuse_armed,
     calibrate_step,
     imu_step,
     loop_timing_step,
@@ -317,6 +318,8 @@ class SetupRunner:
         """One step; ``False`` when it was refused or stopped (Run all goes no further)."""
         checked = _CancellableHand(hand, self._cancelled)
         try:
+            # the steps' own rule, for the loop step too (it does not check it itself)
+            _refuse_armed(self._session)
             if step == "imu":
                 result, found = imu_step(self._session, watch, checked)
                 with self._lock:
