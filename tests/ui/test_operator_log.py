@@ -279,3 +279,23 @@ def test_each_controller_action_is_one_line_naming_its_operator() -> None:
     assert texts["refused"].startswith(f"NUDGE {by}: station refused: ")
     assert texts["revert"].startswith(f"revert {by}: sent K_x = ")
     assert texts["revert"].endswith("Q_angle = 0.001, Q_bias = 0.003, R_measure = 1")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the page's callbacks do not run the controller as their client yet: "
+    "groundstation/ui/panels.py has to wrap them in operators.acting_as(operator_of(client)); "
+    "measured: 'ARM: sent', no client named",
+)
+def test_a_click_in_the_page_names_its_client(recording_station: Any) -> None:
+    station = recording_station
+    raw = RawClient(station.address.url)
+    try:
+        panel = panel_of(station)
+        client = only_client(station)
+        mode(station, Mode.READY, 60)
+        raw.click(panel.arm._impl.uuid)
+        text = logged(station, "arm")
+    finally:
+        raw.close()
+    assert text == f"ARM by client {client.client_id}: sent"
