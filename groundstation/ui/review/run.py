@@ -1,9 +1,18 @@
-"""``groundstation replay FILE [--compare OTHER]``: serve the review page until Ctrl-C."""
+"""``groundstation replay FILE [--compare OTHER]``: serve the review page until Ctrl-C.
+
+The review page is served by the same guarded server as the live station
+(:func:`groundstation.ui.server.start_server`): its own origin and host names
+only, never framed, and with ``--allow-remote`` every client must bring the
+token (from ``--token-file``, else ``GROUNDSTATION_TOKEN``, else a new random
+one), which the printed URL carries. A recording is the robot's whole session:
+nobody who has not been given the URL gets a byte of it.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import sys
 import threading
 from pathlib import Path
@@ -13,8 +22,9 @@ from typing import Self
 import viser
 
 from groundstation.review import ReviewFile, open_review
+from groundstation.ui.guard import TokenError, load_token
 from groundstation.ui.review.app import ReviewApp
-from groundstation.ui.server import ServerAddress, start_server
+from groundstation.ui.server import ServerAddress, UiError, start_server
 
 __all__ = ["ReviewStation", "run_replay_command"]
 
@@ -30,8 +40,9 @@ class ReviewStation:
         The recording.
     compare : Path, optional
         A second recording to overlay.
-    host, http_port, allow_remote
-        As for :func:`groundstation.ui.server.start_server` (``http_port=0``: any free port).
+    host, http_port, allow_remote, token, remote_names
+        As for :func:`groundstation.ui.server.start_server` (``http_port=0``: any free port;
+        with ``allow_remote``, ``token`` is what every client must bring).
     align : str
         ``release`` or ``start``.
 
@@ -45,6 +56,8 @@ class ReviewStation:
         host: str = "127.0.0.1",
         http_port: int = 8080,
         allow_remote: bool = False,
+        token: str | None = None,
+        remote_names: tuple[str, ...] = (),
         align: str = "release",
     ) -> None:
         self.review: ReviewFile | None = None
@@ -57,7 +70,13 @@ class ReviewStation:
             self.review = open_review(path)
             if compare is not None:
                 self.compare = open_review(compare)
-            self.server, self.address = start_server(host, http_port, allow_remote=allow_remote)
+            self.server, self.address = start_server(
+                host,
+                http_port,
+                allow_remote=allow_remote,
+                token=token,
+                remote_names=remote_names,
+            )
             self.app = ReviewApp(self.server, self.review, compare=self.compare, align=align)
             self.app.start()
         except BaseException:
@@ -100,21 +119,36 @@ def run_replay_command(
     allow_remote: bool,
     align: str,
     duration_s: float | None = None,
+    token_file: Path | None = None,
+    remote_names: tuple[str, ...] = (),
 ) -> None:
     """Serve the review page until Ctrl-C (or ``duration_s``).
+
+    With ``allow_remote`` every client needs a token: read from ``token_file``,
+    else from the environment (``GROUNDSTATION_TOKEN``), else a new random one;
+    the printed URL carries it.
 
     Raises
     ------
     GroundstationError
-        One line: a missing/empty/foreign-beyond-repair file, a busy port, a refused host.
+        One line: a missing/empty/foreign-beyond-repair file, a busy port, a refused host,
+        an unusable token.
 
     """
+    token: str | None = None
+    if allow_remote:
+        try:
+            token, _source = load_token(token_file, dict(os.environ))
+        except TokenError as exc:
+            raise UiError(str(exc)) from None
     with ReviewStation(
         path,
         compare=compare,
         host=host,
         http_port=http_port,
         allow_remote=allow_remote,
+        token=token,
+        remote_names=remote_names,
         align=align,
     ) as station:
         assert station.address is not None and station.review is not None
