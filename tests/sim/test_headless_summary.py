@@ -74,3 +74,18 @@ def test_a_run_without_record_summarises_a_scratch_recording() -> None:
     (push,) = summary.pushes
     assert push.ended == "end"
     assert push.recovery_s is not None
+
+
+def test_a_fall_after_a_push_is_said_as_such_beside_the_steady_tilt() -> None:
+    # A push the law cannot catch: the robot falls (FAULT TILT) during the push's window.
+    summary = run_headless(duration_s=8.0, pushes=[Push(6.0, 5.0)], seed=2, fast=True)
+    assert summary.final_mode == "fault"
+    (push,) = summary.pushes
+    assert (push.recovery_s, push.ended) == (None, "fault")
+    assert push.max_tilt_deg > 30.0
+    text = "\n".join(summary.lines())
+    assert "not recovered (fault), max tilt" in text
+    # The steady tilt is the stretch before the push, and says so.
+    assert summary.max_tilt_after_settling_deg is not None
+    assert summary.max_tilt_after_settling_deg < 1.0
+    assert "from 3 s after arming until the first push" in text
