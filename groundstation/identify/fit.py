@@ -1,9 +1,9 @@
 r"""The plant fitted to a recording: ``a21``, ``b2``, the friction, with uncertainty.
 
 The wheeled model's ``phi`` row (``groundstation.design.model.wheeled_model``) with the
-drive's Coulomb friction and a viscous term,
+drive's leftover Coulomb friction and a viscous term,
 
-.. math:: \ddot\phi = a_{21}\,\phi + b_2\,(F - F_c\,\mathrm{sgn}\,\omega) + f\,\dot x + c_0 ,
+.. math:: \ddot\phi = a_{21}\,\phi + b_u\,u + k_c\,\mathrm{sgn}\,\omega + f\,\dot x + c_0 ,
 
 is fitted by least squares in integral form: over windows of
 :data:`WINDOW_SAMPLES` frames, the change of the measured pitch rate against the
@@ -12,23 +12,25 @@ integrals of the regressors (no second derivative of noisy data). What enters:
 * ``phi``: the gyro's rate (less the Kalman filter's bias estimate) integrated, with
   the Kalman angle's slow mean added back (the Kalman angle itself lags and is pulled
   by the wheels' acceleration; the integrated gyro drifts only slowly).
-* ``F``: the motors' force at the wheels from what the firmware applied, per wheel
-  ``eta G k_t (d V_m - k_e G omega) / (r R_a)`` with the duty ``d``, the drive's motor
-  voltage ``V_m`` (battery less the driver's drop) and the wheel's speed ``omega``
-  relative to the body from its encoder (``k_e = k_t``), a coasting wheel (duty 0)
-  carrying none. This is the force the wheeled model's ``u`` means. It needs the
-  file's ``R_a``, ``k_t``, ``eta`` and ``G``: a motor gain and a plant gain cannot be
-  told apart from motion alone (a force sensor could), so ``b2`` is relative to the
-  file's motor constants; bring-up measures them. The commanded ``u`` is not used as
-  the input: the drive turns it into duty through its own model, and the fit reports
-  how much of it arrived (``drive_gain``).
+* ``u``: the force the loop commanded (the frame's ``u``), known exactly and free of
+  the duty's quantisation. ``b_u`` is what the loop's gain really is; the model's
+  ``b2`` (per N at the wheels) is ``b_u`` over the drive's gain: the force that reached
+  the wheels per N of ``u``, from what the firmware applied, per wheel
+  ``eta G k_t (d V_m - k_e G omega) / (r R_a)`` with the duty ``d``, the motor voltage
+  ``V_m`` (battery less the driver's drop) and the wheel's speed ``omega`` relative to
+  the body from its encoder (``k_e = k_t``; a coasting wheel, duty 0, carries none),
+  fitted against ``u`` over the turning samples. That needs the file's ``R_a``,
+  ``k_t``, ``eta`` and ``G``: a motor gain and a plant gain cannot be told apart from
+  motion alone (a force sensor could), so ``b2`` is relative to the file's motor
+  constants, which bring-up measures.
 * The gyro passes through the MPU6050's low-pass (DLPF_CFG 3, which the firmware
-  configures: first order, 42 Hz) and reaches the loop up to a period late; the
-  regressors other than ``phi`` (itself integrated from the gyro) go through the same
-  low-pass and delay; the duty reaches the motors after the loop computed it. Both
-  delays are chosen from a grid by the smallest residual.
-* Only windows with both wheels turning (``|omega| >`` :data:`MIN_WHEEL_RAD_S`): a
-  stuck wheel's friction holds it with whatever torque it takes, which no term models.
+  configures: first order, 42 Hz); the regressors other than ``phi`` (itself integrated
+  from the gyro) go through the same low-pass. A frame is stamped with its IMU sample's
+  time: the encoders are read a period later and the duty reaches the motors after the
+  loop's computing. The input's and the gyro's extra delays are chosen from small grids
+  by the smallest residual.
+* Only windows with the wheels turning (``|omega| >`` :data:`MIN_WHEEL_RAD_S`): a stuck
+  wheel's friction holds it with whatever torque it takes, which no term models.
   Windows with a residual beyond 4 robust standard deviations (a push: an instant
   change of ``phi_dot``) are left out, in 4 rounds.
 
@@ -83,7 +85,7 @@ GYRO_DELAYS_S = (0.0, 0.001)
 """Candidate ages of the gyro sample beyond its low-pass (the burst read at the loop's start)."""
 MIN_WINDOWS = 150
 """Fewer usable windows than this: not enough excitation."""
-MAX_RELATIVE_STD = 0.1
+MAX_RELATIVE_STD = 0.15
 """A21 or b2 less certain than this (std / value): the fit is not trusted."""
 _TRIM_SIGMAS = 4.0
 _TRIM_ROUNDS = 3
@@ -105,9 +107,11 @@ class PlantFit:
     """The identified plant; every ``*_std`` is one standard deviation.
 
     ``a21`` (1/s^2) and ``b2`` (rad/s^2 per N at the wheels) are the reduced wheeled
-    model's; ``coulomb_n`` the drive's Coulomb friction as a force at the wheels (both
-    motors), ``coulomb_motor_n_m`` the same at one motor's shaft; ``phi_per_x_dot`` the
-    viscous coupling ``A[phi_dot, x_dot]`` of the full model (rad/s^2 per m/s);
+    model's, ``b2_commanded`` the loop's: per N of commanded ``u``; ``coulomb_n`` the
+    drive's Coulomb friction as a force at the wheels (both motors: the file's value plus
+    what its compensation left over), ``coulomb_motor_n_m`` the same at one motor's shaft;
+    ``phi_per_x_dot`` the viscous coupling ``A[phi_dot, x_dot]`` of the full model
+    (rad/s^2 per m/s);
     ``drive_gain`` the force that arrived per N of commanded ``u`` (1 for a drive whose
     model matches the motors). ``file_a21``/``file_b2`` are the robot file's own model.
     """
@@ -116,6 +120,8 @@ class PlantFit:
     a21_std: float
     b2: float
     b2_std: float
+    b2_commanded: float
+    b2_commanded_std: float
     coulomb_n: float
     coulomb_n_std: float
     coulomb_motor_n_m: float
@@ -159,7 +165,8 @@ class PlantFit:
             f"wheels ({self.coulomb_motor_n_m:.5f} N m at each motor)",
             f"viscous coupling phi''/x_dot {self.phi_per_x_dot:+.3f} +- "
             f"{self.phi_per_x_dot_std:.3f} rad/s^2 per m/s",
-            f"drive: {self.drive_gain:.3f} N at the wheels per N of commanded u",
+            f"drive: {self.drive_gain:.3f} N at the wheels per N of commanded u, so "
+            f"{self.b2_commanded:.4f} +- {self.b2_commanded_std:.4f} rad/s^2 per N of u",
             f"validation on held-out data: R^2 {self.validation_r2:.3f} over "
             f"{self.validation_windows} windows, rate error {self.validation_rms_rad_s:.4f} "
             f"rad/s per window; {PREDICT_HORIZON_S:g} s predictions "
@@ -262,10 +269,10 @@ class _Windows:
 
 
 def _inputs(s: _Series, delays: tuple[float, float]) -> list[FloatArray]:
-    """Force, friction sign and x_dot as the gyro sees their effect: delayed and low-passed."""
+    """u, friction sign and x_dot as the gyro sees their effect: delayed and low-passed."""
     actuation_s, gyro_s = delays
     dt_med = float(np.median(s.dt))
-    raw = (s.force(actuation_s), np.sign(s.omega), s.x_dot)
+    raw = (np.interp(s.t - actuation_s, s.t, s.u), np.sign(s.omega), s.x_dot)
     return [_gyro_lowpass(np.interp(s.t - gyro_s, s.t, v), dt_med) for v in raw]
 
 
@@ -381,7 +388,22 @@ def fit_plant(session: Session) -> PlantFit:
         )
     rms, delay, w, theta, keep, held = best
     std = np.maximum(_std(w.A, w.y, theta, keep), _jackknife(w, w.usable & ~held))
-    a21, b2 = float(theta[0]), float(theta[1])
+    turning = np.abs(s.omega) > MIN_WHEEL_RAD_S
+    drive_gain = float(np.linalg.lstsq(
+        np.column_stack([s.u[turning], np.sign(s.omega[turning])]),
+        s.force(delay[0])[turning],
+        rcond=None,
+    )[0][0])  # fmt: skip
+    if not drive_gain > 0.0:
+        raise IdentifyError(
+            f"the motors' force does not follow the commanded u (gain {drive_gain:.3g}): "
+            "check the wiring and the file's motor constants before identifying"
+        )
+    a21, b2_commanded = float(theta[0]), float(theta[1])
+    b2 = b2_commanded / drive_gain
+    std = std.copy()
+    std_b2_commanded = float(std[1])
+    std[1] = std_b2_commanded / drive_gain
     if not (a21 > 0.0 and b2 > 0.0):
         raise IdentifyError(
             f"the fit gives a21 = {a21:.3g}, b2 = {b2:.3g} (both must be > 0): the recording "
@@ -409,29 +431,24 @@ def fit_plant(session: Session) -> PlantFit:
     pred_rms = float(
         np.sqrt(np.mean((prediction.measured_rad_s - prediction.predicted_rad_s) ** 2))
     )
-    coulomb = -float(theta[2]) / b2
-    coulomb_std = abs(coulomb) * math.hypot(
-        float(std[2]) / max(abs(float(theta[2])), 1e-12), float(std[1]) / b2
-    )
+    # What the drive's friction compensation left over, as a force at the wheels.
+    leftover = -float(theta[2]) / b2
+    leftover_std = float(std[2]) / b2
     robot = session.robot
     motor = robot.motor
-    turning = np.abs(s.omega) > MIN_WHEEL_RAD_S
-    drive_gain = float(np.linalg.lstsq(
-        np.column_stack([s.u[turning], np.sign(s.omega[turning])]),
-        s.force(delay[0])[turning],
-        rcond=None,
-    )[0][0])  # fmt: skip
+    per_motor = robot.base.wheel_radius_m / (2.0 * motor.gear_efficiency * motor.gear_ratio)
+    file_coulomb_n = motor.coulomb_friction_n_m / per_motor
     file_model = wheeled_model(robot, 2)
     return PlantFit(
         a21=a21,
         a21_std=float(std[0]),
         b2=b2,
         b2_std=float(std[1]),
-        coulomb_n=coulomb,
-        coulomb_n_std=coulomb_std,
-        coulomb_motor_n_m=coulomb
-        * robot.base.wheel_radius_m
-        / (2.0 * motor.gear_efficiency * motor.gear_ratio),
+        b2_commanded=b2_commanded,
+        b2_commanded_std=std_b2_commanded,
+        coulomb_n=file_coulomb_n + leftover,
+        coulomb_n_std=leftover_std,
+        coulomb_motor_n_m=(file_coulomb_n + leftover) * per_motor,
         phi_per_x_dot=float(theta[3]),
         phi_per_x_dot_std=float(std[3]),
         drive_gain=drive_gain,

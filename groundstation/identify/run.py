@@ -1,12 +1,14 @@
 """The identification run: the simulated robot balancing under a known, bounded excitation.
 
 ``run_identification`` starts the simulated robot of a robot file, gives it the
-gains its file designs, arms it and, while it balances, excites it with a
-sequence of pushes (instant changes of phi_dot through the scenario socket):
-random signs, amplitudes in ``[push_min, push_max]`` rad/s and intervals in
-``[interval_min, interval_max]`` s from ``seed``. Pushes move the whole state,
-so the fit sees phi, phi_dot and u vary independently of each other, which a
-quiet closed loop (u a fixed function of the state) does not give. The run
+gains its file's weights design with gentle position hold, arms it and, while it
+balances, excites it twice over: the firmware adds a bounded PRBS to u (``excite_amp_n``,
+stepping every ``excite_bit_ms``; the u in TELEMETRY includes it), and the scenario
+socket pushes it (instant changes of phi_dot: random signs, amplitudes in
+``[push_min, push_max]`` rad/s, intervals in ``[interval_min, interval_max]`` s, from
+``seed``). The fit then sees phi, phi_dot and u vary independently of each other, which
+a quiet closed loop (u a fixed function of the state) does not give. The excitation
+runs only while ARMED, and the firmware's tilt cut-off and runaway guard stop it. The run
 records the session (with ``/sim/truth``), and its ``sim`` metadata record
 says how it was excited; it stops at once on any FAULT and says so.
 """
@@ -21,6 +23,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+import msgspec
 
 from groundstation.errors import SimError
 from protocol.messages import Telemetry
@@ -44,12 +48,17 @@ MAX_DURATION_S = 60.0
 
 @dataclass(frozen=True, slots=True)
 class Excitation:
-    """The pushes of an identification run (rad/s of phi_dot, s between them).
+    """The excitation of an identification run: the firmware's PRBS on u, and pushes.
 
-    The defaults keep the tilt within a few degrees on robots like the paper's
-    (a 1 rad/s push peaks near 2.7 deg there), far inside any tilt cut-off.
+    ``prbs_amp_n`` (N, at most the firmware's bound, 3 N) is added to u in steps of
+    ``prbs_bit_ms`` (the firmware's ``excite_amp_n``, ``excite_bit_ms``; 0 N: none);
+    pushes (rad/s of phi_dot, s between them) move the whole state. The defaults keep the
+    tilt within a few degrees on robots like the paper's (a 1 rad/s push peaks near
+    2.7 deg there), far inside any tilt cut-off.
     """
 
+    prbs_amp_n: float = 1.0
+    prbs_bit_ms: int = 20
     push_min_rad_s: float = 0.4
     push_max_rad_s: float = 1.0
     interval_min_s: float = 0.6
@@ -70,8 +79,11 @@ class Excitation:
 
     def metadata(self) -> dict[str, str]:
         """How the recording was excited, for its ``sim`` metadata record."""
+        kind = "prbs+pushes" if self.prbs_amp_n > 0.0 else "pushes"
         return {
-            "identify_excitation": "pushes",
+            "identify_excitation": kind,
+            "prbs_amp_n": repr(self.prbs_amp_n),
+            "prbs_bit_ms": str(self.prbs_bit_ms),
             "push_min_rad_s": repr(self.push_min_rad_s),
             "push_max_rad_s": repr(self.push_max_rad_s),
             "interval_min_s": repr(self.interval_min_s),
@@ -230,7 +242,12 @@ def run_identification(
     design = design_lqr(
         (x_weights[0], x_weights[1], c.q11, c.q22), c.r, model=wheeled_model(robot, 4)
     )
-    params = params_for_robot(robot, design, drive="dc")
+    params = msgspec.structs.replace(
+        params_for_robot(robot, design, drive="dc"),
+        excite_amp_n=shape.prbs_amp_n,
+        excite_bit_ms=shape.prbs_bit_ms,
+        excite_seed=1 + (seed - 1) % 65535,
+    )
     config = SimConfig.from_robot(robot, seed=seed, tilt_deg=tilt_deg, speed=0.0 if fast else 1.0)
     plan = shape.schedule(duration_s, seed)
     watch = _Watch()
