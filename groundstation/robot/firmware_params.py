@@ -7,9 +7,10 @@ mapping between the two: :func:`params_for_robot` builds the set to send (the
 simulator gets it before it is armed), and :func:`robot_differences` lists the
 drive and geometry parameters of a real robot that disagree with its file,
 so the station can say so without changing anything the user did not Apply.
-:class:`Wiring` is the one mapping between a robot file's wiring (how the IMU is
-mounted, which leads and encoders are reversed) and the firmware's
-``imu_mount`` / ``wiring_reversed`` / ``wiring_confirmed`` parameters.
+:func:`wiring_fields` and :func:`wiring_of` are the one mapping between a robot
+file's ``[wiring]`` (how the IMU is mounted, which leads and encoders are
+reversed, whether bring-up confirmed it) and the firmware's ``imu_mount`` /
+``wiring_reversed`` / ``wiring_confirmed`` parameters.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import msgspec
 import numpy as np
 
 from groundstation.design.lqr import LqrDesign
-from groundstation.robot._types import Robot
+from groundstation.robot._types import Robot, Wiring
 from protocol.imu_mount import MOUNTS_BY_CODE, mount_named
 from protocol.messages import Params
 from protocol.spec import PARAM_FIELDS, WiringFlag
@@ -31,10 +32,11 @@ __all__ = [
     "DRIVE_MODE_DC",
     "DRIVE_MODE_FORCE",
     "ParamDifference",
-    "Wiring",
     "params_for_robot",
     "robot_differences",
     "robot_fields",
+    "wiring_fields",
+    "wiring_of",
 ]
 
 DriveKind = Literal["dc", "ideal_force"]
@@ -47,64 +49,39 @@ DRIVE_MODE_DC = 1
 _UNITS = {p.name: p.unit for p in PARAM_FIELDS}
 
 
-@dataclass(frozen=True, slots=True)
-class Wiring:
-    """How a robot is wired, as the robot file's ``[wiring]`` table says it.
+_REVERSED_FLAGS = (
+    ("motor_left_reversed", WiringFlag.MOTOR_LEFT),
+    ("motor_right_reversed", WiringFlag.MOTOR_RIGHT),
+    ("encoder_left_reversed", WiringFlag.ENCODER_LEFT),
+    ("encoder_right_reversed", WiringFlag.ENCODER_RIGHT),
+)
+"""Each ``[wiring]`` reversal flag and its ``wiring_reversed`` bit."""
 
-    Attributes
-    ----------
-    imu_mount
-        The MPU6050's orientation, a name of ``protocol.imu_mount`` (``"standard"``:
-        chip X forward, Y left, Z up).
-    motor_left_reversed, motor_right_reversed
-        That motor's leads are swapped (IN1=1 IN2=0 drives it backward).
-    encoder_left_reversed, encoder_right_reversed
-        That encoder counts down when its wheel rolls forward.
 
+def wiring_fields(wiring: Wiring) -> dict[str, int]:
+    """The firmware's ``imu_mount`` and ``wiring_reversed`` for a robot file's ``[wiring]``.
+
+    ``wiring_confirmed`` is not among them: :func:`params_for_robot` sets it from
+    ``wiring.confirmed`` (a file that was never brought up confirms nothing).
     """
+    return {
+        "imu_mount": mount_named(wiring.imu_mount).code,
+        "wiring_reversed": sum(int(bit) for name, bit in _REVERSED_FLAGS if getattr(wiring, name)),
+    }
 
-    imu_mount: str = "standard"
-    motor_left_reversed: bool = False
-    motor_right_reversed: bool = False
-    encoder_left_reversed: bool = False
-    encoder_right_reversed: bool = False
 
-    def fields(self) -> dict[str, int]:
-        """The PARAMS fields that carry this wiring, confirmed (``wiring_confirmed`` = 1).
-
-        Raises
-        ------
-        ValueError
-            One line naming the valid mountings when ``imu_mount`` is none of them.
-
-        """
-        flags = (
-            (self.motor_left_reversed, WiringFlag.MOTOR_LEFT),
-            (self.motor_right_reversed, WiringFlag.MOTOR_RIGHT),
-            (self.encoder_left_reversed, WiringFlag.ENCODER_LEFT),
-            (self.encoder_right_reversed, WiringFlag.ENCODER_RIGHT),
-        )
-        return {
-            "imu_mount": mount_named(self.imu_mount).code,
-            "wiring_reversed": sum(int(flag) for on, flag in flags if on),
-            "wiring_confirmed": 1,
-        }
-
-    @classmethod
-    def from_params(cls, params: Params) -> Wiring:
-        """The wiring a parameter set (a robot's PARAM_ACK) carries, confirmed or not."""
-        bits = params.wiring_reversed
-        return cls(
-            imu_mount=MOUNTS_BY_CODE[params.imu_mount].name,
-            motor_left_reversed=bool(bits & WiringFlag.MOTOR_LEFT),
-            motor_right_reversed=bool(bits & WiringFlag.MOTOR_RIGHT),
-            encoder_left_reversed=bool(bits & WiringFlag.ENCODER_LEFT),
-            encoder_right_reversed=bool(bits & WiringFlag.ENCODER_RIGHT),
-        )
+def wiring_of(params: Params) -> Wiring:
+    """The wiring a parameter set (a robot's PARAM_ACK) carries, as a ``[wiring]`` table."""
+    flags = {name: bool(params.wiring_reversed & bit) for name, bit in _REVERSED_FLAGS}
+    return Wiring(
+        imu_mount=MOUNTS_BY_CODE[params.imu_mount].name,
+        confirmed=bool(params.wiring_confirmed),
+        **flags,
+    )
 
 
 def robot_fields(robot: Robot) -> dict[str, float]:
-    """The PARAMS fields the robot file decides (geometry, drive, battery, limits).
+    """The PARAMS fields the robot file decides (geometry, drive, battery, limits, wiring).
 
     Gains, weights and Kalman settings are not among them: those are tuning,
     which the design and the user own.
@@ -124,6 +101,7 @@ def robot_fields(robot: Robot) -> dict[str, float]:
         "batt_v": robot.battery.voltage_v,
         "batt_divider": robot.battery.divider_ratio,
         "drive_drop_v": robot.driver.drop_v,
+        **wiring_fields(robot.wiring),
     }
 
 
@@ -133,7 +111,6 @@ def params_for_robot(
     *,
     drive: DriveKind = "dc",
     base: Params | None = None,
-    wiring: Wiring | None = None,
 ) -> Params:
     """The parameter set that runs ``robot`` with ``design``'s gains.
 
@@ -149,15 +126,18 @@ def params_for_robot(
     base
         Values of the fields neither the file nor the design decides (the Kalman
         settings, the arm window); default: the firmware's defaults.
-    wiring
-        The robot's wiring, which the set then confirms (``wiring_confirmed`` = 1); None
-        keeps ``base``'s wiring fields (the defaults: the standard wiring, confirmed,
-        as the simulated robot is built).
 
     Returns
     -------
     Params
         Rounded to f32 like every set on the wire.
+
+    Notes
+    -----
+    The file's ``[wiring]`` is always sent (its mounting and reversals; absent: the
+    contract's). ``wiring_confirmed`` becomes 1 when the file says bring-up confirmed
+    it, else it stays ``base``'s: the defaults' 1 for the simulated robot, which is built
+    as the contract says, a real robot's own 0 until its wiring was checked.
 
     """
     # The weight on each state sits beside its gain: k_phi's weight is q_phi.
@@ -173,9 +153,10 @@ def params_for_robot(
         "q_phidot": weights["q_phidot"],
         "r": design.r,
         "drive_mode": DRIVE_MODE_DC if drive == "dc" else DRIVE_MODE_FORCE,
-        **(wiring.fields() if wiring is not None else {}),
     }
     start = base if base is not None else Params.defaults()
+    if robot.wiring.confirmed:
+        values["wiring_confirmed"] = 1
     wire = {p.name: p.wire_type for p in PARAM_FIELDS}
     rounded = {
         name: float(np.float32(value)) if wire[name] == "f32" else int(value)

@@ -11,13 +11,16 @@ says shows in the firmware's own tilt: the accelerometer angle flips sign.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 
 import msgspec
 import pytest
 
-from groundstation.robot.firmware_params import Wiring
+from groundstation.design.robot_design import design_for_robot
+from groundstation.robot import Wiring, load_robot
+from groundstation.robot.firmware_params import params_for_robot, wiring_fields, wiring_of
 from groundstation.session_params import check_params_station
 from groundstation.sim import SimConfig, SimulatedRobot, ensure_firmware
 from protocol import messages as msg
@@ -126,7 +129,9 @@ def test_a_wrong_mounting_mirrors_the_firmwares_tilt(
     _, station = ready
     right = [t.acc_angle_deg for t in station.telemetry()[-200:]]
     assert sum(right) / len(right) == pytest.approx(TILT_DEG, abs=0.5)
-    wrong = msgspec.structs.replace(msg.Params.defaults(), **Wiring("x_backward").fields())
+    wrong = msgspec.structs.replace(
+        msg.Params.defaults(), **wiring_fields(Wiring(imu_mount="x_backward"))
+    )
     assert station.set_params(wrong).status == ParamStatus.OK
     n = len(station.telemetry())
     station.wait_for(lambda: len(station.telemetry()) > n + 300)
@@ -137,20 +142,45 @@ def test_a_wrong_mounting_mirrors_the_firmwares_tilt(
 
 
 def test_the_robot_files_wiring_maps_to_the_parameters_and_back() -> None:
-    wiring = Wiring("upside_down", motor_left_reversed=True, encoder_right_reversed=True)
-    fields = wiring.fields()
+    wiring = Wiring(
+        imu_mount="upside_down",
+        motor_left_reversed=True,
+        encoder_right_reversed=True,
+        confirmed=True,
+    )
+    fields = wiring_fields(wiring)
     assert fields == {
         "imu_mount": 1,
         "wiring_reversed": WiringFlag.MOTOR_LEFT | WiringFlag.ENCODER_RIGHT,
-        "wiring_confirmed": 1,
     }
     p = msgspec.structs.replace(msg.Params.defaults(), **fields)
     assert msg.check_params(p)[0] == ParamStatus.OK
-    assert Wiring.from_params(p) == wiring
+    assert wiring_of(p) == wiring
+    assert wiring_of(msgspec.structs.replace(p, wiring_confirmed=0)).confirmed is False
     for m in MOUNTS:
-        assert Wiring.from_params(msgspec.structs.replace(p, imu_mount=m.code)).imu_mount == m.name
-    with pytest.raises(ValueError, match=r"^unknown IMU mounting 'sideways' "):
-        Wiring("sideways").fields()
+        assert wiring_of(msgspec.structs.replace(p, imu_mount=m.code)).imu_mount == m.name
+
+
+def test_a_robot_files_confirmed_wiring_is_sent_and_an_unconfirmed_one_confirms_nothing() -> None:
+    robot = load_robot()
+    design = design_for_robot(robot)
+    fixed = dataclasses.replace(
+        robot, wiring=Wiring(imu_mount="x_backward", motor_left_reversed=True, confirmed=True)
+    )
+    sent = params_for_robot(fixed, design)
+    assert (sent.imu_mount, sent.wiring_reversed, sent.wiring_confirmed) == (
+        4,
+        WiringFlag.MOTOR_LEFT,
+        1,
+    )
+    # Not brought up: the mounting and reversals as the file says, the confirmation the
+    # robot's own (a real robot that booted without an image: 0, ARM stays refused).
+    unchecked = dataclasses.replace(fixed, wiring=Wiring(imu_mount="x_backward"))
+    real = msgspec.structs.replace(msg.Params.defaults(), wiring_confirmed=0)
+    sent = params_for_robot(unchecked, design, base=real)
+    assert (sent.imu_mount, sent.wiring_confirmed) == (4, 0)
+    # The simulated robot (the defaults' base) is built right and stays confirmed.
+    assert params_for_robot(robot, design).wiring_confirmed == 1
 
 
 @pytest.mark.parametrize(
