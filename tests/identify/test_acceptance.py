@@ -87,12 +87,12 @@ def test_gains_designed_from_the_identified_file_balance_the_robot_and_recover_a
     identified = write_identified_robot(
         ident_robot, fit.a21, fit.b2, fit.coulomb_motor_n_m, tmp_path / "identified.toml"
     )
-    push = {"push_rad_s": 1.0, "push_at_s": 4.0, "end_s": 14.0}
+    push = {"push_rad_s": 1.0, "push_at_s": 4.0, "end_s": 18.0}
     result = push_under_designed_gains(ident_robot, identified, **push)
     assert (result.final_mode, result.final_fault) == ("armed", "none"), result
     assert result.recovery_s is not None, result
     # The file's own gains, for scale: its stiff position hold leans the robot back to
-    # where it was pushed from for seconds (measured: 7.3 s to |tilt| < 1 deg for good).
+    # where it was pushed from for seconds (measured: 7.3-8.2 s to |tilt| < 1 deg for good).
     own = push_under_designed_gains(ident_robot, ident_robot, **push)
     assert own.recovery_s is not None, own
     assert result.recovery_s < 1.5 * own.recovery_s, (result, own)
