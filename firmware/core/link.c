@@ -86,80 +86,68 @@ uint16_t link_crc16_table(uint16_t crc, uint8_t byte)
                       link_rom(link_crc_tab + 256 + x));
 }
 
-uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len)
+/* Where a frame's payload goes in its wire buffer: after the code byte and the header. */
+#define LINK_PAYLOAD_AT (1u + PROTO_HEADER_SIZE)
+
+/*
+ * The frame in wire[] (its payload already at wire + LINK_PAYLOAD_AT, len bytes) encoded
+ * and written. The same bytes as proto_frame_encode (the host tests compare them):
+ * COBS(header | payload) crc3 0x00, the CRC over the encoded bytes. COBS in place: the
+ * header and payload already sit where their encoding goes (one byte after the code
+ * byte), so a non-zero byte stays as it is and only a zero changes, into the next
+ * block's code slot, once the current block's code byte (the distance to it) has been
+ * patched in: a load and a test per byte, no copy. Then the CRC over the finished
+ * encoding in a tight pointer loop by table (link_crc16_table; the code bytes are only
+ * known once their block ends, so the CRC cannot run alongside). A full COBS block (254
+ * data bytes) cannot occur: bodies are <= PROTO_BODY_MAX bytes.
+ */
+static uint8_t send_in_place(link_t *l, uint8_t msg_id, uint8_t *wire, uint8_t len)
 {
-    /*
-     * The same bytes as proto_frame_encode (the host tests compare them):
-     * COBS(header | payload) crc3 0x00, the CRC over the encoded bytes. One
-     * pass over the input: every byte is copied as it is, and a zero byte
-     * instead becomes the next block's code slot after the current block's
-     * code byte (the distance to it) has been patched in; the hot path for a
-     * non-zero byte is a load, a test and a store (~9 AVR cycles, ~22 when
-     * the code byte was counted along). Then the CRC over the finished
-     * encoding in a tight pointer loop by table (link_crc16_table; the code
-     * bytes are only known once their block ends, so the CRC cannot run
-     * alongside). A full COBS block
-     * (254 data bytes) cannot occur: bodies are <= PROTO_BODY_MAX (120) bytes.
-     */
-    uint8_t wire[LINK_TX_MAX];
     const uint16_t seq = l->tx_seq++;
     if ((size_t)len + PROTO_HEADER_SIZE > PROTO_FRAME_MAX) {
         l->tx_dropped++;
         return 0;
     }
-    /* version and msg_id are never 0: the first block starts with them. */
     wire[1] = PROTO_VERSION;
     wire[2] = msg_id;
+    wire[3] = (uint8_t)(seq & 0xFFu);
+    wire[4] = (uint8_t)(seq >> 8);
     uint8_t *code_at = wire; /* the current block's code byte */
-    uint8_t *w = wire + 3;   /* next byte */
-    const uint8_t seq_lo = (uint8_t)(seq & 0xFFu), seq_hi = (uint8_t)(seq >> 8);
-    if (seq_lo == 0u) {
-        *code_at = (uint8_t)(w - code_at);
-        code_at = w;
-    }
-    *w++ = seq_lo;
-    if (seq_hi == 0u) {
-        *code_at = (uint8_t)(w - code_at);
-        code_at = w;
-    }
-    *w++ = seq_hi;
-    const uint8_t *src = payload;
+    uint8_t *w = wire + 1;   /* next byte to look at */
+    const uint8_t n_body = (uint8_t)(PROTO_HEADER_SIZE + len); /* >= 4 */
 #if defined(__AVR__)
     /*
-     * The same loop in AVR assembler: avr-gcc shuffles the two pointers
-     * through Z for every byte (16 cycles); here src stays in X and w in Z,
-     * 10 cycles per non-zero byte (~400 cycles less per TELEMETRY frame).
-     * Block lengths fit a byte, so the code byte is ZL - the slot's low byte.
+     * The same loop in AVR assembler: w stays in Z and the code slot in X; a non-zero
+     * byte falls through every branch, 7 cycles (the copying loop before took 10). Block
+     * lengths fit a byte, so the code byte is ZL - 1 - the slot's low byte (Z has passed
+     * the zero by then).
      */
-    if (len != 0u) {
-        uint8_t n = len, b, d;
-        uint8_t *t;
-        __asm__ volatile("1:  ld   %[b], X+\n\t"
-                         "    cpse %[b], __zero_reg__\n\t"
-                         "    rjmp 2f\n\t"
-                         "    mov  %[d], r30\n\t"
-                         "    sub  %[d], %A[c]\n\t"
-                         "    movw %[t], r26\n\t"
-                         "    movw r26, %[c]\n\t"
-                         "    st   X, %[d]\n\t"
-                         "    movw r26, %[t]\n\t"
-                         "    movw %[c], r30\n\t"
-                         "2:  st   Z+, %[b]\n\t"
-                         "    dec  %[n]\n\t"
+    {
+        uint8_t n = n_body, b, d;
+        __asm__ volatile("1:  ld   %[b], Z+\n\t"
+                         "    tst  %[b]\n\t"
+                         "    breq 3f\n\t"
+                         "2:  dec  %[n]\n\t"
                          "    brne 1b\n\t"
-                         : [b] "=&r"(b), [d] "=&r"(d), [t] "=&r"(t), [c] "+r"(code_at),
-                           [n] "+r"(n), "+x"(src), "+z"(w)
+                         "    rjmp 4f\n\t"
+                         "3:  mov  %[d], r30\n\t"
+                         "    sub  %[d], %A[c]\n\t"
+                         "    dec  %[d]\n\t"
+                         "    st   X, %[d]\n\t"
+                         "    movw r26, r30\n\t"
+                         "    sbiw r26, 1\n\t"
+                         "    rjmp 2b\n\t"
+                         "4:\n\t"
+                         : [b] "=&r"(b), [d] "=&r"(d), [c] "+x"(code_at), [n] "+r"(n), "+z"(w)
                          :
                          : "memory");
     }
 #else
-    for (uint8_t n = len; n != 0u; n--) {
-        const uint8_t b = *src++;
-        if (b == 0u) {
+    for (uint8_t n = n_body; n != 0u; n--, w++) {
+        if (*w == 0u) {
             *code_at = (uint8_t)(w - code_at); /* 1 + the data bytes since it */
             code_at = w;
         }
-        *w++ = b;
     }
 #endif
     *code_at = (uint8_t)(w - code_at);
@@ -205,40 +193,58 @@ uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len
     return 0;
 }
 
+uint8_t link_send(link_t *l, uint8_t msg_id, const uint8_t *payload, uint8_t len)
+{
+    uint8_t wire[LINK_TX_MAX];
+    if ((size_t)len + PROTO_HEADER_SIZE > PROTO_FRAME_MAX) {
+        l->tx_seq++;
+        l->tx_dropped++;
+        return 0;
+    }
+    memcpy(wire + LINK_PAYLOAD_AT, payload, len);
+    return send_in_place(l, msg_id, wire, len);
+}
+
 uint8_t link_feed(link_t *l, uint8_t byte, proto_frame_t *f)
 {
     return proto_decoder_feed(&l->dec, byte, f) == PROTO_FEED_FRAME;
 }
 
+/* The typed senders pack straight into the wire buffer, where the encoding leaves the
+ * bytes (send_in_place). */
 uint8_t link_send_telemetry(link_t *l, const proto_telemetry_t *m)
 {
-    uint8_t p[PROTO_TELEMETRY_LEN];
-    return link_send(l, PROTO_MSG_TELEMETRY, p, (uint8_t)proto_pack_telemetry(m, p));
+    uint8_t wire[PROTO_WIRE_MAX(PROTO_TELEMETRY_LEN)];
+    const uint8_t n = (uint8_t)proto_pack_telemetry(m, wire + LINK_PAYLOAD_AT);
+    return send_in_place(l, PROTO_MSG_TELEMETRY, wire, n);
 }
 
 uint8_t link_send_hello(link_t *l, const proto_hello_t *m)
 {
-    uint8_t p[PROTO_HELLO_LEN];
-    return link_send(l, PROTO_MSG_HELLO, p, (uint8_t)proto_pack_hello(m, p));
+    uint8_t wire[PROTO_WIRE_MAX(PROTO_HELLO_LEN)];
+    const uint8_t n = (uint8_t)proto_pack_hello(m, wire + LINK_PAYLOAD_AT);
+    return send_in_place(l, PROTO_MSG_HELLO, wire, n);
 }
 
 uint8_t link_send_param_ack(link_t *l, const proto_param_ack_t *m)
 {
-    uint8_t p[PROTO_PARAM_ACK_LEN];
-    return link_send(l, PROTO_MSG_PARAM_ACK, p, (uint8_t)proto_pack_param_ack(m, p));
+    uint8_t wire[PROTO_WIRE_MAX(PROTO_PARAM_ACK_LEN)];
+    const uint8_t n = (uint8_t)proto_pack_param_ack(m, wire + LINK_PAYLOAD_AT);
+    return send_in_place(l, PROTO_MSG_PARAM_ACK, wire, n);
 }
 
 uint8_t link_send_command_ack(link_t *l, const proto_command_ack_t *m)
 {
-    uint8_t p[PROTO_COMMAND_ACK_LEN];
-    return link_send(l, PROTO_MSG_COMMAND_ACK, p, (uint8_t)proto_pack_command_ack(m, p));
+    uint8_t wire[PROTO_WIRE_MAX(PROTO_COMMAND_ACK_LEN)];
+    const uint8_t n = (uint8_t)proto_pack_command_ack(m, wire + LINK_PAYLOAD_AT);
+    return send_in_place(l, PROTO_MSG_COMMAND_ACK, wire, n);
 }
 
 uint8_t link_send_event(link_t *l, uint8_t code, uint8_t level, int32_t arg, float value,
                         const char *text)
 {
     proto_event_t e;
-    uint8_t p[PROTO_EVENT_LEN];
+    uint8_t wire[PROTO_WIRE_MAX(PROTO_EVENT_LEN)];
     e.code = code;
     e.level = level;
     e.arg = arg;
@@ -249,5 +255,6 @@ uint8_t link_send_event(link_t *l, uint8_t code, uint8_t level, int32_t arg, flo
             e.text[i] = text[i];
         }
     }
-    return link_send(l, PROTO_MSG_EVENT, p, (uint8_t)proto_pack_event(&e, p));
+    const uint8_t n = (uint8_t)proto_pack_event(&e, wire + LINK_PAYLOAD_AT);
+    return send_in_place(l, PROTO_MSG_EVENT, wire, n);
 }
