@@ -19,6 +19,12 @@ PARAM_SET before ARM, over the budget's window (``firmware/README.md``: 0.1 s to
 (every encoder edge is an interrupt), so the first 2 s, the fastest part of the
 release, are printed too.
 
+The Kalman filter's covariance starts from 0 at the end of calibration (READY) and
+reaches its fixed point ~7 s later at the paper's tuning and 500 Hz; from then on each
+step skips its recursion (``firmware/core/kalman.h``), ~2,000 cycles less. The budget is
+the iteration before that: both ARMED phases print the two apart, and the shares below
+are of the iterations before P's fixed point.
+
 The last lines are ``loop_share_of_period=<float>`` (mean ARMED loop_us / period,
 the paper's 2-state law) and ``loop_share_of_period_4state=<float>``.
 """
@@ -102,6 +108,28 @@ def worst_case_four_state(drive_mode: int) -> msg.Params:
 
 
 BUDGET_WINDOW_S = 5.0
+# Seconds after READY (the filter's reset) where the covariance reaches its fixed point
+# (step 3,418 at the paper's tuning and 500 Hz, 6.8 s; test_kalman prints it): iterations
+# up to the first are still converging, from the second on they skip P's recursion.
+KF_CONVERGING_UNTIL_S = 6.8
+KF_STEADY_FROM_S = 7.5
+# The 4-state phase runs on this long after the release to show the steady iteration too.
+STEADY_WINDOW_END_S = 11.0
+
+
+def split_at_fixed_point(
+    tel: list[msg.Telemetry], t_released: float, seconds: float, t_ready: float
+) -> tuple[list[int], list[int]]:
+    """ARMED loop_us from 0.1 s after the release: before and after the filter's fixed point."""
+    window = [
+        t
+        for t in tel
+        if t.mode == Mode.ARMED and t_released + 0.1 < t.t_us * 1e-6 <= t_released + seconds
+    ]
+    return (
+        [t.loop_us for t in window if t.t_us * 1e-6 <= t_ready + KF_CONVERGING_UNTIL_S],
+        [t.loop_us for t in window if t.t_us * 1e-6 > t_ready + KF_STEADY_FROM_S],
+    )
 
 
 def armed_share_four_state(elf: Path, config: SimConfig, drive_mode: int) -> float:
@@ -109,23 +137,34 @@ def armed_share_four_state(elf: Path, config: SimConfig, drive_mode: int) -> flo
     with SimulatedRobot(elf, config=config, fast=True) as robot:
         rd = Reader(robot)
         rd.wait_ready()
+        t_ready = rd.t_s()
         params = worst_case_four_state(drive_mode)
         rd.port.write(encode(msg.ParamSet(request_id=1, params=params), 0))
         rd.run_until(rd.t_s() + 0.5)  # applied within a few iterations
         rd.port.write(encode(msg.CommandMsg(request_id=2, command=int(Command.ARM), arg=0.0), 1))
         t_released = robot.wait_event("released", timeout_s=30)["t"]
-        rd.run_until(t_released + BUDGET_WINDOW_S)
+        rd.run_until(t_released + STEADY_WINDOW_END_S)
         period_us = 1e6 / (rd.hello[-1].loop_hz if rd.hello else 500)
 
-        def armed(until_s: float) -> list[int]:
+        def armed(from_s: float, until_s: float) -> list[int]:
             return [
                 t.loop_us
                 for t in rd.telemetry
-                if t.mode == Mode.ARMED and t_released + 0.1 < t.t_us * 1e-6 <= t_released + until_s
+                if t.mode == Mode.ARMED and from_s < t.t_us * 1e-6 <= until_s
             ]
 
-        summary("ARMED 4-state (q_xdot = 1), first 2 s", armed(2.0), period_us)
-        return summary("ARMED 4-state (q_xdot = 1), 0.1-5 s", armed(BUDGET_WINDOW_S), period_us)
+        start = t_released + 0.1
+        summary("ARMED 4-state (q_xdot = 1), first 2 s", armed(start, t_released + 2.0), period_us)
+        steady = t_ready + KF_STEADY_FROM_S
+        summary(
+            f"ARMED 4-state, Kalman P at its fixed point ({steady - t_released:.1f}"
+            f"-{STEADY_WINDOW_END_S:.0f} s)",
+            armed(max(start, steady), t_released + STEADY_WINDOW_END_S),
+            period_us,
+        )
+        end = min(t_released + BUDGET_WINDOW_S, t_ready + KF_CONVERGING_UNTIL_S)
+        name = f"ARMED 4-state (q_xdot = 1), 0.1-{end - t_released:.1f} s"
+        return summary(name, armed(start, end), period_us)
 
 
 def main() -> None:
@@ -159,19 +198,15 @@ def main() -> None:
         status = robot.status()
         tel = rd.telemetry
         ready = [t.loop_us for t in tel if t.mode == Mode.READY and t.t_us * 1e-6 > t_ready + 0.1]
-        armed = [
-            t.loop_us
-            for t in tel
-            if t.mode == Mode.ARMED
-            and t_released + 0.1 < t.t_us * 1e-6 <= t_released + args.seconds
-        ]
+        armed, armed_steady = split_at_fixed_point(tel, t_released, args.seconds, t_ready)
         median = statistics.median(armed) if armed else 0.0
         slow = [t for t in tel if t.mode == Mode.ARMED and t.loop_us > 1.4 * median]
         print(
             f"firmware {elf} at {loop_hz} Hz (period {period_us:.0f} us), loop_us from TELEMETRY:"
         )
         summary("READY", ready, period_us)
-        share = summary("ARMED", armed, period_us)
+        share = summary("ARMED, Kalman P converging", armed, period_us)
+        summary("ARMED, P at its fixed point", armed_steady, period_us)
         print(f"ARMED iterations > 1.4x median (HELLO heartbeat, EVENT frames): {len(slow)}")
         last = tel[-1]
         print(

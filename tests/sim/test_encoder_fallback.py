@@ -189,22 +189,7 @@ def test_on_the_real_chip_dead_encoders_end_in_fault_encoder() -> None:
     assert all(s.u_n == 0.0 for s in after)  # motors off
 
 
-@pytest.mark.parametrize(
-    "drive",
-    [
-        "ideal_force",
-        pytest.param(
-            "dc",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="with the DC-motor drive the 4-state law's mean loop_us is 1,108 us, "
-                "55 % of the period (measured, seed 1; 2-state 50.0 %; bench/"
-                "firmware_cycles.py: 54.7 % worst case, q_xdot = 1); firmware/README.md says "
-                "where the rest could come from",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("drive", ["ideal_force", "dc"])
 def test_position_hold_loop_cpu_within_half_the_period(drive: MotorModel) -> None:
     """Mean ``loop_us`` ARMED with the 4-state law: <= 50 % of the 2 ms period (budget)."""
     robot = SimulatedRobot(
