@@ -8,8 +8,8 @@ and ``b2``, and ``run_identification`` records an identification run of the simu
 robot. See ``README.md`` here.
 """
 
+from groundstation.identify.data import ArmedTelemetry as ArmedTelemetry
 from groundstation.identify.data import IdentifyError as IdentifyError
-from groundstation.identify.data import Session as Session
 from groundstation.identify.data import load_session as load_session
 from groundstation.identify.fit import PlantFit as PlantFit
 from groundstation.identify.fit import fit_plant as fit_plant
@@ -20,11 +20,11 @@ from groundstation.identify.run import IdentificationRun as IdentificationRun
 from groundstation.identify.run import run_identification as run_identification
 
 __all__ = [
+    "ArmedTelemetry",
     "Excitation",
     "IdentificationRun",
     "IdentifyError",
     "PlantFit",
-    "Session",
     "body_from_plant",
     "fit_plant",
     "load_session",

@@ -21,7 +21,7 @@ import numpy.typing as npt
 from groundstation.errors import GroundstationError, RobotFileError
 from groundstation.robot import Robot, parse_robot
 
-__all__ = ["MIN_ARMED_S", "IdentifyError", "Session", "load_session"]
+__all__ = ["MIN_ARMED_S", "ArmedTelemetry", "IdentifyError", "load_session"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -39,7 +39,7 @@ class IdentifyError(GroundstationError, ValueError):
 
 
 @dataclass(frozen=True, slots=True, eq=False)
-class Session:
+class ArmedTelemetry:
     """The armed span of a recording, one row per frame (robot clock).
 
     ``duty_left``/``duty_right`` are signed fractions of full duty, ``batt_v`` the
@@ -80,7 +80,7 @@ def _same_file(recorded: Robot, given: Robot, path: Path) -> None:
         )
 
 
-def load_session(path: Path, robot: Robot | None = None) -> Session:
+def load_session(path: Path, robot: Robot | None = None) -> ArmedTelemetry:
     """Read the armed telemetry of the recording ``path``.
 
     Parameters
@@ -163,7 +163,7 @@ def load_session(path: Path, robot: Robot | None = None) -> Session:
         )
     cols = table[span]
     counts_to_rad = 2.0 * np.pi / robot.encoder.counts_per_rev
-    return Session(
+    return ArmedTelemetry(
         robot=robot,
         t_s=t[span],
         gyro_rate_rad_s=np.radians(cols[:, 1] - cols[:, 2]),

@@ -52,7 +52,7 @@ import numpy.typing as npt
 from scipy.signal import lfilter
 
 from groundstation.design.model import wheeled_model
-from groundstation.identify.data import IdentifyError, Session
+from groundstation.identify.data import ArmedTelemetry, IdentifyError
 
 __all__ = [
     "GYRO_DLPF_HZ",
@@ -216,7 +216,7 @@ class _Series:
         return total
 
 
-def _series(session: Session) -> _Series:
+def _series(session: ArmedTelemetry) -> _Series:
     robot = session.robot
     motor, r = robot.motor, robot.base.wheel_radius_m
     t = session.t_s
@@ -352,7 +352,7 @@ def _prediction(
     return Prediction(s.t[picked] - s.t[0], s.rate[picked], predicted[picked])
 
 
-def fit_plant(session: Session) -> PlantFit:
+def fit_plant(session: ArmedTelemetry) -> PlantFit:
     """Identify ``a21``, ``b2`` and the friction from a recording's armed telemetry.
 
     Raises
