@@ -218,7 +218,7 @@ static __attribute__((noinline)) void bench_parts(void)
         proto_decoder_t d;
         proto_decoder_init(&d);
         proto_frame_t f;
-        TIME("decode PARAM_SET frame (113 B)", for (size_t i = 0; i < n; i++) proto_decoder_feed(&d, w[i], &f));
+        TIME("decode PARAM_SET frame", for (size_t i = 0; i < n; i++) proto_decoder_feed(&d, w[i], &f));
     }
     link_t l;
     link_init(&l, sink_tx, NULL);
