@@ -94,6 +94,7 @@ from protocol.messages import (
 )
 from protocol.spec import (
     MODE_NAMES,
+    MOTOR_TEST_DUTY_MAX,
     NUDGE_MAX_M,
     Command,
     CommandStatus,
@@ -593,7 +594,8 @@ class Session:
         PING is answered in every mode; in FAULT only DISARM acts; ARM needs READY and
         the tilt inside the arm window (a NaN tilt is outside); CALIBRATE, SAVE_PARAMS
         and REBOOT are refused while ARMED; NUDGE needs position hold running, then a
-        finite ``arg`` within ``+-NUDGE_MAX_M`` (the firmware's order).
+        finite ``arg`` within ``+-NUDGE_MAX_M`` (the firmware's order); a motor test
+        needs READY or DISARMED and ``|arg| <= MOTOR_TEST_DUTY_MAX``.
         """
         mode = self._mode
         if command == Command.PING:
@@ -611,6 +613,23 @@ class Session:
             return self._nudge_refusal(arg)
         if command == Command.ARM:
             return self._arm_refusal()
+        return self._motor_test_refusal(command, arg)
+
+    def _motor_test_refusal(self, command: Command, arg: float) -> tuple[CommandStatus, str] | None:
+        if command not in (Command.MOTOR_TEST_LEFT, Command.MOTOR_TEST_RIGHT):
+            return None
+        mode = self._mode
+        if mode not in (Mode.READY, Mode.DISARMED):
+            name = MODE_NAMES.get(mode, "unknown") if mode is not None else "unknown"
+            return (
+                CommandStatus.REFUSED_MODE,
+                f"{command.name} needs mode ready or disarmed (robot is {name})",
+            )
+        if not abs(arg) <= MOTOR_TEST_DUTY_MAX:  # written so that NaN is refused too
+            return (
+                CommandStatus.INVALID_ARG,
+                f"motor test duty {arg:g} beyond +-{MOTOR_TEST_DUTY_MAX:g}",
+            )
         return None
 
     def _arm_refusal(self) -> tuple[CommandStatus, str] | None:

@@ -111,7 +111,15 @@ def _header() -> str:
     )
     out.append(
         f"#define PROTO_ARM_ARG_UNCONFIRMED_WIRING {_c_float(spec.ARM_ARG_UNCONFIRMED_WIRING)}"
-        "  /* ARM's arg that overrides wiring_confirmed = 0 */\n"
+        "  /* ARM's arg that overrides wiring_confirmed = 0 */"
+    )
+    out.append(
+        f"#define PROTO_MOTOR_TEST_DUTY_MAX {_c_float(spec.MOTOR_TEST_DUTY_MAX)}"
+        "  /* largest |COMMAND.arg| of MOTOR_TEST_LEFT/RIGHT (duty fraction) */"
+    )
+    out.append(
+        f"#define PROTO_MOTOR_TEST_HOLD_MS {spec.MOTOR_TEST_HOLD_MS}u"
+        "  /* ms one MOTOR_TEST keeps its motor running */\n"
     )
 
     for enum, tag, prefix in _ENUM_PREFIXES:

@@ -35,7 +35,10 @@ _ENUM_NOTES: dict[str, str] = {
     "REFUSED_MODE": "not allowed in the current mode",
     "REFUSED_TILT": "|phi| outside the arm window",
     "REFUSED_FAULT": "in FAULT only DISARM is accepted",
-    "INVALID_ARG": f"arg not finite or out of range (NUDGE: beyond +-{spec.NUDGE_MAX_M} m)",
+    "INVALID_ARG": (
+        f"arg not finite or out of range (NUDGE: beyond +-{spec.NUDGE_MAX_M} m; MOTOR_TEST: "
+        f"beyond +-{spec.MOTOR_TEST_DUTY_MAX:g})"
+    ),
     "NUDGE": (
         f"arg = setpoint shift in m (+ forward, toward +x), within +-{spec.NUDGE_MAX_M}; "
         "only while ARMED with position hold running (else REFUSED_MODE); adds up"
@@ -51,6 +54,12 @@ _ENUM_NOTES: dict[str, str] = {
         f"arg = {spec.ARM_ARG_UNCONFIRMED_WIRING:g}: arm although wiring_confirmed = 0 "
         "(the expert override); else 0"
     ),
+    "MOTOR_TEST_LEFT": (
+        f"arg = duty fraction within +-{spec.MOTOR_TEST_DUTY_MAX:g} (+ forward as the wiring "
+        f"flags stand): the left motor alone for {spec.MOTOR_TEST_HOLD_MS} ms after the last "
+        "one; only READY or DISARMED; any other command stops it"
+    ),
+    "MOTOR_TEST_RIGHT": "the same for the right motor",
     "MOTOR_LEFT": "left motor's leads swapped: its duty is negated at the pins",
     "MOTOR_RIGHT": "right motor's leads swapped",
     "ENCODER_LEFT": "left encoder counts down going forward: its count is negated",

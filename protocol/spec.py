@@ -32,6 +32,8 @@ __all__ = [
     "MESSAGES",
     "MESSAGES_BY_ID",
     "MODE_NAMES",
+    "MOTOR_TEST_DUTY_MAX",
+    "MOTOR_TEST_HOLD_MS",
     "NUDGE_MAX_M",
     "PARAMS_SIZE",
     "PARAM_FIELDS",
@@ -132,6 +134,10 @@ class Command(IntEnum):
     REBOOT = 6
     PING = 7
     NUDGE = 8
+    MOTOR_TEST_LEFT = 9
+    """Bring-up: drive the left motor alone at duty ``arg`` (see ``MOTOR_TEST_DUTY_MAX``)."""
+    MOTOR_TEST_RIGHT = 10
+    """Bring-up: drive the right motor alone at duty ``arg``."""
 
 
 class CommandStatus(IntEnum):
@@ -146,6 +152,19 @@ class CommandStatus(IntEnum):
     INVALID_ARG = 6
     REFUSED_WIRING = 7
     """ARM while ``wiring_confirmed`` is 0 (see ``ARM_ARG_UNCONFIRMED_WIRING``)."""
+
+
+MOTOR_TEST_DUTY_MAX: Final = 0.5
+"""Largest ``|arg|`` of MOTOR_TEST_LEFT/RIGHT: a duty fraction (+ forward as the wiring stands).
+
+A motor test drives one motor with the robot READY or DISARMED (never ARMED,
+CALIBRATING or in FAULT) for ``MOTOR_TEST_HOLD_MS`` after the last such command: the
+station repeats it while the test runs, so a station that goes away stops the wheel.
+Any other command (DISARM first) stops it at once.
+"""
+
+MOTOR_TEST_HOLD_MS: Final = 250
+"""How long one MOTOR_TEST command keeps its motor running (ms)."""
 
 
 NUDGE_MAX_M: Final = 0.10
@@ -595,7 +614,8 @@ MESSAGES: Final[tuple[MessageSpec, ...]] = (
                 "arg",
                 "f32",
                 "-",
-                "NUDGE: setpoint shift in m; ARM: 1 overrides unconfirmed wiring; else 0",
+                "NUDGE: setpoint shift in m; ARM: 1 overrides unconfirmed wiring; "
+                "MOTOR_TEST_*: duty fraction; else 0",
             ),
         ),
         "A command; answered by COMMAND_ACK.",
@@ -661,6 +681,8 @@ def canonical_json() -> str:
         "commands": {
             "nudge_max_m": NUDGE_MAX_M,
             "arm_arg_unconfirmed_wiring": ARM_ARG_UNCONFIRMED_WIRING,
+            "motor_test_duty_max": MOTOR_TEST_DUTY_MAX,
+            "motor_test_hold_ms": MOTOR_TEST_HOLD_MS,
         },
         "imu_mounts": [[m.code, m.forward, m.left, m.up] for m in MOUNTS],
         "enums": {e.__name__: {m.name: int(m.value) for m in e} for e in _ENUMS},

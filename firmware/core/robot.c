@@ -155,6 +155,7 @@ static ROBOT_COLD void derive_lqr(robot_t *r)
     r->run_len = iterations(r, p->runaway_ms);
     r->ex_bit_len = iterations(r, p->excite_bit_ms);
     r->ex_on = p->excite_amp_n != 0.0f; /* a byte test in the loop, not a float compare */
+    r->mt_hold = iterations(r, PROTO_MOTOR_TEST_HOLD_MS);
 }
 
 /* Constants derived from the parameters, so the loop multiplies instead of dividing. */
@@ -297,6 +298,24 @@ static uint8_t nudge(robot_t *r, float arg_m)
     return PROTO_CMD_STATUS_OK;
 }
 
+/* Bring-up's motor test: one motor alone, the robot not armed, for mt_hold iterations. */
+static uint8_t motor_test(robot_t *r, uint8_t cmd, float arg)
+{
+    if (r->ctrl.mode != PROTO_MODE_READY && r->ctrl.mode != PROTO_MODE_DISARMED) {
+        r->mt_left = 0;
+        return PROTO_CMD_STATUS_REFUSED_MODE; /* ARMED or CALIBRATING (FAULT: above) */
+    }
+    if (fm_abs_gt(arg, PROTO_MOTOR_TEST_DUTY_MAX)) { /* NaN and inf too, as NUDGE's */
+        r->mt_left = 0;
+        return PROTO_CMD_STATUS_INVALID_ARG;
+    }
+    const float duty = arg * 255.0f; /* |duty| <= 127.5: an int16 holds it */
+    r->mt_duty = (int16_t)(duty + ((int32_t)fm_bits(duty) < 0 ? -0.5f : 0.5f));
+    r->mt_side = cmd == PROTO_CMD_MOTOR_TEST_LEFT ? 1u : 2u;
+    r->mt_left = r->mt_hold;
+    return PROTO_CMD_STATUS_OK;
+}
+
 static uint8_t command(robot_t *r, uint8_t cmd, float arg, robot_out_t *out)
 {
     /* PING changes nothing, so it is answered in every mode (liveness probe); the heartbeat
@@ -305,9 +324,13 @@ static uint8_t command(robot_t *r, uint8_t cmd, float arg, robot_out_t *out)
         r->hello_ticks = 0;
         return PROTO_CMD_STATUS_OK;
     }
+    if (cmd != PROTO_CMD_MOTOR_TEST_LEFT && cmd != PROTO_CMD_MOTOR_TEST_RIGHT) {
+        r->mt_left = 0; /* any other command stops a motor test (DISARM first of all) */
+    }
     if (r->ctrl.mode == PROTO_MODE_FAULT && cmd != PROTO_CMD_DISARM) {
-        return cmd >= PROTO_CMD_ARM && cmd <= PROTO_CMD_NUDGE ? PROTO_CMD_STATUS_REFUSED_FAULT
-                                                             : PROTO_CMD_STATUS_UNKNOWN_COMMAND;
+        return cmd >= PROTO_CMD_ARM && cmd <= PROTO_CMD_MOTOR_TEST_RIGHT
+                   ? PROTO_CMD_STATUS_REFUSED_FAULT
+                   : PROTO_CMD_STATUS_UNKNOWN_COMMAND;
     }
     switch (cmd) {
     case PROTO_CMD_ARM: {
@@ -336,6 +359,9 @@ static uint8_t command(robot_t *r, uint8_t cmd, float arg, robot_out_t *out)
         return PROTO_CMD_STATUS_OK;
     case PROTO_CMD_NUDGE:
         return nudge(r, arg);
+    case PROTO_CMD_MOTOR_TEST_LEFT:
+    case PROTO_CMD_MOTOR_TEST_RIGHT:
+        return motor_test(r, cmd, arg);
     case PROTO_CMD_SAVE_PARAMS:
         if (r->ctrl.mode == PROTO_MODE_ARMED) {
             return PROTO_CMD_STATUS_REFUSED_MODE; /* EEPROM writes take ~250 ms */
@@ -659,6 +685,24 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
                 r->x_held = 1;
                 watch_encoders(r, enc_left, enc_right, u_sat, hard, limit);
             }
+        }
+    } else if (r->mt_left) {
+        /* a motor test: READY or DISARMED (a mode change or any command ends it at once) */
+        if (r->ctrl.mode == PROTO_MODE_READY || r->ctrl.mode == PROTO_MODE_DISARMED) {
+            r->mt_left--;
+            if (r->mt_side == 1u) {
+                duty_left = r->mt_duty;
+                out->duty_left = (r->reversed & PROTO_WIRING_MOTOR_LEFT) ? (int16_t)-duty_left
+                                                                          : duty_left;
+            } else {
+                duty_right = r->mt_duty;
+                out->duty_right = (r->reversed & PROTO_WIRING_MOTOR_RIGHT)
+                                      ? (int16_t)-duty_right
+                                      : duty_right;
+            }
+            out->motors_on = 1;
+        } else {
+            r->mt_left = 0;
         }
     }
 

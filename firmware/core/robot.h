@@ -171,6 +171,11 @@ typedef struct {
     uint16_t ex_lfsr, ex_bit_len, ex_bit_n;
     uint8_t ex_on; /* excite_amp_n != 0 */
     float ex_u;
+    /* Motor test (bring-up): the motor driven (0 none, 1 left, 2 right), its duty (+ forward,
+     * -255..255), iterations left, and how many one command gives (PROTO_MOTOR_TEST_HOLD_MS). */
+    uint8_t mt_side;
+    int16_t mt_duty;
+    uint16_t mt_left, mt_hold;
     float u, J;
     uint16_t period_us;
     uint16_t hello_ticks;       /* ticks until the next heartbeat */

@@ -1625,6 +1625,89 @@ static void test_excitation_is_the_documented_prbs_while_armed(void)
     CHECK_NEAR(telemetry(&h).u, (lfsr & 1u) ? 0.75 : -0.75, 1e-3);
 }
 
+/* ---- bring-up's motor test ---- */
+
+static void test_motor_test_drives_one_motor_briefly_and_only_when_not_armed(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    proto_params_t p = h.r.params;
+    p.wiring_reversed = PROTO_WIRING_MOTOR_RIGHT; /* the flag turns the test round too */
+    apply_params(&h, &p, &in);
+    /* READY: the left motor alone at 0.3 (77/255), on the pins and in the telemetry */
+    send_command_arg(&h, 1, PROTO_CMD_MOTOR_TEST_LEFT, 0.3f);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+    CHECK(h.out.motors_on);
+    CHECK_EQ_INT(h.out.duty_left, 77);
+    CHECK_EQ_INT(h.out.duty_right, 0);
+    CHECK_EQ_INT(telemetry(&h).duty_left, 77);
+    /* it runs PROTO_MOTOR_TEST_HOLD_MS (125 iterations at 500 Hz) after the command, then
+     * stops by itself: a station that went away stops the wheel */
+    const int hold = (int)((uint32_t)PROTO_MOTOR_TEST_HOLD_MS * h.r.params.loop_hz / 1000u);
+    for (int i = 1; i < hold; i++) {
+        step(&h, &in);
+        CHECK(h.out.motors_on);
+    }
+    step(&h, &in);
+    CHECK(!h.out.motors_on);
+    CHECK_EQ_INT(h.out.duty_left, 0);
+    CHECK_EQ_INT(telemetry(&h).duty_left, 0);
+    /* the right motor backward: its swapped leads get the opposite pins */
+    send_command_arg(&h, 2, PROTO_CMD_MOTOR_TEST_RIGHT, -0.2f);
+    step(&h, &in);
+    CHECK_EQ_INT(telemetry(&h).duty_right, -51);
+    CHECK_EQ_INT(h.out.duty_right, 51);
+    CHECK_EQ_INT(h.out.duty_left, 0);
+    /* any other command stops it in the same iteration: DISARM first */
+    send_command(&h, 3, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK(!h.out.motors_on);
+    /* DISARMED runs it too; beyond the bound, NaN or inf is refused and stops it */
+    send_command_arg(&h, 4, PROTO_CMD_MOTOR_TEST_LEFT, 0.5f);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_OK);
+    CHECK(h.out.motors_on);
+    const float bad[] = {0.51f, -0.6f, NAN, INFINITY};
+    for (unsigned i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        send_command_arg(&h, (uint16_t)(5 + i), PROTO_CMD_MOTOR_TEST_LEFT, bad[i]);
+        step(&h, &in);
+        CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_INVALID_ARG);
+        CHECK(!h.out.motors_on);
+    }
+    /* ARMED: refused (the law drives the motors), and the test does not outlive an ARM */
+    send_command(&h, 10, PROTO_CMD_CALIBRATE);
+    for (int i = 0; i < 600; i++) {
+        step(&h, &in);
+    }
+    send_command_arg(&h, 11, PROTO_CMD_MOTOR_TEST_LEFT, 0.3f);
+    step(&h, &in);
+    send_command(&h, 12, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_ARMED);
+    CHECK_EQ_INT(h.r.mt_left, 0);
+    send_command_arg(&h, 13, PROTO_CMD_MOTOR_TEST_LEFT, 0.3f);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    send_command(&h, 14, PROTO_CMD_DISARM);
+    step(&h, &in);
+    CHECK(!h.out.motors_on);
+    /* CALIBRATING: refused; FAULT: refused as every command but DISARM */
+    send_command(&h, 15, PROTO_CMD_CALIBRATE);
+    step(&h, &in);
+    send_command_arg(&h, 16, PROTO_CMD_MOTOR_TEST_LEFT, 0.3f);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    CHECK(!h.out.motors_on);
+    ctrl_fault(&h.r.ctrl, PROTO_FAULT_TILT);
+    send_command_arg(&h, 17, PROTO_CMD_MOTOR_TEST_RIGHT, 0.3f);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_FAULT);
+    CHECK(!h.out.motors_on);
+}
+
 int main(void)
 {
     test_golden_station_frames();
@@ -1657,5 +1740,6 @@ int main(void)
     test_runaway_guard_faults_a_wheel_beyond_the_speed_limit();
     test_runaway_guard_only_while_armed_and_restarts_at_arm();
     test_excitation_is_the_documented_prbs_while_armed();
+    test_motor_test_drives_one_motor_briefly_and_only_when_not_armed();
     return check_exit("test_robot");
 }

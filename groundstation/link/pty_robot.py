@@ -54,6 +54,7 @@ from protocol.messages import (
 from protocol.spec import (
     ARM_ARG_UNCONFIRMED_WIRING,
     CRC_SIZE,
+    MOTOR_TEST_DUTY_MAX,
     PARAM_FIELDS,
     PROTOCOL_VERSION,
     SPEC_HASH,
@@ -454,6 +455,12 @@ class PtyRobot:
             return self._arm_status(arg)
         if command == Command.NUDGE:
             return check_nudge(arg) if self._x_held() else CommandStatus.REFUSED_MODE
+        if command in (Command.MOTOR_TEST_LEFT, Command.MOTOR_TEST_RIGHT):
+            if self.mode not in (Mode.READY, Mode.DISARMED):
+                return CommandStatus.REFUSED_MODE
+            return (
+                CommandStatus.OK if abs(arg) <= MOTOR_TEST_DUTY_MAX else CommandStatus.INVALID_ARG
+            )
         return CommandStatus.OK
 
     def _arm_status(self, arg: float) -> CommandStatus:

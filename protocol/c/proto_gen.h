@@ -12,7 +12,7 @@ extern "C" {
 #endif
 
 #define PROTO_VERSION 4u
-#define PROTO_SPEC_HASH 0xE27593FAUL
+#define PROTO_SPEC_HASH 0x4B64579DUL
 #define PROTO_HEADER_SIZE 4u
 #define PROTO_CRC_SIZE 3u
 #define PROTO_BODY_MAX 140u  /* header + payload */
@@ -21,6 +21,8 @@ extern "C" {
 #define PROTO_FIELD_NONE 0xFFu  /* PARAM_ACK.field when no field failed */
 #define PROTO_NUDGE_MAX_M 0.1f  /* m: largest |COMMAND.arg| of NUDGE */
 #define PROTO_ARM_ARG_UNCONFIRMED_WIRING 1.0f  /* ARM's arg that overrides wiring_confirmed = 0 */
+#define PROTO_MOTOR_TEST_DUTY_MAX 0.5f  /* largest |COMMAND.arg| of MOTOR_TEST_LEFT/RIGHT (duty fraction) */
+#define PROTO_MOTOR_TEST_HOLD_MS 250u  /* ms one MOTOR_TEST keeps its motor running */
 
 /* Message ids (header byte 1). 0x0X: robot -> station, 0x1X: station -> robot. */
 enum proto_msg_id {
@@ -65,6 +67,8 @@ enum proto_command {
     PROTO_CMD_REBOOT = 6,
     PROTO_CMD_PING = 7,
     PROTO_CMD_NUDGE = 8,
+    PROTO_CMD_MOTOR_TEST_LEFT = 9,
+    PROTO_CMD_MOTOR_TEST_RIGHT = 10,
 };
 
 /* Result of a COMMAND, in COMMAND_ACK. */
@@ -525,7 +529,7 @@ typedef struct {
 typedef struct {
     uint16_t request_id;                /* -: echoed in COMMAND_ACK */
     uint8_t command;                    /* Command: what to do */
-    float arg;                          /* -: NUDGE: setpoint shift in m; ARM: 1 overrides unconfirmed wiring; else 0 */
+    float arg;                          /* -: NUDGE: setpoint shift in m; ARM: 1 overrides unconfirmed wiring; MOTOR_TEST_*: duty fraction; else 0 */
 } proto_command_t;
 
 /* Payload length of a message id, or -1 when the id is unknown. */

@@ -209,7 +209,12 @@ _TRUNCATED = b"\x09\x02\x11\x05\x01\x03"
         # A good CRC over a COBS block that claims 8 data bytes and has 5.
         (_TRUNCATED + crc3(crc16(_TRUNCATED)), errors.CobsError, "bad COBS"),
         (_TRUNCATED + b"\x81\x82\x83", errors.CrcError, "CRC mismatch in a 9-byte frame"),
-        (b"\x01" * 140, errors.CobsError, "140 wire bytes"),
+        # one byte longer than the longest encoded frame
+        (
+            b"\x01" * (spec.ENCODED_MAX + 1),
+            errors.CobsError,
+            f"{spec.ENCODED_MAX + 1} wire bytes",
+        ),
         (b"\x03\x01\x02", errors.LengthError, "3 wire bytes"),
     ],
 )

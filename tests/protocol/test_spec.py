@@ -144,12 +144,20 @@ def test_spec_hash_is_sha256_of_the_canonical_json() -> None:
     assert f"0x{spec.SPEC_HASH:08X}UL" in (codegen.C_DIR / "proto_gen.h").read_text()
 
 
-def test_nudge_bound_is_in_the_hash_the_header_and_the_doc() -> None:
-    # A robot built with another bound refuses other nudges: the handshake must tell.
+def test_command_bounds_are_in_the_hash_the_header_and_the_doc() -> None:
+    # A robot built with other bounds refuses other commands: the handshake must tell.
     assert spec.NUDGE_MAX_M == 0.10
-    assert json.loads(spec.canonical_json())["commands"] == {"nudge_max_m": 0.10}
+    assert json.loads(spec.canonical_json())["commands"] == {
+        "nudge_max_m": 0.10,
+        "arm_arg_unconfirmed_wiring": 1.0,
+        "motor_test_duty_max": 0.5,
+        "motor_test_hold_ms": 250,
+    }
     header = (codegen.C_DIR / "proto_gen.h").read_text()
     assert "#define PROTO_NUDGE_MAX_M 0.1f" in header
+    assert "#define PROTO_MOTOR_TEST_DUTY_MAX 0.5f" in header
+    assert "#define PROTO_MOTOR_TEST_HOLD_MS 250u" in header
+    assert "PROTO_CMD_MOTOR_TEST_LEFT = 9," in header
     assert "PROTO_CMD_NUDGE = 8," in header and "PROTO_CMD_STATUS_INVALID_ARG = 6," in header
     doc = (codegen.PROTOCOL_DIR / "SPEC.md").read_text()
     assert "| 8 | NUDGE | arg = setpoint shift in m" in doc
