@@ -16,6 +16,7 @@ real robot the page's own ``PageHand`` asks the user.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -37,13 +38,15 @@ from groundstation.bringup.steps import (
     loop_timing_step,
 )
 from groundstation.bringup.watch import Sample, TelemetryWatch
-from groundstation.errors import BringupError, RobotFileError, SimError
+from groundstation.errors import GroundstationError, RobotFileError, SimError
 from groundstation.ui.setup_hand import PageHand, StepCancelled
 from protocol.imu_mount import MOUNTS_BY_CODE, STANDARD, ImuMount
 
 if TYPE_CHECKING:
     from groundstation.session import Session
     from groundstation.sim._robot import SimulatedRobot
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["STEPS", "STEP_TITLES", "SetupRunner", "SetupState", "StepName"]
 
@@ -328,15 +331,21 @@ class SetupRunner:
                 result = calibrate_step(self._session, watch, checked)
             else:
                 result = loop_timing_step(self._session, watch)
-        except BringupError as exc:
-            with self._lock:
-                self._stopped[step] = str(exc)
-                self._results.pop(step, None)
-            return False
+        except GroundstationError as exc:  # refused, stopped, the robot or simulator gone
+            return self._stop(step, str(exc))
+        except Exception:  # a bug must not leave the station's bring-up locked
+            logger.exception("bring-up step %s", step)
+            return self._stop(step, "the step failed inside the station (see its log)")
         with self._lock:
             self._results[step] = result
             self._stopped.pop(step, None)
         return True
+
+    def _stop(self, step: StepName, line: str) -> bool:
+        with self._lock:
+            self._stopped[step] = line
+            self._results.pop(step, None)
+        return False
 
     def _hand(self, run: _Run) -> Hand:
         robot = self._sim_robot() if self._sim_robot is not None else None
@@ -360,7 +369,10 @@ class SetupRunner:
             state = self._state_locked()
             subscribers = list(self._subscribers.values())
         for callback in subscribers:
-            callback(state)
+            try:
+                callback(state)
+            except Exception:  # one page's trouble must not stop the step or the other pages
+                logger.exception("bring-up: a Setup tab could not be updated")
 
     # -- the tilt ----------------------------------------------------------------------
 

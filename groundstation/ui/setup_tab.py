@@ -10,6 +10,7 @@ runs and cannot start one. Closing the page stops the step it started.
 
 from __future__ import annotations
 
+import logging
 import threading
 from typing import Any, Final
 
@@ -27,6 +28,8 @@ from groundstation.ui.setup_runner import (
 )
 
 __all__ = ["SetupTab"]
+
+logger = logging.getLogger(__name__)
 
 INTRO: Final = (
     "Checks the robot's wiring from its own telemetry before its first ARM. Every step "
@@ -68,11 +71,12 @@ class SetupTab:
 
     def __init__(self, tabs: Any, client: viser.ClientHandle, runner: SetupRunner) -> None:
         self._client = client
-        self._id = client.client_id
+        self.client_id = client.client_id
         self._runner = runner
         self._render_lock = threading.Lock()
         self._sent: dict[tuple[int, str], object] = {}
         self._hand: PageHand | None = None
+        self._closed = False
         self._write_line = (
             f"Writes `[wiring]` into {runner.robot_path}."
             if runner.robot_path is not None
@@ -103,11 +107,13 @@ class SetupTab:
                 self.write = gui.add_button("Write to robot file", icon=viser.Icon.FILE_PENCIL)
                 self.write_text = gui.add_markdown("")
         self._wire()
-        runner.subscribe(self._id, self._render)
+        runner.subscribe(self.client_id, self._render)
 
     def close(self) -> None:
         """The page closed: stop the step it started, and stop showing anything."""
-        self._runner.unsubscribe(self._id)
+        with self._render_lock:
+            self._closed = True
+        self._runner.unsubscribe(self.client_id)
 
     # -- actions -----------------------------------------------------------------------
 
@@ -116,13 +122,13 @@ class SetupTab:
         for name in STEPS:
             self.run[name].on_click(lambda _, name=name: self._start((name,)))
         self.done.on_click(lambda _: self._done())
-        self.cancel.on_click(lambda _: self._runner.cancel(self._id))
+        self.cancel.on_click(lambda _: self._runner.cancel(self.client_id))
         self.write.on_click(lambda _: self._write())
 
     def _start(self, steps: tuple[StepName, ...]) -> None:
         hand = PageHand(self._show_instruction)
         self._hand = hand
-        refusal = self._runner.start(steps, self._id, hand)
+        refusal = self._runner.start(steps, self.client_id, hand)
         if refusal is not None:
             self._set(self.status, "content", f"**Not started:** {refusal}.")
 
@@ -145,7 +151,7 @@ class SetupTab:
 
     def _render(self, state: SetupState) -> None:
         with self._render_lock:
-            mine = state.owner == self._id
+            mine = state.owner == self.client_id
             busy = state.running is not None
             if state.running is None:
                 status = ""
@@ -186,10 +192,14 @@ class SetupTab:
     def _put(self, handle: Any, attr: str, value: object) -> None:
         """Send a property only when it changed (the worker renders five times a second)."""
         key = (id(handle), attr)
-        if self._sent.get(key, _UNSENT) == value:
+        if self._closed or self._sent.get(key, _UNSENT) == value:
             return
         self._sent[key] = value
-        setattr(handle, attr, value)
+        try:
+            setattr(handle, attr, value)
+        except Exception:  # the page went away before close() said so: nothing to show it
+            logger.debug("Setup tab of client %d: page gone", self.client_id, exc_info=True)
+            self._closed = True
 
 
 _UNSENT: Final = object()

@@ -10,7 +10,6 @@ simulator's scenario hand. The robot file Write changes is a temporary copy of
 from __future__ import annotations
 
 import contextlib
-import math
 import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ class SetupStation:
     """A viser server with only the Setup tab, the simulated robot and its session."""
 
     server: viser.ViserServer
+    robot: SimulatedRobot
     session: Session
     runner: SetupRunner
     robot_path: Path
@@ -61,8 +61,9 @@ class SetupStation:
         return self.tabs[max(self.tabs)]
 
 
-@pytest.fixture
-def setup_station(tmp_path: Path) -> Iterator[SetupStation]:
+@contextlib.contextmanager
+def serve(tmp_path: Path, *, scenario_hand: bool) -> Iterator[SetupStation]:
+    """The station; without ``scenario_hand`` the runner sees a real robot and asks the page."""
     robot_path = tmp_path / "miswired.toml"
     shutil.copyfile(MISWIRED, robot_path)
     config = SimConfig(motor_model="dc", hold=True, tilt_deg=0.0, imu_mount="x_backward")
@@ -71,8 +72,10 @@ def setup_station(tmp_path: Path) -> Iterator[SetupStation]:
         session.start()
         server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
         server.gui.configure_theme(show_share_button=False)
-        runner = SetupRunner(session, sim_robot=lambda: robot, robot_path=robot_path)
-        station = SetupStation(server, session, runner, robot_path)
+        runner = SetupRunner(
+            session, sim_robot=(lambda: robot) if scenario_hand else None, robot_path=robot_path
+        )
+        station = SetupStation(server, robot, session, runner, robot_path)
 
         def connect(client: viser.ClientHandle) -> None:
             tabs = client.gui.add_tab_group()
@@ -94,6 +97,18 @@ def setup_station(tmp_path: Path) -> Iterator[SetupStation]:
             runner.wait_idle(30.0)
             server.stop()
             session.close()
+
+
+@pytest.fixture
+def setup_station(tmp_path: Path) -> Iterator[SetupStation]:
+    with serve(tmp_path, scenario_hand=True) as station:
+        yield station
+
+
+@pytest.fixture
+def asking_station(tmp_path: Path) -> Iterator[SetupStation]:
+    with serve(tmp_path, scenario_hand=False) as station:
+        yield station
 
 
 def click(page: Any, name: str) -> None:
@@ -138,25 +153,30 @@ def test_the_imu_step_finds_the_chip_backward_and_write_fixes_the_robot_file(
 
 
 def test_a_second_page_sees_the_step_running_and_cannot_start_another(
-    browser: Any, setup_station: SetupStation
+    browser: Any, asking_station: SetupStation
 ) -> None:
-    station = setup_station
+    station = asking_station  # its steps wait for Done: running for as long as the test needs
     first = station.open_page(browser)
     first_tab = station.newest_tab()
     second = station.open_page(browser)
     second_tab = station.newest_tab(known=1)
     assert second_tab is not first_tab
     click(first, "Run IMU mounting")
+    wait_text(first, "Hold the robot upright and still, then press Done.")
     wait_text(second, "IMU mounting is running on another page")
     run_loop = second.get_by_role("button", name="Run Loop timing", exact=True)
     wait_for(run_loop.is_disabled, 30, "the second page's Run buttons disabled")
     assert second.get_by_role("button", name="Run all", exact=True).is_disabled()
+    # the instruction and its buttons are the first page's only
+    assert not second.get_by_role("button", name="Done", exact=True).is_visible()
+    assert not second.get_by_role("button", name="Cancel", exact=True).is_visible()
     # disabled is only what the page shows: the runner refuses the second page itself
-    refusal = station.runner.start(("loop",), second_tab._id, None)
+    refusal = station.runner.start(("loop",), second_tab.client_id, None)
     assert refusal == "a step is running on another page"
+    station.runner.cancel(second_tab.client_id)  # nor can it stop the first page's step
     assert station.runner.state().running == "imu"
     screenshot(second, "setup-running-elsewhere.png")
-    wait_for(lambda: "imu" in station.runner.state().results, 60, "the IMU step's verdict")
+    click(first, "Cancel")
     wait_for(lambda: not run_loop.is_disabled(), 30, "the second page's buttons back")
     click(second, "Run Loop timing")
     wait_for(lambda: "loop" in station.runner.state().results, 60, "the loop step's verdict")
@@ -166,15 +186,15 @@ def test_a_second_page_sees_the_step_running_and_cannot_start_another(
 
 
 def test_closing_the_page_mid_step_stops_it_and_the_next_step_runs(
-    browser: Any, setup_station: SetupStation
+    browser: Any, asking_station: SetupStation
 ) -> None:
-    station = setup_station
+    station = asking_station
     closing = station.open_page(browser)
     station.newest_tab()
     other = station.open_page(browser)
     station.newest_tab(known=1)
     click(closing, "Run all")
-    wait_for(lambda: station.runner.state().running == "imu", 30, "the IMU step running")
+    wait_text(closing, "Hold the robot upright and still, then press Done.")
     wait_text(other, "IMU mounting is running on another page")
     station.contexts[0].close()
     wait_for(lambda: station.runner.state().running is None, 30, "the worker to end its step")
@@ -185,11 +205,34 @@ def test_closing_the_page_mid_step_stops_it_and_the_next_step_runs(
     click(other, "Run Loop timing")
     wait_for(lambda: "loop" in station.runner.state().results, 60, "the loop step's verdict")
     assert station.runner.state().results["loop"].verdict == "pass"
-    # the robot the stopped step had tilted is held upright again
-    wait_for(lambda: abs(_accel_tilt_deg(station)) < 3.0, 10, "the robot upright")
 
 
-def _accel_tilt_deg(station: SetupStation) -> float:
-    latest = station.session.latest()
-    assert latest is not None
-    return math.degrees(math.atan2(latest.ax, latest.az))  # x_backward flips only its sign
+def test_on_a_real_robot_the_page_says_what_to_do_and_done_and_cancel_answer(
+    browser: Any, asking_station: SetupStation
+) -> None:
+    station = asking_station
+    page = station.open_page(browser)
+    done = page.get_by_role("button", name="Done", exact=True)
+    click(page, "Run IMU mounting")
+    # the user's part, as the page asks for it: the scenario socket's hand is theirs
+    for ask, tilt_deg, over_s in (
+        ("Hold the robot upright and still, then press Done.", 0.0, None),
+        ("Tilt the robot about 15 deg forward", -15.0, 1.0),
+        ("Hold the robot upright and still, then press Done.", 0.0, None),
+    ):
+        wait_text(page, ask)
+        station.robot.hold(tilt_deg, over_s=over_s)
+        done.click()
+    wait_for(lambda: station.runner.state().running is None, 60, "the IMU step's end")
+    state = station.runner.state()
+    assert state.stopped == {}, state.stopped
+    assert state.results["imu"].values["imu_mount"] == "x_backward"
+    wait_text(page, "FIXED")
+    click(page, "Run Gyro calibration")
+    wait_text(page, "Hold the robot upright and still, then press Done.")
+    screenshot(page, "setup-asks.png")
+    click(page, "Cancel")
+    wait_for(lambda: station.runner.state().running is None, 10, "the cancelled step's end")
+    assert station.runner.state().stopped == {"gyro": "cancelled on the page"}
+    wait_text(page, "NOT RUN: cancelled on the page")
+    wait_for(lambda: not done.is_visible(), 10, "Done hidden")

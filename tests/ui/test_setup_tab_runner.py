@@ -7,6 +7,7 @@ turns the held simulated robot by the scenario socket and presses Done.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Iterator
@@ -17,7 +18,7 @@ import pytest
 from groundstation.session import Session
 from groundstation.sim import SimConfig, SimulatedRobot
 from groundstation.ui.setup_hand import PageHand
-from groundstation.ui.setup_runner import STEPS, SetupRunner
+from groundstation.ui.setup_runner import PAGE_CLOSED, STEPS, SetupRunner
 from protocol.spec import Mode
 from tests.ui.conftest import wait_for
 
@@ -103,3 +104,25 @@ def test_cancel_stops_a_step_that_waits_for_done_at_once() -> None:
         assert runner.start(("loop",), 8, PageHand(lambda _: None)) is None
         assert runner.wait_idle(30.0)
         assert runner.state().results["loop"].verdict == "pass"
+
+
+def test_a_cancel_stops_the_simulated_hands_step_and_stands_the_robot_upright() -> None:
+    with bench("x_backward") as (robot, session):
+        runner = SetupRunner(session, sim_robot=lambda: robot)
+        assert runner.start(("imu", "gyro"), 7, None) is None
+        wait_for(lambda: runner.state().running == "imu", 10, "the IMU step running")
+        # mid-turn: the scenario hand is tilting the robot forward
+        wait_for(lambda: accel_tilt_deg(session) > 5.0, 30, "the robot tilted")
+        runner.cancel(7, PAGE_CLOSED)
+        assert runner.wait_idle(10.0)
+        state = runner.state()
+        assert state.stopped == {"imu": PAGE_CLOSED}
+        assert state.results == {}
+        wait_for(lambda: abs(accel_tilt_deg(session)) < 2.0, 10, "the robot upright again")
+
+
+def accel_tilt_deg(session: Session) -> float:
+    """The tilt the chip's accelerometer reads as mounted (x_backward: forward is positive)."""
+    latest = session.latest()
+    assert latest is not None
+    return math.degrees(math.atan2(latest.ax, latest.az))
