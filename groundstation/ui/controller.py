@@ -50,7 +50,7 @@ from groundstation.params_file import ParamsFileError, params_from_toml
 from groundstation.record.summary import OPERATOR_SOURCE
 from groundstation.ui import rules
 from groundstation.ui.control_mode import MODE_LABELS, PAPER, POSITION_HOLD, ControlMode, mode_of
-from groundstation.ui.operators import Operator, current_operator
+from groundstation.ui.operators import Operator, action_line, current_operator
 from groundstation.ui.preview_worker import PreviewWorker
 from groundstation.ui.rules import Refused
 from protocol.messages import CommandAck, Event, ParamAck, Params, Telemetry
@@ -745,11 +745,9 @@ class Controller:
         level: Literal["info", "warning"] = "info",
     ) -> None:
         """One operator action in the session's event log: what, by whom, and its outcome."""
-        who = who if who is not None else current_operator()
-        by = f" by {who.label}" if who is not None else ""
         emit = getattr(self._link, "emit", None)
         if callable(emit):  # the session's event log (and the recording)
-            emit(level, OPERATOR_SOURCE, code, f"{what}{by}: {outcome}")
+            emit(level, OPERATOR_SOURCE, code, action_line(what, outcome, who))
 
     # -- commands --------------------------------------------------------------------
 

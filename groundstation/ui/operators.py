@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from contextvars import ContextVar
 from dataclasses import dataclass
 
-__all__ = ["Operator", "acting_as", "current_operator", "operator_of"]
+__all__ = ["Operator", "acting_as", "action_line", "current_operator", "operator_of"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +50,13 @@ def acting_as(operator: Operator | None) -> Iterator[None]:
 def current_operator() -> Operator | None:
     """The operator of the running call (None: the station itself, or not known)."""
     return _CURRENT.get()
+
+
+def action_line(what: str, outcome: str, who: Operator | None = None) -> str:
+    """The event-log text of one action: ``ARM by client 3: sent`` (``who``: the current one)."""
+    who = who if who is not None else current_operator()
+    by = f" by {who.label}" if who is not None else ""
+    return f"{what}{by}: {outcome}"
 
 
 def _remote(host: object) -> str | None:

@@ -17,7 +17,9 @@ from typing import TYPE_CHECKING
 
 from groundstation.errors import RecordError
 from groundstation.record.recorder import Recorder, default_recording_path
+from groundstation.record.summary import OPERATOR_SOURCE
 from groundstation.session_types import RecordingStatus
+from groundstation.ui.operators import action_line
 from groundstation.ui.status import RecordingState
 
 if TYPE_CHECKING:
@@ -117,6 +119,13 @@ class SessionRecording:
             self._session.set_recording_status(
                 RecordingStatus(True, str(rec.part_path), time.time_ns(), 0, "")
             )
+            # Into the file it starts: who started it (the session delivers it after this).
+            self._session.emit(
+                "info",
+                OPERATOR_SOURCE,
+                "record_start",
+                action_line(f"recording {path.name}", "started"),
+            )
             logger.info("recording to %s", path)
             return path
 
@@ -134,6 +143,13 @@ class SessionRecording:
                 self._take_failure_locked(rec)
                 return None
             self._last = final
+            # In the session's log (the file is closed): who stopped it.
+            self._session.emit(
+                "info",
+                OPERATOR_SOURCE,
+                "record_stop",
+                action_line(f"recording {final.name}", "stopped"),
+            )
             self._session.set_recording_status(
                 RecordingStatus(False, str(final), 0, rec.message_count, "")
             )

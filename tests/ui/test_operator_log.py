@@ -140,6 +140,7 @@ def test_every_action_from_the_page_is_in_the_recording_and_inspect(
     assert summary.push_count == 1  # the page's push is a push of the recording
     codes = [a["name"] for a in summary.operator_actions]
     assert codes == [
+        "ui.record_start",  # by the station: --record
         "ui.calibrate",
         "ui.arm",
         "ui.refused",
@@ -153,7 +154,8 @@ def test_every_action_from_the_page_is_in_the_recording_and_inspect(
     ]
     run_inspect_command(path, as_json=False)
     text = capsys.readouterr().out
-    assert "operator      10 actions" in text
+    assert "operator      11 actions" in text
+    assert "recording session-" in text
     assert "pushes        1," in text
     for line in ("ARM", "simulation push 1 rad/s", "LQR design", "revert", "DISARM"):
         assert line in text
