@@ -73,6 +73,21 @@ class PageHand:
             f"Tilt the robot about {tilt_deg:.0f} deg forward (the way it drives) and hold it"
         )
 
+    def lift_wheels(self) -> None:
+        """Ask for the robot lifted (or on a stand), both wheels free."""
+        self._ask("Lift the robot (or put it on a stand) so that both wheels turn freely")
+
+    def guide_on_floor(self) -> bool:
+        """A person's hand rolls the robot instead (safer than letting a motor drive it)."""
+        return False
+
+    def roll_forward(self) -> None:
+        """Ask for the robot rolled forward on the floor by about one wheel turn."""
+        self._ask(
+            "Put the robot on the floor upright and roll it forward (the way it drives) by "
+            "about one wheel turn, then hold it still"
+        )
+
     def _ask(self, text: str) -> None:
         if self._cancelled.is_set():
             raise StepCancelled(self._reason)

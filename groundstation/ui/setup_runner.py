@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Final, Literal
+from typing import TYPE_CHECKING, Any, Final, Literal
 
 from groundstation.bringup.mounting import MountFinding
 from groundstation.bringup.steps import (
@@ -148,7 +148,8 @@ class _CancellableHand:
     """A hand that stops the step at its next move once the run is cancelled."""
 
     def __init__(self, hand: Hand, cancelled: Callable[[], str | None]) -> None:
-        self._hand = hand
+        # Any: it passes on every move a hand has, also those the steps' Hand gains later
+        self._hand: Any = hand
         self._cancelled = cancelled
 
     def _check(self) -> None:
@@ -163,6 +164,18 @@ class _CancellableHand:
     def tilt_forward(self, tilt_deg: float) -> None:
         self._check()
         self._hand.tilt_forward(tilt_deg)
+
+    def lift_wheels(self) -> None:
+        self._check()
+        self._hand.lift_wheels()
+
+    def guide_on_floor(self) -> bool:
+        self._check()
+        return bool(self._hand.guide_on_floor())
+
+    def roll_forward(self) -> None:
+        self._check()
+        self._hand.roll_forward()
 
 
 @dataclass(slots=True)
@@ -281,6 +294,15 @@ class SetupRunner:
         if run.page_hand is not None:
             run.page_hand.cancel(reason)
 
+    def close(self, timeout_s: float = 10.0) -> None:
+        """The station closes: stop whatever runs, from any page, and wait for the worker."""
+        with self._lock:
+            run = self._run
+            self._subscribers.clear()
+        if run is not None:
+            self.cancel(run.owner, "the station closed")
+            self.wait_idle(timeout_s)
+
     def wait_idle(self, timeout_s: float) -> bool:
         """Wait for the worker to end its run (tests, the station's close)."""
         thread = self._thread
@@ -381,7 +403,8 @@ class SetupRunner:
         if latest is None:
             return ""
         applied = self._session.params_state().applied
-        current = MOUNTS_BY_CODE.get(int(getattr(applied, "imu_mount", 0)), STANDARD)
+        # before the robot has reported its parameters: the firmware's default mounting
+        current = STANDARD if applied is None else MOUNTS_BY_CODE[int(applied.imu_mount)]
         sample = (float(latest.ax), float(latest.ay), float(latest.az), 0.0, 0.0, 0.0)
         parts = [f"{_tilt_deg(current, sample):+.1f} deg as mounted now ({current.name})"]
         if self._found is not None and self._found.mount.code != current.code:

@@ -126,3 +126,19 @@ def accel_tilt_deg(session: Session) -> float:
     latest = session.latest()
     assert latest is not None
     return math.degrees(math.atan2(latest.ax, latest.az))
+
+
+def test_closing_the_station_stops_the_step_of_any_page() -> None:
+    with bench("standard") as (_robot, session):
+        runner = SetupRunner(session)
+        waiting = threading.Event()
+
+        def page(text: str | None) -> None:
+            if text is not None:
+                waiting.set()
+
+        assert runner.start(("imu",), 3, PageHand(page, timeout_s=60.0)) is None
+        assert waiting.wait(10.0)
+        runner.close()
+        assert runner.state().running is None
+        assert runner.state().stopped == {"imu": "the station closed"}
