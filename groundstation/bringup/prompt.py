@@ -37,3 +37,18 @@ class PromptHand:
     def tilt_forward(self, tilt_deg: float) -> None:
         """Tilt it forward (the way it drives) by about ``tilt_deg`` and hold it there."""
         self._do(f"Tilt the robot about {tilt_deg:.0f} deg forward (the way it drives) and hold it")
+
+    def lift_wheels(self) -> None:
+        """Lift the robot (or put it on a stand) so both wheels turn freely."""
+        self._do("Lift the robot (or put it on a stand) so that both wheels turn freely")
+
+    def guide_on_floor(self) -> bool:
+        """A person's hand rolls the robot instead (safer than letting a motor drive it)."""
+        return False
+
+    def roll_forward(self) -> None:
+        """Roll it forward on the floor about one wheel turn, upright, and stop."""
+        self._do(
+            "Put the robot on the floor upright and roll it forward (the way it drives) by "
+            "about one wheel turn, then hold it still"
+        )

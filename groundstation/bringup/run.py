@@ -5,7 +5,8 @@ starts the simulated robot of the robot file (its ``[sim.miswire]`` mistakes
 included, the firmware not told) held upright by the scenario hand; on
 ``--serial`` it talks to the real robot and asks the user to move it. Each
 step's line is printed as it ends; ``--write`` puts what was found into the
-robot file's ``[wiring]`` (confirmed only when every step passed or was fixed).
+robot file's ``[wiring]`` (confirmed only when the IMU and the wheels were found
+and no step failed).
 """
 
 from __future__ import annotations
@@ -22,8 +23,11 @@ from groundstation.bringup.steps import (
     calibrate_step,
     imu_step,
     loop_timing_step,
+    robot_params,
 )
 from groundstation.bringup.watch import TelemetryWatch
+from groundstation.bringup.wheel_step import wheels_step
+from protocol.imu_mount import MOUNTS_BY_CODE
 
 if TYPE_CHECKING:
     from groundstation.robot import Robot
@@ -56,11 +60,6 @@ class BringupReport:
             return out
         found = ", ".join(f"{k} = {v!r}" for k, v in self.wiring.items())
         out.append(f"wiring found: {found}" if found else "wiring found: nothing to change")
-        if not self.wiring.get("confirmed"):
-            out.append(
-                "not confirmed: the motors and encoders were not checked (no motor test on "
-                "this firmware)"
-            )
         return out
 
 
@@ -82,6 +81,14 @@ def run_steps(
         gyro = calibrate_step(session, watch, hand)
         progress(_step_line(gyro))
         steps.append(gyro)
+        # the guided drive reads the accelerometer through the mounting just found (or, when
+        # the IMU step failed, the one the robot has)
+        mount = (
+            found.mount if found is not None else MOUNTS_BY_CODE[robot_params(session).imu_mount]
+        )
+        wheels, fixes = wheels_step(session, watch, hand, mount=mount)
+        progress(_step_line(wheels))
+        steps.append(wheels)
         loop = loop_timing_step(session, watch)
         progress(_step_line(loop))
         steps.append(loop)
@@ -90,9 +97,15 @@ def run_steps(
     wiring: dict[str, str | bool] = {}
     if found is not None:
         wiring["imu_mount"] = found.mount.name
-    # "confirmed" says every part of the wiring was checked; the motors and encoders are
-    # not checked by these steps, so bring-up never confirms on its own yet
-    return BringupReport(tuple(steps), wiring)
+    if fixes is not None:
+        for side, fix in fixes.items():
+            wiring[f"motor_{side}_reversed"] = fix.motor_reversed
+            wiring[f"encoder_{side}_reversed"] = fix.encoder_reversed
+    report = BringupReport(tuple(steps), wiring)
+    # confirmed: every part of the wiring was checked on this robot and nothing failed
+    if report.ok and found is not None and fixes is not None:
+        wiring["confirmed"] = True
+    return report
 
 
 @contextlib.contextmanager

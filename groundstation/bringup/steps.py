@@ -18,6 +18,7 @@ from groundstation.bringup.mounting import MountFinding, find_mount
 from groundstation.bringup.watch import Sample, TelemetryWatch
 from groundstation.errors import BringupError
 from protocol.imu_mount import ImuSample
+from protocol.messages import Params
 from protocol.spec import Mode
 
 if TYPE_CHECKING:
@@ -32,6 +33,7 @@ __all__ = [
     "calibrate_step",
     "imu_step",
     "loop_timing_step",
+    "robot_params",
 ]
 
 Verdict = Literal["pass", "fail", "fixed"]
@@ -89,6 +91,18 @@ class Hand(Protocol):
     def tilt_forward(self, tilt_deg: float) -> None:
         """Tilt it forward by about ``tilt_deg`` from upright, smoothly, and hold it there."""
 
+    def lift_wheels(self) -> None:
+        """Hold the robot upright in the air (or on a stand), both wheels free."""
+
+    def guide_on_floor(self) -> bool:
+        """Hold it upright on the floor, loosely, letting the wheels roll it along.
+
+        Returns False when this hand cannot (the user is then asked to roll it by hand).
+        """
+
+    def roll_forward(self) -> None:
+        """Roll the robot forward on the floor by hand, about one wheel turn, and stop."""
+
 
 class SimHand:
     """The simulator's scenario hand (``hold DEG S``): upright is phi = 0, forward phi < 0."""
@@ -104,6 +118,20 @@ class SimHand:
     def tilt_forward(self, tilt_deg: float) -> None:
         """Turn the held body forward to ``-tilt_deg`` over ``turn_s`` simulated seconds."""
         self._robot.hold(-tilt_deg, over_s=self._turn_s)
+
+    def lift_wheels(self) -> None:
+        """Lift the body upright, each wheel free on its own motor."""
+        self._robot.lift(0.0)
+
+    def guide_on_floor(self) -> bool:
+        """Put it down upright, the pitch held by hand, the wheels rolling it (``guide``)."""
+        self._robot.release()
+        self._robot.guide(0.0)
+        return True
+
+    def roll_forward(self) -> None:
+        """Not needed: the simulator's hand guides the robot on the floor instead."""
+        raise BringupError("the simulator's hand guides the robot on the floor instead")
 
 
 def imu_step(
@@ -142,9 +170,7 @@ def imu_step(
         found = find_mount(upright, tilted, [(s.t_s, _imu_sample(s)) for s in turn])
     except BringupError as exc:
         return StepResult("imu", "fail", f"IMU: {exc}", "repeat the step as it says"), None
-    applied = session.params_state().applied
-    # a robot that does not report imu_mount assumes the standard mounting (code 0)
-    current = int(getattr(applied, "imu_mount", 0))
+    current = int(robot_params(session).imu_mount)
     values: dict[str, object] = {
         "imu_mount": found.mount.name,
         "imu_mount_code": found.mount.code,
@@ -205,8 +231,7 @@ def loop_timing_step(
     after = session.link_stats()
     if not window:
         return StepResult("loop", "fail", "no telemetry to time the loop by", "check the link")
-    applied = session.params_state().applied
-    loop_hz = int(applied.loop_hz) if applied is not None else 500
+    loop_hz = int(robot_params(session).loop_hz)
     period_us = 1e6 / loop_hz
     loops = sorted(s.telemetry.loop_us for s in window)
     mean = statistics.fmean(loops)
@@ -235,6 +260,28 @@ def loop_timing_step(
             "loop", "fail", line, "frames were lost: check the cable and the baud rate", values
         )
     return StepResult("loop", "pass", line, values=values)
+
+
+def robot_params(session: Session, *, timeout_s: float = 3.0) -> Params:
+    """The parameters the robot runs, asked for (PARAM_GET) when not known yet.
+
+    Raises
+    ------
+    BringupError
+        The robot did not answer in ``timeout_s``.
+
+    """
+    applied = session.params_state().applied
+    if applied is not None:
+        return applied
+    session.request_params()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        applied = session.params_state().applied
+        if applied is not None:
+            return applied
+        time.sleep(0.02)
+    raise BringupError(f"the robot did not report its parameters in {timeout_s:g} s")
 
 
 def _refuse_armed(session: Session) -> None:

@@ -16,7 +16,9 @@ pytestmark = [pytest.mark.sim, pytest.mark.slow]
 TEST_ROBOTS = Path(__file__).resolve().parents[1] / "robots"
 
 
-def test_bringup_finds_the_backward_imu_and_writes_it(tmp_path: Path) -> None:
+def test_bringup_finds_the_backward_imu_and_the_reversed_motor_and_writes_them(
+    tmp_path: Path,
+) -> None:
     path = tmp_path / "miswired.toml"
     shutil.copy(TEST_ROBOTS / "miswired.toml", path)
     lines: list[str] = []
@@ -31,13 +33,18 @@ def test_bringup_finds_the_backward_imu_and_writes_it(tmp_path: Path) -> None:
     assert by_name["imu"].verdict == "fixed"
     assert by_name["imu"].line.startswith("IMU mounted x_backward")
     assert by_name["gyro"].verdict == "pass"
+    assert by_name["wheels"].verdict == "fixed"
+    assert by_name["wheels"].line.startswith("the left motor's leads are reversed; the right")
     assert by_name["loop"].verdict == "pass"
     assert report.ok
     assert lines[-1] == f"wrote [wiring] to {path}"
     written = load_robot(path)
     assert written.wiring.imu_mount == "x_backward"
-    # the motors were not checked: the wiring is not confirmed
-    assert not written.wiring.confirmed
+    assert written.wiring.motor_left_reversed
+    assert not written.wiring.motor_right_reversed
+    assert not written.wiring.encoder_left_reversed
+    assert not written.wiring.encoder_right_reversed
+    assert written.wiring.confirmed
     # the simulated mistakes stay what they were
     assert written.sim.miswire.imu_mount == "x_backward"
     assert written.sim.miswire.motor_left_reversed
