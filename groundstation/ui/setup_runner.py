@@ -38,7 +38,7 @@ from groundstation.bringup.steps import (
     loop_timing_step,
 )
 from groundstation.bringup.watch import Sample, TelemetryWatch
-from groundstation.errors import GroundstationError, RobotFileError, SimError
+from groundstation.errors import BringupError, GroundstationError, RobotFileError, SimError
 from groundstation.ui.setup_hand import PageHand, StepCancelled
 from protocol.imu_mount import MOUNTS_BY_CODE, STANDARD, ImuMount
 
@@ -224,8 +224,8 @@ class SetupRunner:
 
     @property
     def simulated(self) -> bool:
-        """A simulated robot is there to move (the scenario hand, no Done to press)."""
-        return self._sim_robot is not None and self._sim_robot() is not None
+        """The station's robot is simulated (its scenario hand moves it, no Done to press)."""
+        return self._sim_robot is not None
 
     # -- pages -------------------------------------------------------------------------
 
@@ -318,7 +318,6 @@ class SetupRunner:
         run = self._run
         assert run is not None
         watch = _CancellableWatch(self._cancelled)
-        hand = self._hand(run)
         ticker_stop = threading.Event()
         ticker = threading.Thread(target=self._tick, args=(ticker_stop,), daemon=True)
         self._session.add_listener(watch)
@@ -328,23 +327,23 @@ class SetupRunner:
                 with self._lock:
                     run.step, run.step_started = step, time.monotonic()
                 self._notify()
-                if not self._run_step(step, watch, hand):
+                if not self._run_step(run, step, watch):
                     break
         finally:
             ticker_stop.set()
             self._session.remove_listener(watch)
-            if run.cancel_reason is not None and isinstance(hand, SimHand):
-                self._put_upright(hand)
             with self._lock:
                 self._run = None
             self._notify()
 
-    def _run_step(self, step: StepName, watch: TelemetryWatch, hand: Hand) -> bool:
+    def _run_step(self, run: _Run, step: StepName, watch: TelemetryWatch) -> bool:
         """One step; ``False`` when it was refused or stopped (Run all goes no further)."""
-        checked = _CancellableHand(hand, self._cancelled)
+        hand: Hand | None = None
         try:
             # the steps' own rule, for the loop step too (it does not check it itself)
             _refuse_armed(self._session)
+            hand = self._hand(run)
+            checked = _CancellableHand(hand, self._cancelled)
             if step == "imu":
                 result, found = imu_step(self._session, watch, checked)
                 with self._lock:
@@ -354,6 +353,8 @@ class SetupRunner:
             else:
                 result = loop_timing_step(self._session, watch)
         except GroundstationError as exc:  # refused, stopped, the robot or simulator gone
+            if isinstance(hand, SimHand):
+                self._put_upright(hand)
             return self._stop(step, str(exc))
         except Exception:  # a bug must not leave the station's bring-up locked
             logger.exception("bring-up step %s", step)
@@ -370,11 +371,13 @@ class SetupRunner:
         return False
 
     def _hand(self, run: _Run) -> Hand:
-        robot = self._sim_robot() if self._sim_robot is not None else None
-        if robot is not None:
-            return SimHand(robot)
-        assert run.page_hand is not None
-        return run.page_hand
+        if self._sim_robot is None:
+            assert run.page_hand is not None
+            return run.page_hand
+        robot = self._sim_robot()
+        if robot is None:
+            raise BringupError("the simulator is restarting: run the step again in a moment")
+        return SimHand(robot)
 
     @staticmethod
     def _put_upright(hand: SimHand) -> None:
