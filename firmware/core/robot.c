@@ -467,8 +467,15 @@ static void apply_pending(robot_t *r, robot_out_t *out)
     if (set.params.loop_hz != r->params.loop_hz) {
         out->new_loop_hz = set.params.loop_hz;
     }
+    /* Another mounting turns the chip's axes under the filter: its angle and gyro bias were
+     * learnt on other axes, so it learns them again (ARMED: refused above; in FAULT
+     * ctrl_calibrate refuses, and the CALIBRATE that READY needs after DISARM does it). */
+    const uint8_t remount = set.params.imu_mount != r->params.imu_mount;
     r->params = set.params; /* from here on this iteration runs on the new set */
     derive(r);
+    if (remount) {
+        (void)ctrl_calibrate(&r->ctrl, r->params.loop_hz);
+    }
     r->param_request = set.request_id;
     r->param_stage = 1;
 }
@@ -572,11 +579,11 @@ void robot_step(robot_t *r, const robot_in_t *in, robot_out_t *out)
     float acc_angle_deg = 0.0f;
     float gyro_rate_dps = 0.0f;
     /* the chip's own acceleration (wheels and tangential), which it also senses (accel_comp.h) */
-    const float chip_acc_deg = accomp_step(&r->accomp, enc_left + enc_right, gy);
+    const int32_t chip_acc = accomp_step_fixed(&r->accomp, enc_left + enc_right, gy);
     if (in->imu_status == ROBOT_IMU_OK) {
         /* Leaning backward by phi gives ax = +g sin(phi), az = g cos(phi) (hardware contract);
          * the chip's acceleration comes off the angle, linearly (accel_comp.h says why). */
-        acc_angle_deg = fm_atan2_deg(ax, az) - chip_acc_deg;
+        acc_angle_deg = fm_fixed_to_float(fm_atan2_fixed(ax, az) - chip_acc, FM_ANGLE_FRAC_BITS);
         /* phi positive backward is a negative rotation about the robot's +y axis. */
         gyro_rate_dps = (float)gy * (-1.0f / ROBOT_GYRO_LSB_PER_DPS);
         kf_step(&r->kf, acc_angle_deg, gyro_rate_dps, r->dt_s);

@@ -1708,6 +1708,30 @@ static void test_motor_test_drives_one_motor_briefly_and_only_when_not_armed(voi
     CHECK(!h.out.motors_on);
 }
 
+static void test_a_new_imu_mounting_recalibrates(void)
+{
+    harness_t h;
+    boot_ready(&h, 0.0f);
+    robot_in_t in = sample(0.0f, 1.5f);
+    proto_params_t p = h.r.params;
+    p.imu_mount = 4; /* x_backward */
+    apply_params(&h, &p, &in);
+    /* the filter's angle and bias were learnt on the old axes: calibrating again */
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_CALIBRATING);
+    send_command(&h, 1, PROTO_CMD_ARM);
+    step(&h, &in);
+    CHECK_EQ_INT(command_ack(&h).status, PROTO_CMD_STATUS_REFUSED_MODE);
+    for (int i = 0; i < 600; i++) {
+        step(&h, &in);
+    }
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+    /* a set that keeps the mounting (a gain) does not */
+    p = h.r.params;
+    p.k_phi += 1.0f;
+    apply_params(&h, &p, &in);
+    CHECK_EQ_INT(h.r.ctrl.mode, PROTO_MODE_READY);
+}
+
 int main(void)
 {
     test_golden_station_frames();
@@ -1741,5 +1765,6 @@ int main(void)
     test_runaway_guard_only_while_armed_and_restarts_at_arm();
     test_excitation_is_the_documented_prbs_while_armed();
     test_motor_test_drives_one_motor_briefly_and_only_when_not_armed();
+    test_a_new_imu_mounting_recalibrates();
     return check_exit("test_robot");
 }

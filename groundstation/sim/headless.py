@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from groundstation.session import Session
     from groundstation.sim._robot import SimulatedRobot
     from protocol.codec import Received
+    from protocol.messages import Params
 
 __all__ = [
     "HeadlessSummary",
@@ -309,6 +310,20 @@ def _gains_line(design: LqrDesign) -> str:
     return f"gains from the robot file ({design.model.dynamics} model): {gains}"
 
 
+def _apply_before_arming(session: Session, collector: _Collector, params: Params) -> None:
+    """Send the robot file's set and wait until the robot is READY under it.
+
+    A set with another IMU mounting makes the robot calibrate again (its filter learnt
+    the old axes), so ARM waits for a READY frame sent after the set's acknowledgement.
+    """
+    applied = session.set_params(params, timeout_s=5.0)
+    if not applied.ok:
+        raise SimError(f"the robot file's parameters were refused: {applied.reason}")
+    collector.ready.clear()
+    if not collector.ready.wait(30.0):
+        raise SimError("the simulated robot did not become ready after its parameters")
+
+
 def run_headless(
     *,
     duration_s: float,
@@ -389,9 +404,7 @@ def run_headless(
             robot.on_truth(lambda t: session.feed_truth(time.time_ns(), t), 100.0)
             if not collector.ready.wait(60.0):
                 raise SimError("the simulated robot did not become ready within 60 s")
-            applied = session.set_params(params, timeout_s=5.0)
-            if not applied.ok:
-                raise SimError(f"the robot file's parameters were refused: {applied.reason}")
+            _apply_before_arming(session, collector, params)
             if progress is not None:
                 progress(_gains_line(design))
             armed = session.arm()

@@ -10,6 +10,7 @@ import pytest
 from groundstation.bringup.prompt import PromptHand
 from groundstation.bringup.run import run_bringup
 from groundstation.robot import load_robot
+from groundstation.sim.headless import Push, run_headless
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
@@ -48,3 +49,20 @@ def test_bringup_finds_the_backward_imu_and_the_reversed_motor_and_writes_them(
     # the simulated mistakes stay what they were
     assert written.sim.miswire.imu_mount == "x_backward"
     assert written.sim.miswire.motor_left_reversed
+
+    # the same robot, wired as wrong as before, now balances and recovers a push: the
+    # station gave the firmware the [wiring] bring-up wrote (the firmware recalibrated
+    # under the new mounting before the ARM)
+    summary = run_headless(
+        duration_s=15.0,
+        pushes=[Push(8.0, 1.0)],
+        seed=3,
+        fast=True,
+        robot_file=written,
+        motor_model="dc",
+    )
+    assert (summary.final_mode, summary.final_fault) == ("armed", "none")
+    assert summary.lost == 0
+    (push,) = summary.pushes
+    assert push.recovery_s is not None, summary.lines()
+    assert push.recovery_s < 1.0
