@@ -112,7 +112,7 @@ class SetupState:
     def wiring(self) -> dict[str, str | bool]:
         """The ``[wiring]`` keys what was found adds up to.
 
-        Never ``confirmed``: the motors and encoders are not checked on this firmware.
+        Never ``confirmed``: this runner does not check the motors and encoders.
         """
         return {} if self.found is None else {"imu_mount": self.found.mount.name}
 

@@ -46,9 +46,9 @@ STEP_ABOUT: Final[dict[StepName, str]] = {
 }
 
 MOTORS_TEXT: Final = (
-    "_Not available on this firmware: spinning each wheel alone needs a motor test command "
-    "the firmware does not have yet. The motors' polarity and the encoders' direction stay "
-    "unchecked, so the wiring written here is never marked confirmed._"
+    "_Not in this tab yet: it could not yet stop a wheel at once when the page closes. Run "
+    "`groundstation bringup --robot FILE --write` for the motors and encoders; until then "
+    "the wiring written here is never marked confirmed._"
 )
 
 BAR_MAX: Final = 95.0

@@ -143,7 +143,8 @@ def test_the_imu_step_finds_the_chip_backward_and_write_fixes_the_robot_file(
     wait_text(page, "gyro calibrated: bias")
     assert load_robot(station.robot_path).wiring.imu_mount == "standard"
     click(page, "Write to robot file")
-    wait_text(page, f"to {station.robot_path}")
+    wait_text(page, "wrote [wiring] imu_mount = 'x_backward' to")
+    wait_text(page, str(station.robot_path))
     written = load_robot(station.robot_path)
     assert written.wiring.imu_mount == "x_backward"
     assert not written.wiring.confirmed  # the motors and encoders were not checked

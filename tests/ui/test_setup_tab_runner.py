@@ -43,6 +43,8 @@ def test_every_step_refuses_to_start_while_armed() -> None:
     with bench("standard") as (robot, session):
         wait_for(lambda: (t := session.latest()) is not None and t.mode == Mode.READY, 30, "READY")
         assert session.arm().outcome == "ok"
+        # the acknowledgement comes before the first frame that says ARMED
+        wait_for(lambda: (t := session.latest()) is not None and t.mode == Mode.ARMED, 5, "ARMED")
         runner = SetupRunner(session, sim_robot=lambda: robot)
         for step in STEPS:
             assert runner.start((step,), 1, None) is None
