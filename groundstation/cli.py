@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Literal, NoReturn
+from typing import TYPE_CHECKING, Annotated, Literal, NoReturn
 
 import typer
 from typer.exceptions import TyperException
 
 from groundstation.errors import GroundstationError
+
+if TYPE_CHECKING:
+    from groundstation.robot import Robot
 
 app = typer.Typer(
     name="groundstation",
@@ -396,6 +399,15 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
             "the paper's exact force on a cart, for comparisons with the paper.",
         ),
     ] = "dc",
+    identify_run: Annotated[
+        bool,
+        typer.Option(
+            "--identify-run",
+            help="An identification run (needs --record, at most 60 s): arm, add the "
+            "firmware's bounded PRBS to u and push, record; fit it with 'groundstation "
+            "identify'.",
+        ),
+    ] = False,
 ) -> None:
     """Run the simulated robot with the station's link: arm, push, summarise (--headless).
 
@@ -412,6 +424,18 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
     except SimError as exc:
         _fail(str(exc), 2)
     described = load_robot(robot)
+    if identify_run:
+        _identification_run(
+            described,
+            duration,
+            record,
+            seed,
+            fast=fast,
+            tilt_deg=tilt,
+            pushed=bool(push),
+            motor_model=motor_model,
+        )
+        return
     summary = run_headless(
         duration_s=duration,
         pushes=pushes,
@@ -425,6 +449,59 @@ def sim(  # noqa: PLR0917 (typer maps each option to a parameter)
     )
     for line in summary.lines():
         typer.echo(line)
+
+
+def _identification_run(
+    described: Robot,
+    duration: float,
+    record: Path | None,
+    seed: int,
+    *,
+    fast: bool,
+    tilt_deg: float,
+    pushed: bool,
+    motor_model: str,
+) -> None:
+    from groundstation.identify.run import run_identification
+
+    if record is None:
+        _fail("--identify-run needs --record FILE.mcap (the fit reads the recording)", 2)
+    if pushed or motor_model != "dc":
+        _fail("--identify-run pushes on its own, on DC motors: drop --push/--motor-model", 2)
+    run = run_identification(
+        described, duration, record, seed, fast=fast, tilt_deg=tilt_deg, progress=typer.echo
+    )
+    for line in run.lines():
+        typer.echo(line)
+
+
+@app.command()
+def identify(
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="A recording (.mcap): an identification run, or the robot balancing under pushes."
+        ),
+    ],
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    write_robot: Annotated[
+        Path | None,
+        typer.Option(help="Write the identified robot file here (l and I solved for a21, b2)."),
+    ] = None,
+    robot: Annotated[
+        Path | None,
+        typer.Option(help="The robot file the recording must be of (default: the one it holds)."),
+    ] = None,
+    plot: Annotated[
+        bool, typer.Option("--plot", help="Write the held-out validation plot (PNG) beside it.")
+    ] = False,
+) -> None:
+    """Identify the plant from a recording: a21, b2 and the friction, with uncertainty."""
+    from groundstation.identify.command import run_identify_command
+
+    run_identify_command(
+        file, as_json=json_out, write_robot=write_robot, robot_path=robot, plot=plot
+    )
 
 
 @app.command()
