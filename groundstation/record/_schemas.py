@@ -31,6 +31,8 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 
+from protocol.spec import PARAM_FIELDS
+
 __all__ = [
     "FOXGLOVE_SCHEMAS",
     "TOPICS",
@@ -240,6 +242,14 @@ class ParamsRecord(msgspec.Struct, gc=False):
     batt_divider: float
     drive_drop_v: float
     drive_mode: int
+    imu_mount: int
+    wiring_reversed: int
+    wiring_confirmed: int
+    wheel_speed_max_mps: float
+    runaway_ms: int
+    excite_amp_n: float
+    excite_bit_ms: int
+    excite_seed: int
 
 
 class LinkRecord(msgspec.Struct, gc=False):
@@ -325,6 +335,20 @@ class LogMsg(msgspec.Struct, gc=False):
     line: int
 
 
+_SPEC_DESCRIBED: Final = frozenset(
+    (
+        "imu_mount",
+        "wiring_reversed",
+        "wiring_confirmed",
+        "wheel_speed_max_mps",
+        "runaway_ms",
+        "excite_amp_n",
+        "excite_bit_ms",
+        "excite_seed",
+    )
+)
+"""``/params`` fields whose description is the spec's own line."""
+
 _DESCRIPTIONS: Final[dict[str, str]] = {
     "seq": "frame sequence number of the robot's link (u16, wraps at 65536)",
     "t_mcu_us": "robot clock at the control-loop iteration (us, u32, wraps)",
@@ -383,6 +407,8 @@ _DESCRIPTIONS: Final[dict[str, str]] = {
     "batt_divider": "battery divider ratio V_batt / V_pin on ADC1 (0: none wired)",
     "drive_drop_v": "H-bridge voltage drop (V)",
     "drive_mode": "drive: 0 duty = u / u_max (force source), 1 DC-motor model",
+    # the wiring, the runaway guard and the identification's excitation: as the spec says
+    **{f.name: f"{f.doc} ({f.unit})" for f in PARAM_FIELDS if f.name in _SPEC_DESCRIBED},
     "connected": "the serial link is open and the robot answered",
     "frames": "frames received (total)",
     "bytes": "bytes received (total)",

@@ -823,6 +823,14 @@ class Recorder:
             batt_divider=p.batt_divider,
             drive_drop_v=p.drive_drop_v,
             drive_mode=p.drive_mode,
+            imu_mount=p.imu_mount,
+            wiring_reversed=p.wiring_reversed,
+            wiring_confirmed=p.wiring_confirmed,
+            wheel_speed_max_mps=p.wheel_speed_max_mps,
+            runaway_ms=p.runaway_ms,
+            excite_amp_n=p.excite_amp_n,
+            excite_bit_ms=p.excite_bit_ms,
+            excite_seed=p.excite_seed,
         )
         self._add(self._ch_params, t_ns, self._enc.encode(record))
         self._param_hash = param_hash
