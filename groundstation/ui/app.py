@@ -4,9 +4,13 @@ One thread, :meth:`LiveApp._run`, sends everything the browsers see, in
 ``server.atomic()`` batches at a fixed tick (30 Hz for the 3D pose, plots at
 the rate the slowest browser keeps up with, as the pages report it
 (:mod:`groundstation.ui.client_health`), text at 4 Hz), never per
-telemetry frame. Controls are built per client in ``on_client_connect``; a
-read-only station builds none, so its clients hold no handle that could
-change anything.
+telemetry frame. A change of the robot's mode or fault is the exception: the
+status line goes out in the first tick that sees it, ahead of that tick's
+plots, and every page shows it as soon as it arrives
+(:mod:`groundstation.ui.urgent`), so a Disarm is seen at once.
+
+Controls are built per client in ``on_client_connect``; a read-only station
+builds none, so its clients hold no handle that could change anything.
 """
 
 from __future__ import annotations
@@ -25,13 +29,16 @@ from groundstation.robot.geometry import RobotGeometry
 from groundstation.ui.client_health import ClientHealth
 from groundstation.ui.control_mode import POSITION_HOLD, mode_of
 from groundstation.ui.controller import Controller, Designer
-from groundstation.ui.live_model import LiveModel
+from groundstation.ui.live_model import LiveModel, LiveStatus
 from groundstation.ui.panels import ClientPanel, KalmanPreviewer, RecorderControl
 from groundstation.ui.plots import WINDOW_S, ClientLag, LivePlots
 from groundstation.ui.rate import RateGovernor
 from groundstation.ui.robot3d import Pose, RobotScene
+from groundstation.ui.runaway_watch import RunawayReading, RunawayWatch, wheel_speed_limit_mps
+from groundstation.ui.setup_runner import SetupRunner
 from groundstation.ui.sim_supervisor import SimNotice
-from groundstation.ui.status import RecordingState, format_log, format_status
+from groundstation.ui.status import RecordingState, format_log, format_status, loop_period_us
+from groundstation.ui.urgent import show_at_once
 
 logger = logging.getLogger(__name__)
 
@@ -63,6 +70,10 @@ class LiveApp:
         The control rules; None (or ``options.read_only``) serves no control.
     designer : Designer, optional
         For the optimal-cost reference beside J.
+    emit : callable, optional
+        ``Session.emit(level, source, code, text)``: the runaway warning's line goes
+        into the session's log (the page's Log and the recording); without it, into
+        the page's Log only.
 
     """
 
@@ -78,8 +89,11 @@ class LiveApp:
         kalman_preview: KalmanPreviewer | None = None,
         last_file: Callable[[], Path | None] = lambda: None,
         sim_notice: Callable[[], SimNotice | None] | None = None,
+        emit: Callable[[str, str, str, str], None] | None = None,
+        setup: SetupRunner | None = None,
     ) -> None:
         self.server = server
+        self._setup = setup
         self.model = model
         self.controller = None if options.read_only else controller
         self.options = options
@@ -88,6 +102,9 @@ class LiveApp:
         self._kalman_preview = kalman_preview
         self._last_file = last_file
         self._sim_notice = sim_notice
+        self._emit = emit
+        self.runaway = RunawayWatch()
+        self._reading: RunawayReading | None = None
         self._panels: dict[int, ClientPanel] = {}
         self._panels_lock = threading.Lock()
         self._stop = threading.Event()
@@ -97,6 +114,7 @@ class LiveApp:
         # Only a client that may control reports its lag (it slows everyone's plots).
         self.health = ClientHealth(enabled=self.controller is not None)
         self._p_cache: tuple[tuple[float, ...], np.ndarray | None] | None = None
+        self._shown_mode: tuple[int, int] | None = None  # (mode, fault) the status line says
         self.ticks = 0
 
         server.gui.set_panel_label(options.title)
@@ -118,6 +136,7 @@ class LiveApp:
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         RobotScene.set_camera(client)
+        show_at_once(client, (self.status_md,))
         self.health.attach(client)
         if self.controller is None:
             return
@@ -127,6 +146,7 @@ class LiveApp:
             recorder=self._recorder,
             kalman_preview=self._kalman_preview,
             last_file=self._last_file,
+            setup=self._setup,
         )
         with self._panels_lock:
             self._panels[client.client_id] = panel
@@ -135,7 +155,9 @@ class LiveApp:
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         self.health.forget(client.client_id)
         with self._panels_lock:
-            self._panels.pop(client.client_id, None)
+            panel = self._panels.pop(client.client_id, None)
+        if panel is not None and panel.setup_tab is not None:
+            panel.setup_tab.close()  # a step this page ran stops
         if self.controller is not None:  # its previews would write into a gone page
             self.controller.previews.discard(client.client_id)
 
@@ -195,8 +217,17 @@ class LiveApp:
         if self.controller is not None:
             self.controller.tick()
         st = self.model.status()
+        tm = st.telemetry
+        self._reading = self._watch(st, now)
+        mode = (tm.mode, tm.fault) if tm is not None else None
+        mode_changed = mode != self._shown_mode
+        if mode_changed:
+            # Alone and first: nothing of this tick is queued ahead of it.
+            self._shown_mode = mode
+            self.status_md.content = self._status_text(st)
+            self.server.flush()
+            text = True  # the log and the panels follow in the batch
         with self.server.atomic():
-            tm = st.telemetry
             if tm is not None and scene:
                 truth = st.truth if self.options.sim else None
                 self.scene.update(
@@ -211,10 +242,8 @@ class LiveApp:
                 setpoint = self.controller.setpoint_m() if self.controller is not None else None
                 self.plots.update(self.model.window(WINDOW_S), self._j_opt(st), setpoint)
             if text:
-                rec = self._recorder.state() if self._recorder is not None else RecordingState()
-                self.status_md.content = format_status(
-                    st, rec, now_s=self.model.now_s(), sim=self.options.sim
-                )
+                if not mode_changed:
+                    self.status_md.content = self._status_text(st)
                 self.log_md.content = format_log(st)
                 self._show_sim_notice()
                 with self._panels_lock:
@@ -223,6 +252,32 @@ class LiveApp:
                     p.refresh()
         self._lag.mark(now)
         self.ticks += 1
+
+    def _status_text(self, st: LiveStatus) -> str:
+        rec = self._recorder.state() if self._recorder is not None else RecordingState()
+        return format_status(
+            st, rec, now_s=self.model.now_s(), sim=self.options.sim, watch=self._reading
+        )
+
+    def _watch(self, st: LiveStatus, now: float) -> RunawayReading | None:
+        """One sample of the runaway watch per tick; a number turning red is said once."""
+        tm = st.telemetry
+        if tm is None:
+            return None
+        reading = self.runaway.observe(
+            now,
+            loop_us=tm.loop_us,
+            period_us=loop_period_us(st),
+            speed_mps=st.x_dot_mps,
+            speed_limit_mps=wheel_speed_limit_mps(st.applied),
+        )
+        for line in reading.lines:
+            logger.warning("%s", line)
+            if self._emit is not None:  # the session's log: the page's Log and the recording
+                self._emit("warning", "ui", "runaway_warning", line)
+            else:
+                self.model.note("warning", line)
+        return reading
 
     def _show_sim_notice(self) -> None:
         notice = self._sim_notice() if self._sim_notice is not None else None

@@ -1,11 +1,17 @@
 """The status panel text: mode and fault, link health, loop time, versions, recording.
 
 Pure formatting (markdown strings) from a ``LiveStatus``; the app puts the
-text into one shared markdown element a few times per second.
+text into one shared markdown element a few times per second. The loop time
+and the wheel speed carry the runaway watch's level
+(:mod:`groundstation.ui.runaway_watch`) as a colour and a word, in a span
+whose ``data-level`` says it (``ok``, ``amber``, ``red``). Text that comes
+from outside the station (file names, reasons) is HTML-escaped: viser's
+markdown renders raw HTML, and the status line is every client's.
 """
 
 from __future__ import annotations
 
+import html
 from dataclasses import dataclass
 
 from groundstation.ui.control_mode import (
@@ -16,6 +22,8 @@ from groundstation.ui.control_mode import (
     mode_of,
 )
 from groundstation.ui.live_model import LiveStatus
+from groundstation.ui.runaway_watch import Gauge, Level, RunawayReading
+from protocol.messages import Params, Telemetry
 from protocol.spec import Fault, Mode, ParamSource, ResetCause
 
 _MODE_BADGE = {
@@ -43,7 +51,68 @@ class RecordingState:
 
 def recording_failure_text(rec: RecordingState) -> str:
     """``Recording failed: <reason>; salvage with: groundstation salvage <file>`` (markdown)."""
-    return f"**Recording failed:** {rec.failure}" if rec.failure else ""
+    return f"**Recording failed:** {html.escape(rec.failure)}" if rec.failure else ""
+
+
+def applied_force_n(tm: Telemetry, applied: Params | None) -> float:
+    """The force the firmware drives the wheels with: u clipped to +-u_max, 0 unless ARMED.
+
+    TELEMETRY's ``u`` is the law's output, computed in every mode; the motors
+    run only in ARMED, and there with ``u`` saturated at ``u_max``.
+    """
+    if tm.mode != Mode.ARMED:
+        return 0.0
+    u_max = (applied if applied is not None else Params.defaults()).u_max
+    return max(-u_max, min(u_max, tm.u))
+
+
+def force_text(tm: Telemetry, applied: Params | None) -> str:
+    """``**u:** applied force`` and, where it differs, what the law computed."""
+    force = applied_force_n(tm, applied)
+    text = f"**u:** {force:+.2f} N applied"
+    if tm.mode != Mode.ARMED:
+        return text + f" (motors off; the law computes {tm.u:+.2f} N)"
+    if force != tm.u:
+        return text + f" (the law's {tm.u:+.2f} N clipped at u_max)"
+    return text
+
+
+def loop_period_us(s: LiveStatus) -> float:
+    """The control loop's period: from the HELLO's rate, else the default 500 Hz."""
+    loop_hz = s.hello.loop_hz if s.hello is not None and s.hello.loop_hz else None
+    return 1e6 / (loop_hz or Params.defaults().loop_hz)
+
+
+_LEVEL_STYLE: dict[Level, tuple[str, str]] = {
+    "ok": ("", ""),
+    "amber": ("color:#b35c00;font-weight:600", " high"),
+    "red": ("color:#c92a2a;font-weight:700", " near its limit"),
+}
+
+
+def watched(kind: str, level: Level, text: str) -> str:
+    """``text`` in the runaway watch's colour and word for ``level``."""
+    style, word = _LEVEL_STYLE[level]
+    return f'<span data-watch="{kind}" data-level="{level}" style="{style}">{text}{word}</span>'
+
+
+def _loop_text(tm: Telemetry, period_us: float, gauge: Gauge | None) -> str:
+    if gauge is None:  # no watch: this frame alone
+        return f"{tm.loop_us} us of {period_us:.0f} us ({100.0 * tm.loop_us / period_us:.0f} %)"
+    text = (
+        f"{gauge.value:.0f} us of {period_us:.0f} us ({100.0 * gauge.fraction:.0f} %, 1 s median)"
+    )
+    return watched("loop", gauge.level, text)
+
+
+def _wheels_text(speed: Gauge | None) -> str:
+    if speed is None:
+        return ""
+    text = (
+        f"{speed.value:.2f} m/s, {100.0 * speed.fraction:.0f} % of the runaway limit "
+        f"{speed.limit:.2f} m/s"
+    )
+    return f", **wheels:** {watched('speed', speed.level, text)}"
 
 
 def mode_name(mode: int) -> str:
@@ -79,8 +148,15 @@ def control_text(s: LiveStatus) -> str:
     return f"{MODE_SHORT[mode]} ({MODE_LABELS[mode].split(' (')[0].lower()})"
 
 
-def format_status(s: LiveStatus, rec: RecordingState, *, now_s: float, sim: bool) -> str:
-    """The status panel's markdown."""
+def format_status(
+    s: LiveStatus,
+    rec: RecordingState,
+    *,
+    now_s: float,
+    sim: bool,
+    watch: RunawayReading | None = None,
+) -> str:
+    """The status panel's markdown (``watch``: the runaway watch's judgement, coloured)."""
     lines: list[str] = []
     tm = s.telemetry
     stale = tm is None or now_s - s.t_received_s > 1.0
@@ -95,14 +171,15 @@ def format_status(s: LiveStatus, rec: RecordingState, *, now_s: float, sim: bool
             text += f" (no telemetry for {now_s - s.t_received_s:.1f} s)"
         lines.append(text + f", **control:** {control_text(s)}")
         lines.append(
-            f"**Tilt:** {tm.kf_angle_deg:+.2f} deg, **u:** {tm.u:+.2f} N, **J:** {tm.J:.1f}, "
+            f"**Tilt:** {tm.kf_angle_deg:+.2f} deg, {force_text(tm, s.applied)}, "
+            f"**J:** {tm.J:.1f}, "
             f"**x:** {s.x_m:+.3f} m, **x_dot:** {s.x_dot_mps:+.3f} m/s"
         )
-        period_us = 1e6 / s.hello.loop_hz if s.hello and s.hello.loop_hz else 2000.0
+        period_us = loop_period_us(s)
         lines.append(
-            f"**Loop:** {tm.loop_us} us of {period_us:.0f} us "
-            f"({100.0 * tm.loop_us / period_us:.0f} %), overruns {tm.overruns}, "
-            f"TX dropped {tm.tx_dropped}"
+            f"**Loop:** {_loop_text(tm, period_us, watch.loop if watch else None)}, "
+            f"overruns {tm.overruns}, TX dropped {tm.tx_dropped}"
+            + _wheels_text(watch.speed if watch else None)
         )
     link = s.link
     if link is None:
@@ -141,5 +218,7 @@ def format_log(s: LiveStatus, n: int = 8) -> str:
     """The last ``n`` events, newest first."""
     if not s.events:
         return "_no events yet_"
-    rows = [f"`{t:7.1f}` {level}: {text}" for t, level, text in reversed(s.events[-n:])]
+    rows = [
+        f"`{t:7.1f}` {level}: {html.escape(text)}" for t, level, text in reversed(s.events[-n:])
+    ]
     return "  \n".join(rows)
