@@ -41,6 +41,7 @@ from groundstation.ui.controller import Controller, GainPreview
 from groundstation.ui.dispatch import mark_safety
 from groundstation.ui.kalman import KalmanPreviewResult
 from groundstation.ui.rules import Refused
+from groundstation.ui.setup_tab import SetupTab
 from groundstation.ui.status import RecordingState, recording_failure_text
 from groundstation.ui.typing_guard import TypedRefusal
 from protocol.messages import Params
@@ -48,6 +49,8 @@ from protocol.spec import Command
 
 if TYPE_CHECKING:
     from pathlib import Path
+
+    from groundstation.ui.setup_runner import SetupRunner
 
 logger = logging.getLogger(__name__)
 
@@ -137,6 +140,7 @@ class ClientPanel:
         recorder: RecorderControl | None,
         kalman_preview: KalmanPreviewer | None,
         last_file: Callable[[], Path | None],
+        setup: SetupRunner | None = None,
     ) -> None:
         self._client = client
         self._c = controller
@@ -155,6 +159,7 @@ class ClientPanel:
         self._build_kalman(applied)
         self._build_robot()
         self._build_record()
+        self.setup_tab = SetupTab(self._tabs, client, setup) if setup is not None else None
         self._wire()
         typing_guard.attach(client, self._on_typed)
         self._show_hold_widgets(self.control == POSITION_HOLD)

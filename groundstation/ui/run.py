@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from groundstation.session import Session
     from groundstation.sim.headless import MotorModel
     from groundstation.ui.recording import SessionRecording
+    from groundstation.ui.setup_runner import SetupRunner
     from groundstation.ui.sim_supervisor import SimSupervisor
 
 logger = logging.getLogger(__name__)
@@ -67,6 +68,7 @@ class LiveStation:
         self.app: LiveApp | None = None
         self.robot: Robot | None = None  # the robot file this station serves
         self.address: ServerAddress | None = None
+        self.setup: SetupRunner | None = None  # bring-up's steps, one at a time per station
         self.model = LiveModel()
         self.controller: Controller | None = None
         try:
@@ -126,6 +128,14 @@ class LiveStation:
 
             self.session.add_listener(RobotFileCheck(self.session, robot))
         self.session.start()
+        from groundstation.ui.setup_runner import SetupRunner
+
+        sim_supervisor = self.sim
+        self.setup = SetupRunner(
+            self.session,
+            sim_robot=(lambda: sim_supervisor.robot) if sim_supervisor is not None else None,
+            robot_path=o.robot.path if o.robot is not None else None,
+        )
         if self.sim is not None:
             session = self.session
             self.sim.on_truth(lambda t: session.feed_truth(time.time_ns(), t), o.truth_rate_hz)
@@ -159,6 +169,7 @@ class LiveStation:
             kalman_preview=kalman,
             last_file=self.recording.last_file,
             sim_notice=(lambda: sim.notice) if (sim := self.sim) is not None else None,
+            setup=None if o.read_only else self.setup,
         )
         self.app.start()
 
@@ -191,6 +202,7 @@ class LiveStation:
     def close(self) -> None:
         """Stop everything this station started (idempotent, never raises)."""
         steps = (
+            ("bring-up", self.setup.close if self.setup else None),
             ("UI loop", self.app.stop if self.app else None),
             ("recording", self.recording.stop if self.recording else None),
             ("session", self.session.close if self.session else None),
@@ -204,6 +216,7 @@ class LiveStation:
                 step()
             except Exception:
                 logger.exception("stopping the %s failed", name)
+        self.setup = None
         self.app = None
         self.recording = None
         self.session = None
