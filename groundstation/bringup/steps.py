@@ -33,6 +33,7 @@ __all__ = [
     "calibrate_step",
     "imu_step",
     "loop_timing_step",
+    "refuse_armed",
     "robot_params",
 ]
 
@@ -157,7 +158,7 @@ def imu_step(
         finding is ``None`` when the readings did not say.
 
     """
-    _refuse_armed(session)
+    refuse_armed(session)
     hand.stand_upright()
     watch.collect(0.2)  # let the hand's placement settle out of the window
     upright = _imu(watch.collect(STILL_S))
@@ -189,7 +190,7 @@ def calibrate_step(session: Session, watch: TelemetryWatch, hand: Hand) -> StepR
     The firmware averages the gyro while the robot is still (and starts over when it
     moves); the step waits for READY and reads the bias the Kalman filter starts from.
     """
-    _refuse_armed(session)
+    refuse_armed(session)
     hand.stand_upright()
     result = session.calibrate()
     if result.outcome != "ok":
@@ -226,6 +227,7 @@ def loop_timing_step(
     session: Session, watch: TelemetryWatch, *, seconds: float = 2.0
 ) -> StepResult:
     """The control loop's time per iteration and the link's losses over ``seconds``."""
+    refuse_armed(session)
     before = session.link_stats()
     window = watch.collect(seconds)
     after = session.link_stats()
@@ -284,7 +286,8 @@ def robot_params(session: Session, *, timeout_s: float = 3.0) -> Params:
     raise BringupError(f"the robot did not report its parameters in {timeout_s:g} s")
 
 
-def _refuse_armed(session: Session) -> None:
+def refuse_armed(session: Session) -> None:
+    """Raise ``BringupError`` when the robot is ARMED: bring-up moves it with the motors off."""
     latest = session.latest()
     if latest is not None and latest.mode == Mode.ARMED:
         raise BringupError("the robot is ARMED: disarm it before bring-up (the motors must be off)")

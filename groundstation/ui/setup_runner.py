@@ -32,10 +32,10 @@ from groundstation.bringup.steps import (
     Hand,
     SimHand,
     StepResult,
-    _refuse_armed,
     calibrate_step,
     imu_step,
     loop_timing_step,
+    refuse_armed,
 )
 from groundstation.bringup.watch import Sample, TelemetryWatch
 from groundstation.errors import BringupError, GroundstationError, RobotFileError, SimError
@@ -341,7 +341,7 @@ class SetupRunner:
         hand: Hand | None = None
         try:
             # the steps' own rule, for the loop step too (it does not check it itself)
-            _refuse_armed(self._session)
+            refuse_armed(self._session)
             hand = self._hand(run)
             checked = _CancellableHand(hand, self._cancelled)
             if step == "imu":
