@@ -93,6 +93,7 @@ from protocol.messages import (
     position_hold,
 )
 from protocol.spec import (
+    ARM_ARG_UNCONFIRMED_WIRING,
     MODE_NAMES,
     MOTOR_TEST_DUTY_MAX,
     NUDGE_MAX_M,
@@ -237,6 +238,13 @@ def _event_detail(event: Event) -> str:
     if detail is not None:
         return detail()
     return f"arg {arg}, value {event.value:g}" if arg or event.value else ""
+
+
+WIRING_UNCONFIRMED = (
+    "ARM refused: this robot's wiring was never confirmed (run groundstation bringup, or "
+    "give it a robot file whose [wiring] has confirmed = true)"
+)
+"""The one line for an ARM the robot (or the station's mirror) refuses with REFUSED_WIRING."""
 
 
 class Session:
@@ -612,7 +620,7 @@ class Session:
         if command == Command.NUDGE:
             return self._nudge_refusal(arg)
         if command == Command.ARM:
-            return self._arm_refusal()
+            return self._arm_refusal(arg)
         return self._motor_test_refusal(command, arg)
 
     def _motor_test_refusal(self, command: Command, arg: float) -> tuple[CommandStatus, str] | None:
@@ -632,12 +640,18 @@ class Session:
             )
         return None
 
-    def _arm_refusal(self) -> tuple[CommandStatus, str] | None:
+    def _arm_refusal(self, arg: float) -> tuple[CommandStatus, str] | None:
         mode = self._mode
         if mode != Mode.READY:
             name = MODE_NAMES.get(mode, "unknown") if mode is not None else "unknown"
             return CommandStatus.REFUSED_MODE, f"ARM needs mode ready (robot is {name})"
         applied = self._book.applied
+        if (
+            applied is not None
+            and not applied.wiring_confirmed
+            and arg != ARM_ARG_UNCONFIRMED_WIRING
+        ):
+            return CommandStatus.REFUSED_WIRING, WIRING_UNCONFIRMED
         latest = self._telemetry
         if applied is not None and latest is not None:
             angle = latest.kf_angle_deg
@@ -721,9 +735,15 @@ class Session:
         future = self.submit_command(command, arg=arg)
         return future.result(timeout=self._options.command_timeout_s + 2.0)
 
-    def arm(self) -> CommandResult:
-        """ARM (only in READY, near upright)."""
-        return self.command(Command.ARM)
+    def arm(self, *, unconfirmed_wiring: bool = False) -> CommandResult:
+        """ARM (only in READY, near upright, with the robot's wiring confirmed).
+
+        ``unconfirmed_wiring`` is the expert override: it arms a robot whose wiring was
+        never confirmed (``ARM_ARG_UNCONFIRMED_WIRING``), as it is wired.
+        """
+        return self.command(
+            Command.ARM, arg=ARM_ARG_UNCONFIRMED_WIRING if unconfirmed_wiring else 0.0
+        )
 
     def disarm(self) -> CommandResult:
         """DISARM (also clears a FAULT)."""
@@ -967,7 +987,13 @@ class Session:
             except ValueError:
                 status = None
             ok = status == CommandStatus.OK
-            reason = "ok" if ok else f"robot refused: {status.name if status else ack.status}"
+            reason = (
+                "ok"
+                if ok
+                else WIRING_UNCONFIRMED
+                if status == CommandStatus.REFUSED_WIRING
+                else f"robot refused: {status.name if status else ack.status}"
+            )
             nudged = ok and pending.command == Command.NUDGE
             if nudged:
                 self._nudge_m += pending.arg

@@ -346,3 +346,23 @@ def test_station_refuses_calibrate_save_reboot_while_armed(
         assert result.station_side
     assert len(robot.commands()) == before
     assert session.disarm().ok
+
+
+def test_an_unconfirmed_robot_is_refused_arm_in_one_line_unless_overridden(
+    session: Session, robot: PtyRobot
+) -> None:
+    unconfirmed = msgspec.structs.replace(Params.defaults(), wiring_confirmed=0)
+    assert session.set_params(unconfirmed).ok
+    refused = session.arm()
+    assert refused.status == CommandStatus.REFUSED_WIRING
+    assert refused.station_side  # the station's mirror: nothing sent
+    assert refused.reason == (
+        "ARM refused: this robot's wiring was never confirmed (run groundstation bringup, or "
+        "give it a robot file whose [wiring] has confirmed = true)"
+    )
+    assert not [m for m in robot.commands() if m.command == Command.ARM]
+    armed = session.arm(unconfirmed_wiring=True)
+    assert armed.ok, armed.reason
+    (sent,) = [m for m in robot.commands() if m.command == Command.ARM]
+    assert sent.arg == 1.0
+    session.disarm()
