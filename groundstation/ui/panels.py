@@ -40,6 +40,7 @@ from groundstation.ui.control_mode import (
 from groundstation.ui.controller import Controller, GainPreview
 from groundstation.ui.dispatch import mark_safety
 from groundstation.ui.kalman import KalmanPreviewResult
+from groundstation.ui.operators import acting_as, operator_of
 from groundstation.ui.rules import Refused
 from groundstation.ui.setup_tab import SetupTab
 from groundstation.ui.status import RecordingState, recording_failure_text
@@ -143,6 +144,7 @@ class ClientPanel:
         setup: SetupRunner | None = None,
     ) -> None:
         self._client = client
+        self._operator = operator_of(client)
         self._c = controller
         self._recorder = recorder
         self._kalman_preview = kalman_preview
@@ -316,7 +318,7 @@ class ClientPanel:
         line = g.line if g.line is not None else self.notice
         self._show(line, f"**Refused:** {refusal.reason()}; kept {g.good:g}")
         if g.good != before and g.then is not None:
-            _guarded(g.then)
+            self._act(g.then)
 
     @staticmethod
     def _lines(line: Any, *guarded: _Guarded) -> None:
@@ -340,12 +342,17 @@ class ClientPanel:
                 logger.info("refused %r for %s from client %s", bad, g.rng.label, event.client_id)
                 return
             self._show(line, "")
-            _guarded(then)
+            self._act(then)
 
         g.handle.on_update(callback)
 
+    def _act(self, action: Callable[[], object]) -> None:
+        """Run a control's action as this page's client (the log names who did it)."""
+        with acting_as(self._operator):
+            _guarded(action)
+
     def _button(self, handle: Any, action: Callable[[], object]) -> None:
-        handle.on_click(lambda event: _guarded(action))
+        handle.on_click(lambda event: self._act(action))
 
     def _wire(self) -> None:
         c = self._c
@@ -409,11 +416,11 @@ class ClientPanel:
             logger.info("refused control mode %r from client %s", exc, event.client_id)
             return
         self.notice.content = ""
-        self.set_control(mode)
+        self._act(lambda: self.set_control(mode))
 
     def _on_live(self, event: viser.GuiEvent[Any]) -> None:
         if event.client is not None:  # not our own write-back
-            _guarded(lambda: self._c.set_live(self.live.value))
+            self._act(lambda: self._c.set_live(self.live.value))
 
     def set_control(self, mode: ControlMode) -> None:
         """Show the widgets of ``mode``; the next Apply sends its design.

@@ -283,12 +283,6 @@ def test_each_controller_action_is_one_line_naming_its_operator() -> None:
     assert texts["revert"].endswith("Q_angle = 0.001, Q_bias = 0.003, R_measure = 1")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the page's callbacks do not run the controller as their client yet: "
-    "groundstation/ui/panels.py has to wrap them in operators.acting_as(operator_of(client)); "
-    "measured: 'ARM: sent', no client named",
-)
 def test_a_click_in_the_page_names_its_client(recording_station: Any) -> None:
     station = recording_station
     raw = RawClient(station.address.url)
