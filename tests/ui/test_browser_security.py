@@ -7,7 +7,8 @@
   without the token; the printed URL works, and so does a reload without the
   query (the cookie).
 - With a raw client flooding valid Q11 values at 500/s, the operator's Disarm
-  click in the page shows DISARMED, and the firmware in simavr reports it.
+  click in the page shows DISARMED within 0.5 s, and the firmware in simavr
+  reports it within 0.1 s of the station receiving the click.
 """
 
 from __future__ import annotations
@@ -173,11 +174,10 @@ def disarm_cycle(page: Any, station: Any, flood: Flood | None) -> tuple[float, f
 def test_disarm_wins_over_a_flooding_client(browser, station):
     """The operator's Disarm in the page, without and with a 500/s Q11 flood from another page.
 
-    The station's part is strict: the robot's telemetry says it disarmed within
-    0.1 s of the click reaching the station.
-    What the page shows is bound by how fast this headless, software-rendered page
-    draws (a few frames a second on this machine, with or without the flood): the
-    flood may add at most 0.5 s to it; the absolute figures are logged.
+    The issue's figures: the robot's telemetry says it disarmed within 0.1 s of
+    the click reaching the station, and the page shows DISARMED within 0.5 s of
+    the click, flood or not. This headless page draws its 3D view in software, a
+    few frames a second under load; the status line does not wait for a frame.
     """
     page = open_page(browser, station.address.url)
     page.get_by_role("tab", name="Robot").click()
@@ -206,5 +206,6 @@ def test_disarm_wins_over_a_flooding_client(browser, station):
     )
     assert rate_hz > 450
     assert flooded[1] < 0.1, flooded
-    assert flooded[0] < quiet[0] + 0.5, (quiet, flooded)
+    assert quiet[0] < 0.5, quiet
+    assert flooded[0] < 0.5, flooded
     page.close()
