@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from groundstation.listener import EventLevel
 from groundstation.robot.geometry import RobotGeometry
 from groundstation.ui.client_health import ClientHealth
 from groundstation.ui.control_mode import POSITION_HOLD, mode_of
@@ -89,7 +90,7 @@ class LiveApp:
         kalman_preview: KalmanPreviewer | None = None,
         last_file: Callable[[], Path | None] = lambda: None,
         sim_notice: Callable[[], SimNotice | None] | None = None,
-        emit: Callable[[str, str, str, str], None] | None = None,
+        emit: Callable[[EventLevel, str, str, str], None] | None = None,
         setup: SetupRunner | None = None,
     ) -> None:
         self.server = server

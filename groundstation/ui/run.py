@@ -170,6 +170,7 @@ class LiveStation:
             last_file=self.recording.last_file,
             sim_notice=(lambda: sim.notice) if (sim := self.sim) is not None else None,
             setup=None if o.read_only else self.setup,
+            emit=self.session.emit,  # the page's warnings reach the log and the recording too
         )
         self.app.start()
 
