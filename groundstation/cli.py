@@ -291,14 +291,32 @@ def replay(  # noqa: PLR0917 (typer maps each option to a parameter)
     host: Annotated[str, typer.Option(help="Interface to serve the UI on.")] = "127.0.0.1",
     http_port: Annotated[int, typer.Option(help="HTTP port of the UI.")] = 8080,
     allow_remote: Annotated[
-        bool, typer.Option("--allow-remote", help="Allow a --host other than loopback.")
+        bool,
+        typer.Option(
+            "--allow-remote",
+            help="Allow a --host other than loopback; every client then needs the token "
+            "in the printed URL.",
+        ),
     ] = False,
+    token_file: Annotated[
+        Path | None,
+        typer.Option(
+            help="With --allow-remote: the token (first line) instead of a new random one "
+            "(or set GROUNDSTATION_TOKEN)."
+        ),
+    ] = None,
+    remote_name: Annotated[
+        list[str] | None,
+        typer.Option(help="With --allow-remote: a host name remote browsers use (repeatable)."),
+    ] = None,
 ) -> None:
     """Review a recording in the browser: timeline, 3D, plots, compare, what-if, export."""
     from groundstation.ui.review.run import run_replay_command
 
     if align not in ("release", "start"):
         _fail(f"--align {align!r}: use release or start", 2)
+    if not allow_remote and (token_file is not None or remote_name):
+        _fail("--token-file and --remote-name are for --allow-remote", 2)
     run_replay_command(
         file,
         compare=compare,
@@ -306,6 +324,8 @@ def replay(  # noqa: PLR0917 (typer maps each option to a parameter)
         http_port=http_port,
         allow_remote=allow_remote,
         align=align,
+        token_file=token_file,
+        remote_names=tuple(remote_name or ()),
     )
 
 

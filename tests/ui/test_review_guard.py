@@ -8,6 +8,8 @@ websockets with and without the token, as in the live station's proof tests.
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -106,3 +108,15 @@ def test_an_unusable_token_is_one_line(recording: Path, tmp_path: Path) -> None:
             duration_s=0.1,
             token_file=short,
         )
+
+
+def test_replay_token_options_need_allow_remote() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "groundstation", "replay", "x.mcap", "--token-file", "t.txt"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert done.stderr == "groundstation: --token-file and --remote-name are for --allow-remote\n"
