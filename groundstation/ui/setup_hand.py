@@ -13,6 +13,12 @@ import threading
 from collections.abc import Callable
 from typing import Final
 
+from groundstation.bringup.prompt import (
+    LIFT_WHEELS,
+    ROLL_FORWARD,
+    STAND_UPRIGHT,
+    tilt_forward_text,
+)
 from groundstation.errors import BringupError
 
 __all__ = ["HAND_TIMEOUT_S", "PageHand", "StepCancelled"]
@@ -65,17 +71,15 @@ class PageHand:
 
     def stand_upright(self) -> None:
         """Ask for the robot upright and still."""
-        self._ask("Hold the robot upright and still")
+        self._ask(STAND_UPRIGHT)
 
     def tilt_forward(self, tilt_deg: float) -> None:
         """Ask for the robot tilted forward by about ``tilt_deg`` and held there."""
-        self._ask(
-            f"Tilt the robot about {tilt_deg:.0f} deg forward (the way it drives) and hold it"
-        )
+        self._ask(tilt_forward_text(tilt_deg))
 
     def lift_wheels(self) -> None:
         """Ask for the robot lifted (or on a stand), both wheels free."""
-        self._ask("Lift the robot (or put it on a stand) so that both wheels turn freely")
+        self._ask(LIFT_WHEELS)
 
     def guide_on_floor(self) -> bool:
         """A person's hand rolls the robot instead (safer than letting a motor drive it)."""
@@ -83,10 +87,7 @@ class PageHand:
 
     def roll_forward(self) -> None:
         """Ask for the robot rolled forward on the floor by about one wheel turn."""
-        self._ask(
-            "Put the robot on the floor upright and roll it forward (the way it drives) by "
-            "about one wheel turn, then hold it still"
-        )
+        self._ask(ROLL_FORWARD)
 
     def _ask(self, text: str) -> None:
         if self._cancelled.is_set():
