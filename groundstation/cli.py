@@ -256,6 +256,8 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
         allow_remote=allow_remote,
         token_file=token_file,
         remote_names=tuple(remote_name or ()),
+        sim=sim,
+        host=host,
     )
     if problem is not None:
         _fail(problem.reason, problem.exit_code)

@@ -43,7 +43,15 @@ from groundstation.ui.guard import TOKEN_QUERY, Guard
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Served", "ServerAddress", "UiError", "is_loopback", "served", "start_server"]
+__all__ = [
+    "Served",
+    "ServerAddress",
+    "UiError",
+    "is_loopback",
+    "remote_host_refusal",
+    "served",
+    "start_server",
+]
 
 MAX_MESSAGE_BYTES = 1 << 20  # a page sends small messages; uploads are refused anyway
 WILDCARD_HOSTS = ("0.0.0.0", "::", "")
@@ -90,6 +98,14 @@ _SERVE_PATCH = threading.Lock()
 def served(server: viser.ViserServer) -> Served:
     """The guard and dispatcher :func:`start_server` installed in ``server``."""
     return _SERVED[server]
+
+
+def remote_host_refusal(host: str) -> str:
+    """The one line for a non-loopback ``--host`` without ``--allow-remote``."""
+    return (
+        f"--host {host} would expose the UI (which can arm the motors) beyond this "
+        "machine; add --allow-remote to do it anyway"
+    )
 
 
 def is_loopback(host: str) -> bool:
@@ -152,11 +168,7 @@ def start_server(
         raise UiError(msg)
     if not is_loopback(host):
         if not allow_remote:
-            msg = (
-                f"--host {host} would expose the UI (which can arm the motors) beyond this "
-                "machine; add --allow-remote to do it anyway"
-            )
-            raise UiError(msg)
+            raise UiError(remote_host_refusal(host))
         who = "anyone who can reach it and has the token" if token else "anyone who can reach it"
         logger.warning(
             "serving the UI on %s: %s can use it (viser has no authentication of its own; "

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from groundstation.ui.server import is_loopback, remote_host_refusal
+
 __all__ = ["OptionProblem", "ui_option_problem"]
 
 MAX_TCP_PORT = 65535
@@ -43,12 +45,18 @@ def ui_option_problem(
     allow_remote: bool,
     token_file: Path | None,
     remote_names: tuple[str, ...],
+    sim: bool = False,
+    host: str = "127.0.0.1",
 ) -> OptionProblem | None:
     """The first problem with the ``ui`` options, or None when they can be tried.
 
     The server's own checks (``groundstation.ui.server.start_server``) stay the
     final judge; this only answers earlier, and says which option is wrong.
     """
+    if sim and serial is not None:
+        return OptionProblem("choose one of --serial PORT and --sim", "usage")
+    if not allow_remote and not is_loopback(host):
+        return OptionProblem(remote_host_refusal(host), "usage")
     if (token_file is not None or remote_names) and not allow_remote:
         return OptionProblem("--token-file and --remote-name are for --allow-remote", "usage")
     if not 0 <= http_port <= MAX_TCP_PORT:

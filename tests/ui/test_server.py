@@ -82,7 +82,7 @@ def test_cli_refuses_a_remote_host_without_the_flag_and_both_robots():
         timeout=60,
         check=False,
     )
-    assert r.returncode == 1
+    assert r.returncode == 2  # a usage error, found before anything starts
     assert "--allow-remote" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run(
@@ -92,5 +92,5 @@ def test_cli_refuses_a_remote_host_without_the_flag_and_both_robots():
         timeout=60,
         check=False,
     )
-    assert r.returncode == 1
+    assert r.returncode == 2
     assert r.stderr.strip() == "groundstation: choose one of --serial PORT and --sim"
