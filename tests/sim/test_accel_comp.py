@@ -111,7 +111,9 @@ def _step(lib: ctypes.CDLL, c: AccComp, enc_sum: int, gy: int = 0) -> float:
 def test_the_struct_matches_the_header(lib: ctypes.CDLL) -> None:
     header = (SOURCE.parent / "accel_comp.h").read_text()
     assert "#define ACCOMP_STAGES 4 " in header
-    assert "#define ACCOMP_FRAC_BITS 12 " in header
+    # the filter's unit is fastmath's fixed-point angle (atan2 returns it)
+    assert "#define ACCOMP_FRAC_BITS FM_ANGLE_FRAC_BITS " in header
+    assert "#define FM_ANGLE_FRAC_BITS 12\n" in (SOURCE.parent / "fastmath.h").read_text()
     assert f"#define ACCOMP_L_IMU_M {L_IMU_M}f" in header
 
 
