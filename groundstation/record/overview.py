@@ -298,6 +298,10 @@ class OverviewBuilder:
         """Steady max tilt from here (a release window's start + STEADY_AFTER_S)."""
         self._steady_max_deg: float | None = None
         self._stretch_ns: int | None = None
+        # (station ns, simulator ns) of the newest /sim/truth sample: windows are timed on
+        # the simulator's clock, which a free-running simulator runs faster than the wall
+        self._sim_anchor: tuple[int, int] | None = None
+        self._window_start_clock_ns = 0
         """Start of the current in-band stretch while armed (None: out of band)."""
         self._tilt_from_truth = False
         self._x_start: float | None = None
@@ -365,15 +369,27 @@ class OverviewBuilder:
             return
         self._j_end = j
         if not self._tilt_from_truth:
-            self._tilt(t_ns, abs(angle_deg))
+            self._tilt(self._clock(t_ns), abs(angle_deg))
         if not math.isnan(x_m):
             if self._x_start is None:
                 self._x_start = x_m
             self._x_away = max(self._x_away, abs(x_m - self._x_start))
             self._x_last = x_m
 
+    def _clock(self, t_ns: int) -> int:
+        """A station time on the clock windows are timed by: the simulator's when known.
+
+        Between /sim/truth samples the simulator is taken to run at the wall's pace; a
+        real robot's session has no truth and is timed by the station (both run in real
+        time there).
+        """
+        anchor = self._sim_anchor
+        if anchor is None:
+            return t_ns
+        return anchor[1] + (t_ns - anchor[0])
+
     def _tilt(self, t_ns: int, tilt: float) -> None:
-        """One |tilt| sample while armed: the open window's max, steady max and stretch."""
+        """One |tilt| sample while armed (``t_ns`` on the windows' clock, ``_clock``)."""
         self._window_max_deg = max(self._window_max_deg, tilt)
         if t_ns >= self._steady_from_ns:
             self._steady_max_deg = max(self._steady_max_deg or 0.0, tilt)
@@ -382,14 +398,19 @@ class OverviewBuilder:
         elif self._stretch_ns is None:
             self._stretch_ns = t_ns
 
-    def truth(self, t_ns: int, phi_deg: float) -> None:
-        """The simulator's true tilt: from the first sample on, the tilt the numbers use."""
+    def truth(self, t_ns: int, phi_deg: float, t_sim_s: float | None = None) -> None:
+        """The simulator's true tilt: from the first sample on, the tilt the numbers use.
+
+        ``t_sim_s`` (the simulator's clock) times the windows from then on.
+        """
         self._t(t_ns)
         if not self._tilt_from_truth:
             self._tilt_from_truth = True
             self._summary.tilt_source = TILT_FROM_TRUTH
+        if t_sim_s is not None and math.isfinite(t_sim_s):
+            self._sim_anchor = (t_ns, round(t_sim_s * _NS))
         if self._armed:
-            self._tilt(t_ns, abs(phi_deg))
+            self._tilt(self._clock(t_ns), abs(phi_deg))
 
     def _mode_change(self, t_ns: int, mode: str) -> None:
         self._mode = mode
@@ -434,14 +455,18 @@ class OverviewBuilder:
         self._window = None
         self._steady_from_ns = _NEVER
         start_ns = self._window_start_ns
+        start_clock = self._window_start_clock_ns
+        end_clock = self._clock(end_ns)
         stretch = self._stretch_ns
-        candidate = None if stretch is None else max(stretch, start_ns)
+        candidate = None if stretch is None else max(stretch, start_clock)
         ok = (
             candidate is not None
             and ended != "fault"
-            and (end_ns - candidate) >= SETTLE_HOLD_S * _NS
+            and (end_clock - candidate) >= SETTLE_HOLD_S * _NS
         )
-        seconds = round((candidate - start_ns) / _NS, 6) if ok and candidate is not None else None
+        seconds = (
+            round((candidate - start_clock) / _NS, 6) if ok and candidate is not None else None
+        )
         if kind == "release":
             self._summary.releases.append(
                 Release(
@@ -467,9 +492,12 @@ class OverviewBuilder:
     def _open_window(self, kind: str, t_ns: int) -> None:
         self._window = kind
         self._window_start_ns = t_ns
+        self._window_start_clock_ns = self._clock(t_ns)
         self._window_max_deg = 0.0
         steady = kind == "release"
-        self._steady_from_ns = t_ns + round(STEADY_AFTER_S * _NS) if steady else _NEVER
+        self._steady_from_ns = (
+            self._window_start_clock_ns + round(STEADY_AFTER_S * _NS) if steady else _NEVER
+        )
         self._steady_max_deg = None
 
     def push(self, t_ns: int) -> None:
@@ -596,7 +624,7 @@ class OverviewBuilder:
         elif topic == "/params":
             self.params(t_ns, data)
         elif topic == "/sim/truth":
-            self.truth(t_ns, _number(data["phi_deg"]))
+            self.truth(t_ns, _number(data["phi_deg"]), _number(data.get("t_sim_s", math.nan)))
         elif topic == "/log":
             self.event(t_ns, int(data["level"]), str(data["name"]), str(data["message"]))
 

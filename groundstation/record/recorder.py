@@ -542,7 +542,7 @@ class Recorder:
                 self._add_message(self._ch_truth, t_ns, self._encode(record), t_ns, 0)
                 self.message_count += 1
                 self._dirty = True
-                self._overview.truth(t_ns, truth.phi_deg)
+                self._overview.truth(t_ns, truth.phi_deg, truth.t_sim_s)
             except Exception as exc:
                 self._fail(exc)
 
