@@ -245,7 +245,10 @@ def test_commands_follow_the_rules_and_a_push_moves_the_tilt_plot(browser, stati
     wait_for(lambda: mode_of(station) == Mode.DISARMED, 10, "DISARMED")
     # ARM outside READY: refused by the station, with the reason on the page.
     click(page, "Arm")
-    page.get_by_text("ARM needs READY", exact=False).wait_for()
+    # beside the button (the page's Log says it too, as every operator action)
+    page.get_by_text(
+        "station refused: ARM needs READY (robot is DISARMED); calibrate first", exact=True
+    ).wait_for()
     assert mode_of(station) == Mode.DISARMED
     click(page, "Calibrate")
     wait_for(lambda: mode_of(station) == Mode.READY, 15, "READY after calibration")

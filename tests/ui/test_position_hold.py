@@ -145,15 +145,18 @@ def test_a_mode_switch_while_armed_is_allowed_and_logged(caplog):
         text = c.apply_lqr4(Q_X, Q_XDOT, Q_PHI, Q_PHIDOT, R)
     assert "switch Paper (2-state) -> Position hold (4-state) while ARMED" in text
     assert any("while ARMED" in r.getMessage() for r in caplog.records)
-    assert robot.events[-1][1:3] == ("ui", "control_mode")
+    # the switch is its own line beside the operator's "apply" line
+    switches = [e for e in robot.events if e[1:3] == ("ui", "control_mode")]
+    assert len(switches) == 1
     assert robot.sent_params[-1].k_x != 0.0
     assert c.param_state().outcome == "applied"
     # Same law again (new weights): no switch is logged.
-    n = len(robot.events)
     c.apply_lqr4(Q_X * 2, Q_XDOT, Q_PHI, Q_PHIDOT, R)
-    assert len(robot.events) == n
+    assert [e for e in robot.events if e[1:3] == ("ui", "control_mode")] == switches
     c.apply_lqr(1650.0, 25.0, 3.0)
-    assert "Position hold (4-state) -> Paper (2-state) while ARMED" in robot.events[-1][3]
+    switches = [e for e in robot.events if e[1:3] == ("ui", "control_mode")]
+    assert len(switches) == 2
+    assert "Position hold (4-state) -> Paper (2-state) while ARMED" in switches[-1][3]
 
 
 def test_revert_goes_back_across_a_mode_switch():
