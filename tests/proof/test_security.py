@@ -119,7 +119,7 @@ def test_non_loopback_host_needs_the_opt_in_and_warns(robot: PtyRobot, tmp_path:
         "--serial", str(robot.port_path), "--host", "0.0.0.0", "--http-port", "0", cwd=tmp_path
     )
     _, err = refused.communicate(timeout=60)
-    assert refused.returncode == 1
+    assert refused.returncode == 2  # a usage error, found before anything starts
     lines = [x for x in err.splitlines() if x.strip()]
     assert len(lines) == 1, err
     assert "--allow-remote" in lines[0]
