@@ -60,6 +60,21 @@ RobotFileOption = Annotated[
 ]
 """``--robot FILE`` of every command that needs a robot."""
 
+TokenFileOption = Annotated[
+    Path | None,
+    typer.Option(
+        help="With --allow-remote: the token (first line) instead of a new random one "
+        "(or set GROUNDSTATION_TOKEN)."
+    ),
+]
+"""``--token-file`` of the commands that serve a page (``ui``, ``replay``)."""
+
+RemoteNameOption = Annotated[
+    list[str] | None,
+    typer.Option(help="With --allow-remote: a host name remote browsers use (repeatable)."),
+]
+"""``--remote-name`` of the commands that serve a page."""
+
 
 def _dc_or_ideal_force(value: str) -> str:
     if value not in ("dc", "ideal_force"):
@@ -212,17 +227,8 @@ def ui(  # noqa: PLR0917 (typer maps each option to a parameter)
             help="Allow a --host other than loopback; every client then needs the printed token.",
         ),
     ] = False,
-    token_file: Annotated[
-        Path | None,
-        typer.Option(
-            help="With --allow-remote: the token (first line) instead of a new random one "
-            "(or set GROUNDSTATION_TOKEN)."
-        ),
-    ] = None,
-    remote_name: Annotated[
-        list[str] | None,
-        typer.Option(help="With --allow-remote: a host name remote browsers use (repeatable)."),
-    ] = None,
+    token_file: TokenFileOption = None,
+    remote_name: RemoteNameOption = None,
     read_only: Annotated[
         bool, typer.Option("--read-only", help="Serve the dashboard without any control.")
     ] = False,
@@ -300,17 +306,8 @@ def replay(  # noqa: PLR0917 (typer maps each option to a parameter)
             "in the printed URL.",
         ),
     ] = False,
-    token_file: Annotated[
-        Path | None,
-        typer.Option(
-            help="With --allow-remote: the token (first line) instead of a new random one "
-            "(or set GROUNDSTATION_TOKEN)."
-        ),
-    ] = None,
-    remote_name: Annotated[
-        list[str] | None,
-        typer.Option(help="With --allow-remote: a host name remote browsers use (repeatable)."),
-    ] = None,
+    token_file: TokenFileOption = None,
+    remote_name: RemoteNameOption = None,
 ) -> None:
     """Review a recording in the browser: timeline, 3D, plots, compare, what-if, export."""
     from groundstation.ui.review.run import run_replay_command
