@@ -31,6 +31,7 @@ __all__ = [
     "SimHand",
     "StepResult",
     "calibrate_step",
+    "imu_sample",
     "imu_step",
     "loop_timing_step",
     "refuse_armed",
@@ -168,7 +169,7 @@ def imu_step(
     tilted = _imu(watch.collect(STILL_S))
     hand.stand_upright()
     try:
-        found = find_mount(upright, tilted, [(s.t_s, _imu_sample(s)) for s in turn])
+        found = find_mount(upright, tilted, [(s.t_s, imu_sample(s)) for s in turn])
     except BringupError as exc:
         return StepResult("imu", "fail", f"IMU: {exc}", "repeat the step as it says"), None
     current = int(robot_params(session).imu_mount)
@@ -293,10 +294,11 @@ def refuse_armed(session: Session) -> None:
         raise BringupError("the robot is ARMED: disarm it before bring-up (the motors must be off)")
 
 
-def _imu_sample(sample: Sample) -> ImuSample:
+def imu_sample(sample: Sample) -> ImuSample:
+    """A frame's raw accelerometer and gyro counts in the chip's frame."""
     t = sample.telemetry
     return (float(t.ax), float(t.ay), float(t.az), float(t.gx), float(t.gy), float(t.gz))
 
 
 def _imu(samples: list[Sample]) -> list[ImuSample]:
-    return [_imu_sample(s) for s in samples]
+    return [imu_sample(s) for s in samples]

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Final
 
 from groundstation.bringup.mounting import ACCEL_LSB_PER_G
-from groundstation.bringup.steps import Hand, StepResult, robot_params
+from groundstation.bringup.steps import Hand, StepResult, imu_sample, robot_params
 from groundstation.bringup.watch import Sample, TelemetryWatch
 from groundstation.bringup.wheels import (
     MotorRun,
@@ -109,7 +109,7 @@ def _moved_forward(
 ) -> tuple[bool, float]:
     """Drive the guided robot with ``side``'s motor; the speed (m/s) the accelerometer felt."""
     rest = watch.collect(0.2)
-    a0 = sum(mount.to_robot(_imu(s))[0] for s in rest) / len(rest)
+    a0 = sum(mount.to_robot(imu_sample(s))[0] for s in rest) / len(rest)
     watch.start()
     try:
         _drive(session, side, lambda _t: DRIVE_DUTY, DRIVE_S)
@@ -124,14 +124,9 @@ def _moved_forward(
         raise BringupError(f"the {side} motor did not drive the robot on the floor")
     speed = 0.0
     for prev, cur in itertools.pairwise(driven):
-        a = (mount.to_robot(_imu(cur))[0] - a0) / ACCEL_LSB_PER_G * G_MPS2
+        a = (mount.to_robot(imu_sample(cur))[0] - a0) / ACCEL_LSB_PER_G * G_MPS2
         speed += a * (cur.t_s - prev.t_s)
     return speed > 0.0, speed
-
-
-def _imu(s: Sample) -> tuple[float, float, float, float, float, float]:
-    t = s.telemetry
-    return (float(t.ax), float(t.ay), float(t.az), float(t.gx), float(t.gy), float(t.gz))
 
 
 def _wait_motors_off(watch: TelemetryWatch, *, timeout_s: float = 10.0) -> None:
